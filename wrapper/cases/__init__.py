@@ -65,12 +65,12 @@ def _merge(base, over, where=""):
     return out
 
 
-def _builtin_dict(name):
-    """Canonical dictionary of a built-in case from the data files."""
+def _builtin_dict(name, field="case"):
+    """Canonical dictionary of a built-in case from the data files; `field` names the input in errors."""
     path = _DATA / "cases" / f"{name}.toml"
     if not path.is_file():
         names = [n for n, _ in list_cases()]
-        raise CaseError("base" if name else "case", f"no built-in case '{name}'", f"use one of {names} or a TOML path")
+        raise CaseError(field, f"no built-in case '{name}'", f"use one of {names} or a TOML path")
     spec = _read_toml(path)
     mats = _read_toml(_DATA / "materials.toml")
     exps = _read_toml(_DATA / "experiments.toml")
@@ -108,7 +108,7 @@ def load_case(name_or_path, overrides=None):
             raise CaseError("case", f"case file '{p}' does not exist", "give a built-in name or an existing TOML file")
         user = _read_toml(p)
         base = user.pop("base", None)
-        d = _merge(_builtin_dict(base), user) if base else user
+        d = _merge(_builtin_dict(base, "base"), user) if base else user
         d.setdefault("name", p.stem)
     else:
         d = _builtin_dict(str(name_or_path))
