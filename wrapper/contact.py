@@ -1,0 +1,426 @@
+"""Contact laws: Walton's three-parameter impact model and its spring-dashpot (LIGGGHTS hooke/stiffness) image.
+
+Walton's model (walton_model.md; Walton 1988, Foerster et al. 1994) is the calibration target of every engine:
+each pair of bodies has a normal restitution e, a Coulomb friction mu_f and a sticking tangential restitution
+beta0 (Table 1 of the paper). `hooke_parameters` turns these, with each pair's effective mass, into the per-type-pair
+matrices of LIGGGHTS' `pair_style gran model hooke/stiffness tangential history`:
+
+    Fn = kn dn - meff gamman vn          Ft = -kt xi - meff gammat vt,  |kt xi| <= mu_f |Fn|
+
+* kn: from a hard-sphere-like criterion -- the largest overlap at a reference impact speed (default 0.5 % of the
+  smaller sphere radius at 2U) or a prescribed contact time tc;
+* gamman from e (damped linear oscillator);
+* kt = (2/7) kn, so the tangential oscillator (mass (2/7) meff for solid spheres) has the normal frequency;
+* gammat root-found so that the sticking-regime tangential restitution equals beta0 (and gamman refined so e is
+  exact), both on a replay of LIGGGHTS' own integration of one impact (`simulate_hooke_impact`);
+* dt = min(tc) / steps_per_contact.
+
+Atom/wall types shared by every LIGGGHTS deck (`TYPE_KEYS`, 1-based in LIGGGHTS):
+1 = species A, 2 = species B, 3 = stationary rods ("bumps"), 4 = chain rods ("chain"), 5 = camera-side wall,
+6 = far-side wall. Wall-wall matrix entries are 0 (never used, but LIGGGHTS needs the full symmetric matrix).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+from scipy.optimize import brentq
+
+from .errors import CaseError, GransegError
+
+__all__ = [
+    "TYPE_KEYS", "N_TYPES", "WALL_KEYS", "PairEntry", "pair_table", "walton_psi2", "walton_beta", "psi1_crossover",
+    "damping_ratio", "gamman_from_e", "contact_time", "max_overlap_factor", "kn_for_overlap", "kn_for_contact_time",
+    "sticking_beta", "zeta_t_for_beta", "simulate_hooke_impact", "calibrate_pair", "HookeParams", "hooke_parameters", "DEFAULT_KNOBS", "type_index",
+]
+
+TYPE_KEYS = ("A", "B", "bumps", "chain", "camera_side", "far_side")
+WALL_KEYS = TYPE_KEYS[2:]
+N_TYPES = len(TYPE_KEYS)
+ROD_KEYS = ("bumps", "chain")
+
+# Contact knobs and their defaults (units in the comments); the runner passes user knobs through unchanged.
+DEFAULT_KNOBS = {
+    "overlap_fraction": 0.005,   # largest overlap / smaller sphere radius of the pair at the reference speed [-]
+    "impact_speed_factor": 2.0,  # reference normal impact speed = factor * U [-]
+    "impact_speed": None,        # explicit reference impact speed [m/s]; overrides the factor
+    "contact_time": None,        # prescribed contact time for every pair [s]; overrides the overlap criterion
+    "steps_per_contact": 50.0,   # dt = min(tc) / steps_per_contact [-]
+    "zeta_t_max": 3.0,           # cap on the tangential damping ratio (beta0 -> 0 needs zeta_t -> infinity) [-]
+}
+
+
+def type_index(key):
+    """1-based LIGGGHTS type of a body key ("A", "B" or a wall key)."""
+    try:
+        return TYPE_KEYS.index(key) + 1
+    except ValueError:
+        raise GransegError(f"unknown body '{key}' for a LIGGGHTS type; use one of {list(TYPE_KEYS)}") from None
+
+
+# ---------------------------------------------------------------- Walton's model (the target)
+def psi1_crossover(e, mu_f, beta0):
+    """psi_1 at which Walton's sticking and sliding branches meet: (7/2) mu_f (1 + e) / (1 + beta0) [-]."""
+    return 3.5 * mu_f * (1.0 + e) / (1.0 + beta0)
+
+
+def walton_psi2(psi1, e, mu_f, beta0):
+    """Walton's normalised tangential rebound psi_2(psi_1) for solid spheres (walton_model.md).
+
+    psi1: array (n,) or scalar, |g_t| / |n.g| before impact (>= 0). Returns psi_2, same shape: -beta0 psi1 while
+    sticking, psi1 - (7/2) mu_f (1 + e) while sliding (the larger of the two, i.e. beta = min(beta0, ...)).
+    """
+    psi1 = np.asarray(psi1, dtype=float)
+    return np.maximum(-beta0 * psi1, psi1 - 3.5 * mu_f * (1.0 + e))
+
+
+def walton_beta(psi1, e, mu_f, beta0):
+    """Effective tangential restitution beta(psi_1) = -psi_2 / psi_1 = min(beta0, -1 + (7/2) mu_f (1+e) / psi_1)."""
+    psi1 = np.asarray(psi1, dtype=float)
+    with np.errstate(divide="ignore"):
+        return np.minimum(beta0, -1.0 + 3.5 * mu_f * (1.0 + e) / psi1)
+
+
+# ---------------------------------------------------------------- spring-dashpot algebra
+def damping_ratio(e):
+    """Damping ratio zeta of a linear oscillator whose velocity ratio over one half period is e (0 < e <= 1)."""
+    if not 0.0 < e <= 1.0:
+        raise CaseError("pairs.*.e", f"restitution {e} cannot be represented by a spring-dashpot",
+                        "use 0 < e <= 1")
+    lne = math.log(1.0 / e)
+    return lne / math.sqrt(math.pi ** 2 + lne ** 2)
+
+
+def gamman_from_e(e, kn, meff):
+    """LIGGGHTS hooke/stiffness normal damping gamman [1/s] (force = meff*gamman*vn) giving restitution e.
+
+    gamman = 2 zeta w0, w0 = sqrt(kn/meff) [rad/s]; kn [N/m], meff [kg].
+    """
+    return 2.0 * damping_ratio(e) * math.sqrt(kn / meff)
+
+
+def contact_time(kn, meff, gamman):
+    """Duration of a linear spring-dashpot contact tc = pi / sqrt(kn/meff - gamman^2/4) [s]."""
+    return math.pi / math.sqrt(kn / meff - 0.25 * gamman ** 2)
+
+
+def max_overlap_factor(e):
+    """Largest overlap of a damped linear contact in units of v_n / w0 (1 for e = 1, smaller with damping).
+
+    The overlap v/wd exp(-zeta w0 t) sin(wd t) peaks at wd t* = atan(sqrt(1-zeta^2)/zeta).
+    """
+    z = damping_ratio(e)
+    if z == 0.0:
+        return 1.0
+    s = math.sqrt(1.0 - z * z)
+    phi = math.atan2(s, z)
+    return math.exp(-z / s * phi)
+
+
+def kn_for_overlap(meff, e, v_ref, delta_max):
+    """Normal stiffness [N/m] making the largest overlap equal delta_max [m] at normal impact speed v_ref [m/s]."""
+    return meff * (v_ref * max_overlap_factor(e) / delta_max) ** 2
+
+
+def kn_for_contact_time(meff, e, tc):
+    """Normal stiffness [N/m] giving contact time tc [s] for restitution e: w0 = pi / (tc sqrt(1 - zeta^2))."""
+    z = damping_ratio(e)
+    w0 = math.pi / (tc * math.sqrt(1.0 - z * z))
+    return meff * w0 ** 2
+
+
+def sticking_beta(zeta_t, zeta_n):
+    """Tangential restitution of a never-sliding contact with kt = (2/7) kn.
+
+    The tangential contact-point motion is a damped oscillator of mass (2/7) meff, stiffness kt = (2/7) kn (so the
+    normal natural frequency w0) and damping ratio zeta_t = (7/4) gammat / w0, run for the normal contact time
+    tc = pi / (w0 sqrt(1 - zeta_n^2)). Returns beta = -v_t(tc) / v_t(0) [-] (decreasing in zeta_t, -> 0+).
+    """
+    x = math.pi / math.sqrt(1.0 - zeta_n ** 2)   # w0 * tc
+    z = zeta_t
+    if abs(z - 1.0) < 1e-9:
+        v = math.exp(-x) * (1.0 - x)
+    elif z < 1.0:
+        wd = math.sqrt(1.0 - z * z)
+        v = math.exp(-z * x) * (math.cos(wd * x) - z / wd * math.sin(wd * x))
+    else:
+        s = math.sqrt(z * z - 1.0)
+        # cosh/sinh written with exp(-z x) folded in, so large z does not overflow
+        ep, em = math.exp((s - z) * x), math.exp((-s - z) * x)
+        v = 0.5 * (ep + em) - z / s * 0.5 * (ep - em)
+    return -v
+
+
+def zeta_t_for_beta(beta0, zeta_n, zeta_t_max=3.0):
+    """Tangential damping ratio giving sticking restitution beta0 (root of `sticking_beta`), and whether it was capped.
+
+    beta0 above the undamped value (about 1) cannot be reached with gammat >= 0; beta0 at or below
+    sticking_beta(zeta_t_max) is clipped to zeta_t_max (explicit integration needs bounded damping).
+    Returns (zeta_t, capped: bool).
+    """
+    b_lo = sticking_beta(0.0, zeta_n)
+    if beta0 > b_lo:
+        raise CaseError("pairs.*.beta0", f"beta0 = {beta0} exceeds {b_lo:.4f}, the value of an undamped tangential "
+                        "spring with kt = 2/7 kn", "use beta0 <= 0.99 or a different contact model")
+    b_hi = sticking_beta(zeta_t_max, zeta_n)
+    if beta0 <= b_hi:
+        return zeta_t_max, True
+    return brentq(lambda z: sticking_beta(z, zeta_n) - beta0, 0.0, zeta_t_max, xtol=1e-12), False
+
+
+@njit(cache=True)
+def simulate_hooke_impact(kn, kt, gamman, gammat, mu, meff, vn, vt, dt, phase=0.0, max_steps=200000):
+    """Replay one impact exactly as LIGGGHTS integrates it; returns (e, beta) = (-u'/u, -w'/w).
+
+    A 1-D image of `hooke/stiffness tangential history` under velocity-Verlet (`nve/sphere`): forces use the
+    half-step velocities; normal Fn = kn delta + meff gamman u (u: approach speed); the tangential spring
+    s += w dt, Ft = -kt s - meff gammat w unless kt|s| > mu|Fn|, where s is rescaled to the Coulomb limit and no
+    damping acts; the contact-point tangential velocity w responds with mass (2/7) meff (solid spheres, any
+    sizes, or a sphere on a fixed wall). Contact starts half a contact time plus `phase` steps after t = 0 and
+    ends when the overlap vanishes. kn, kt [N/m]; gamman, gammat [1/s]; meff [kg]; vn, vt [m/s] (vn > 0,
+    approaching); dt [s]; phase [steps] shifts where the contact falls between steps.
+
+    The replay reproduces real LIGGGHTS impacts to about 0.003 in beta (tests/test_contact.py); its value is that
+    the spring-dashpot loses the tangential spring energy where Fn crosses zero at the end of a damped contact
+    (the Coulomb cap vanishes there), which the analytic `sticking_beta` ignores (0.10 instead of 0.14 for
+    ceramic on aluminium, e = 0.61). That loss happens in the last step or two, so beta of strongly damped
+    pairs depends by up to +-0.02 on where the contact falls between steps (`phase`).
+    """
+    w0 = math.sqrt(kn / meff)
+    gap = 0.5 * vn * math.pi / w0 + phase * vn * dt     # separation at t = 0 [m]
+    sep, u, w, s = gap, vn, vt, 0.0
+    fn = ft = 0.0
+    touched = False
+    for _ in range(max_steps):
+        u -= 0.5 * dt * fn / meff
+        w += 0.5 * dt * 3.5 * ft / meff
+        sep -= dt * u
+        if sep < 0.0:
+            touched = True
+            fn = -kn * sep + meff * gamman * u
+            s += w * dt
+            fts = -kt * s
+            cap = mu * abs(fn)
+            if abs(fts) > cap:
+                fts = cap if fts > 0.0 else -cap
+                s = -fts / kt
+                ft = fts
+            else:
+                ft = fts - meff * gammat * w
+        else:
+            if touched:
+                break
+            fn = ft = s = 0.0
+        u -= 0.5 * dt * fn / meff
+        w += 0.5 * dt * 3.5 * ft / meff
+    beta = -w / vt if vt != 0.0 else np.nan
+    return -u / vn, beta
+
+
+#: sticking-regime incidences used to calibrate gammat, as fractions of Walton's crossover psi_c, and the
+#: step phases averaged over (an impact's beta depends a little on where it falls between steps)
+CALIBRATION_PSI_FRACTIONS = (0.1, 0.25, 0.4)
+CALIBRATION_PHASES = (0.0, 0.25, 0.5, 0.75)
+
+
+def calibrate_pair(e, mu_f, beta0, kn, meff, dt, v_ref, zeta_t_max=3.0):
+    """gamman and gammat [1/s] whose replayed impacts (`simulate_hooke_impact`) give exactly e and, averaged over
+    the sticking incidences CALIBRATION_PSI_FRACTIONS x psi_c and step phases CALIBRATION_PHASES, beta0.
+    kt = (2/7) kn.
+
+    Starts from the analytic values (`gamman_from_e`, `zeta_t_for_beta`) and root-finds on the replay, so the
+    time-discretisation error at this dt and the end-of-contact loss are both compensated.
+    Returns (gamman, gammat, zeta_t, capped).
+    """
+    kt = 2.0 / 7.0 * kn
+    w0 = math.sqrt(kn / meff)
+    zn0 = damping_ratio(e)
+
+    def e_of(zn):
+        return simulate_hooke_impact(kn, kt, 2 * zn * w0, 0.0, 0.0, meff, v_ref, 0.0, dt)[0]
+
+    if e < 1.0:
+        lo, hi = 0.5 * zn0, min(0.99, 1.5 * zn0 + 0.01)
+        zn = brentq(lambda z: e_of(z) - e, lo, hi, xtol=1e-10) if (e_of(lo) - e) * (e_of(hi) - e) < 0 else zn0
+    else:
+        zn = 0.0
+    gn = 2.0 * zn * w0
+    if mu_f <= 0.0:          # no sticking regime: tangential spring irrelevant, keep the analytic damping
+        zt, capped = zeta_t_for_beta(beta0, zn0, zeta_t_max)
+        return gn, 4.0 / 7.0 * zt * w0, zt, capped
+    psi_c = psi1_crossover(e, mu_f, beta0)
+    psis = [f * psi_c for f in CALIBRATION_PSI_FRACTIONS]
+
+    def beta_of(zt):
+        gt = 4.0 / 7.0 * zt * w0
+        return sum(simulate_hooke_impact(kn, kt, gn, gt, mu_f, meff, v_ref, p * v_ref, dt, ph)[1]
+                   for p in psis for ph in CALIBRATION_PHASES) / (len(psis) * len(CALIBRATION_PHASES))
+
+    b_max, b_min = beta_of(0.0), beta_of(zeta_t_max)
+    if beta0 >= b_max:
+        raise CaseError("pairs.*.beta0", f"beta0 = {beta0} exceeds {b_max:.3f}, the largest sticking restitution "
+                        "of the hooke/stiffness model with kt = 2/7 kn (gammat = 0)",
+                        "use a smaller beta0 or another contact model")
+    if beta0 <= b_min:
+        return gn, 4.0 / 7.0 * zeta_t_max * w0, zeta_t_max, True
+    zt = brentq(lambda z: beta_of(z) - beta0, 0.0, zeta_t_max, xtol=1e-8)
+    return gn, 4.0 / 7.0 * zt * w0, zt, False
+
+
+# ---------------------------------------------------------------- pairs of a case
+@dataclass(frozen=True)
+class PairEntry:
+    """One body pair an engine needs: a sphere species against a species or a wall.
+
+    i, j: 0-based indices into TYPE_KEYS (i <= j); a, b: their keys; impact: Walton coefficients (Table 1);
+    meff: effective mass [kg] (m1 m2/(m1+m2) for spheres, the sphere mass against a wall or rod);
+    r_min: smaller sphere radius of the pair [m]; wall: True if b is a wall; rod: True if b is a bump/chain rod.
+    """
+    i: int
+    j: int
+    a: str
+    b: str
+    impact: object
+    meff: float
+    r_min: float
+    wall: bool
+    rod: bool
+
+
+def pair_table(case):
+    """Every sphere-sphere and sphere-wall pair of a case: list of PairEntry in TYPE_KEYS order (AA, AB, A-walls,
+    BB, B-walls). Engines that take per-pair restitutions (YADE ViscElMat, the reference DEM) can use it directly."""
+    out = []
+    sp = {s.name: s for s in case.species}
+    for i, a in enumerate(("A", "B")):
+        for j in range(i, N_TYPES):
+            b = TYPE_KEYS[j]
+            ma = sp[a].mass
+            if b in sp:
+                mb = sp[b].mass
+                meff = ma * mb / (ma + mb)
+                r_min = min(sp[a].radius, sp[b].radius)
+            else:
+                meff, r_min = ma, sp[a].radius
+            out.append(PairEntry(i=i, j=j, a=a, b=b, impact=case.impact(a, b), meff=meff, r_min=r_min,
+                                 wall=b in WALL_KEYS, rod=b in ROD_KEYS))
+    return out
+
+
+# ---------------------------------------------------------------- LIGGGHTS parameters
+@dataclass
+class HookeParams:
+    """Per-type-pair hooke/stiffness matrices for LIGGGHTS; all arrays (N_TYPES, N_TYPES), symmetric, wall-wall 0.
+
+    kn, kt [N/m]; gamman, gammat [1/s] (multiplied by meff in the force); mu [-]; tc [s]; meff [kg];
+    e, beta0 (targets) and zeta_n, zeta_t [-]; dt [s]; v_ref [m/s]; knobs: the resolved knob values;
+    notes: human-readable remarks (e.g. capped gammat) recorded in the deck.
+    """
+    kn: np.ndarray
+    kt: np.ndarray
+    gamman: np.ndarray
+    gammat: np.ndarray
+    mu: np.ndarray
+    tc: np.ndarray
+    meff: np.ndarray
+    e: np.ndarray
+    beta0: np.ndarray
+    zeta_n: np.ndarray
+    zeta_t: np.ndarray
+    max_overlap: np.ndarray
+    dt: float
+    v_ref: float
+    knobs: dict
+    pairs: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+
+    @property
+    def n_types(self):
+        return self.kn.shape[0]
+
+    @property
+    def tc_min(self):
+        """Shortest contact time over all used pairs [s]."""
+        return float(self.tc[self.tc > 0].min())
+
+    def matrix_string(self, name):
+        """Row-major values of matrix `name` as LIGGGHTS expects after `peratomtypepair N`."""
+        m = getattr(self, name)
+        return " ".join(f"{v:.10g}" for v in m.ravel())
+
+    def to_dict(self):
+        """JSON-able record of every derived number."""
+        d = {k: getattr(self, k).tolist() for k in ("kn", "kt", "gamman", "gammat", "mu", "tc", "meff", "e", "beta0",
+                                                      "zeta_n", "zeta_t", "max_overlap")}
+        d.update(dt=self.dt, v_ref=self.v_ref, knobs=dict(self.knobs), notes=list(self.notes),
+                 types=list(TYPE_KEYS))
+        return d
+
+
+def resolve_knobs(knobs=None):
+    """Defaults overlaid with the user's contact knobs; unknown contact knobs are left for other layers."""
+    k = dict(DEFAULT_KNOBS)
+    for key in DEFAULT_KNOBS:
+        if knobs and knobs.get(key) is not None:
+            k[key] = knobs[key]
+    for key in ("overlap_fraction", "impact_speed_factor", "steps_per_contact", "zeta_t_max"):
+        v = k[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+            raise GransegError(f"knob '{key}' must be a positive number, got {v!r}; fix: e.g. "
+                               f"--knob {key}={DEFAULT_KNOBS[key]}")
+    if k["overlap_fraction"] >= 0.2:
+        raise GransegError(f"knob 'overlap_fraction' = {k['overlap_fraction']} is not a small overlap; "
+                           "fix: use a value below 0.2 (default 0.005)")
+    for key in ("impact_speed", "contact_time"):
+        v = k[key]
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0):
+            raise GransegError(f"knob '{key}' must be a positive number in SI units, got {v!r}; fix: remove it "
+                               "to use the overlap criterion")
+    return k
+
+
+def hooke_parameters(case, knobs=None):
+    """hooke/stiffness matrices for a case (see module docstring), with dt.
+
+    case: a `wrapper.cases.Case`; knobs: dict overriding DEFAULT_KNOBS. Returns HookeParams.
+    """
+    k = resolve_knobs(knobs)
+    v_ref = float(k["impact_speed"]) if k["impact_speed"] else float(k["impact_speed_factor"]) * case.U
+    shape = (N_TYPES, N_TYPES)
+    mats = {n: np.zeros(shape) for n in ("kn", "kt", "gamman", "gammat", "mu", "tc", "meff", "e", "beta0",
+                                         "zeta_n", "zeta_t", "max_overlap")}
+    pairs = pair_table(case)
+    notes = []
+    # pass 1: stiffness and analytic damping -> contact times -> dt
+    kns = {}
+    for p in pairs:
+        imp = p.impact
+        if imp.e <= 0.0:
+            raise CaseError(f"pairs ({p.a}-{p.b}).e", "e = 0 has no spring-dashpot equivalent", "use e > 0")
+        if k["contact_time"]:
+            kn = kn_for_contact_time(p.meff, imp.e, float(k["contact_time"]))
+        else:
+            kn = kn_for_overlap(p.meff, imp.e, v_ref, float(k["overlap_fraction"]) * p.r_min)
+        kns[(p.i, p.j)] = kn
+        mats["tc"][p.i, p.j] = contact_time(kn, p.meff, gamman_from_e(imp.e, kn, p.meff))
+    tc_min = float(mats["tc"][mats["tc"] > 0].min())
+    dt = tc_min / float(k["steps_per_contact"])
+    # pass 2: damping calibrated on the replayed LIGGGHTS integration at this dt
+    for p in pairs:
+        imp = p.impact
+        kn = kns[(p.i, p.j)]
+        w0 = math.sqrt(kn / p.meff)
+        gn, gt, zt, capped = calibrate_pair(imp.e, imp.mu_f, imp.beta0, kn, p.meff, dt, v_ref,
+                                            float(k["zeta_t_max"]))
+        if capped:
+            notes.append(f"{p.a}-{p.b}: beta0 = {imp.beta0} is below what zeta_t_max = {zt} reaches; gammat capped "
+                         "(knob zeta_t_max)")
+        zn = gn / (2.0 * w0)
+        vals = dict(kn=kn, kt=2.0 / 7.0 * kn, gamman=gn, gammat=gt, mu=imp.mu_f,
+                    tc=contact_time(kn, p.meff, gn), meff=p.meff, e=imp.e, beta0=imp.beta0, zeta_n=zn, zeta_t=zt,
+                    max_overlap=v_ref * max_overlap_factor(imp.e) / w0)
+        for name, v in vals.items():
+            mats[name][p.i, p.j] = mats[name][p.j, p.i] = v
+    return HookeParams(**mats, dt=dt, v_ref=v_ref, knobs=k, pairs=pairs, notes=notes)
