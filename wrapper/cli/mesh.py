@@ -1,0 +1,43 @@
+"""`granseg mesh CASE --scene track|window --out DIR`: write the boundary meshes of a scene as binary STL."""
+from __future__ import annotations
+
+from ._common import add_case_argument
+
+
+def register(sub):
+    p = sub.add_parser("mesh", help="write the scene's boundaries (rods, strips, walls) as binary STL files [m]")
+    add_case_argument(p)
+    p.add_argument("--scene", choices=("track", "window"), default="track", help="full race track or periodic window")
+    p.add_argument("--out", default="meshes", help="output directory (created); default ./meshes")
+    p.add_argument("--n-periods", type=int, default=None,
+                   help="window only: length in common rod periods (default: nearest to the paper's x2 - x1)")
+    p.add_argument("--n-arc", type=int, default=8, help="facets per rod half circle (default 8)")
+    p.add_argument("--n-z", type=int, default=1, help="facets along a rod axis (default 1)")
+    p.add_argument("--max-edge", type=float, default=4e-3, help="largest side-wall panel edge [m] (default 0.004)")
+    p.set_defaults(func=_mesh)
+
+
+def _mesh(args):
+    from ..cases import load_case
+    from ..geometry import track_scene, window_scene
+    from ..geometry.mesh import read_stl, write_scene_meshes
+
+    case = load_case(args.case)
+    if args.scene == "window":
+        scene = window_scene(case, n_periods=args.n_periods)
+    else:
+        scene = track_scene(case)
+    paths = write_scene_meshes(case, scene, args.out, n_arc=args.n_arc, n_z=args.n_z, max_edge=args.max_edge)
+    print(f"case {case.name}, scene {scene.kind}: {scene.notes}")
+    if scene.kind == "track":
+        print(f"  chain: {scene.n_chain} rods on Rc = {scene.Rc * 1e3:.4f} mm; stationary: {scene.n_stationary} rods "
+              f"on R = {scene.R_outer * 1e3:.4f} mm")
+    for key, th in sorted(getattr(scene, "theta", {}).items()) if scene.kind == "track" else \
+            (("chain", scene.theta_chain), ("stationary", scene.theta_stationary)):
+        print(f"  bumpiness theta (eq 21) {key:24s} {th * 57.29577951308232:7.3f} deg")
+    for name, path in paths.items():
+        V, F = read_stl(path)
+        lo, hi = V.min(axis=0) * 1e3, V.max(axis=0) * 1e3
+        print(f"  {str(path):50s} {len(F):6d} triangles {path.stat().st_size / 1024:8.1f} kB  "
+              f"x {lo[0]:.2f}..{hi[0]:.2f}  y {lo[1]:.2f}..{hi[1]:.2f}  z {lo[2]:.2f}..{hi[2]:.2f} mm")
+    return 0
