@@ -1,0 +1,430 @@
+"""YADE adapter: the periodic window (and single impacts) in YADE 2023.02a, with ViscElMat contacts.
+
+YADE's Python is Debian's system python3, not granseg's venv, so YADE runs as an external process
+(``yade -n -x script.py``, ``-j N`` threads), exactly like LIGGGHTS. The rendered script reads plain ``.npy``
+arrays and a JSON file from ``RUN_DIR/input`` and writes one ``.npy`` frame set per output time into
+``RUN_DIR/yade_out``; `read_results` converts them into the common ``frames/`` (and ``vtk/``).
+
+Contacts (Walton's e, mu_f, beta0 of Table 1, through ``case.impact``) use ``ViscElMat`` with per-pair
+``tc, en, et`` and friction angle passed through ``MatchMaker`` objects. YADE builds the contact from them as
+
+    kn = mY (pi^2 + ln^2 en) / tc^2        cn = -2 mY ln(en) / tc
+    ks = (2/7) mY (pi^2 + ln^2 et) / tc^2  cs = -(4/7) mY ln(et) / tc
+
+with mY = m1 m2 / (m1 + m2), where a massless body (facet, rod) takes the other body's mass. Against a wall the
+real effective mass is the sphere mass m = 2 mY, so naively a wall contact lasts about sqrt(2) tc and gives
+e ~ en^(1/sqrt 2). YADE also clips the attractive end of the dashpot force (so e > en) and cancels the shear
+force once the normal force vanishes (so beta != et). Rather than patching formulas, `yade_pair_settings` finds,
+per pair, the settings (tc, en, et) for which an exact replica of YADE's contact law and leapfrog step
+(`replica_impact`) reproduces the targets e and beta0 with the real effective masses; the single-impact tests
+check the result against YADE itself.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, asdict
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .. import contact as _contact
+from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
+from .base import Engine
+
+__all__ = ["YadeEngine", "YadePair", "yade_contact_table", "yade_pair_settings", "replica_impact",
+           "viscel_constants", "render_template", "YADE_MATERIALS"]
+
+#: Material ids inside every YADE script (index = material id): the two species, then the walls.
+YADE_MATERIALS = _contact.TYPE_KEYS          # ("A", "B", "bumps", "chain", "camera_side", "far_side")
+
+#: psi_1 of the calibration impact, as a fraction of Walton's sticking/sliding crossover (walton_model.md).
+PSI_CAL_FRACTION = 0.3
+
+
+# ---------------------------------------------------------------- YADE's contact law, replicated
+def viscel_constants(tc, en, et, m_yade):
+    """kn [N/m], cn [kg/s], ks [N/m], cs [kg/s] that YADE's Ip2_ViscElMat_ViscElMat_ViscElPhys derives from the
+    settings tc [s], en, et [-] for a pair whose YADE mass is m_yade [kg] (m1 m2/(m1+m2), massless -> the other)."""
+    ln_n, ln_t = math.log(en), math.log(et)
+    kn = m_yade * (math.pi ** 2 + ln_n ** 2) / tc ** 2
+    cn = -2.0 * m_yade * ln_n / tc
+    ks = 2.0 / 7.0 * m_yade * (math.pi ** 2 + ln_t ** 2) / tc ** 2
+    cs = -4.0 / 7.0 * m_yade * ln_t / tc
+    return kn, cn, ks, cs
+
+
+def replica_impact(kn, cn, ks, cs, meff, mu, psi1, dt, vn=1.0, max_steps=1_000_000):
+    """One oblique impact under YADE's Law2_ScGeom_ViscElPhys_Basic and leapfrog NewtonIntegrator, in contact
+    coordinates (solid spheres: the contact-point tangential motion has mass (2/7) meff).
+
+    Per step, as in YADE: the overlap d comes from the positions; if d < 0 the contact is gone; Fn = kn d + cn g_n,
+    set to 0 if negative; the elastic shear force grows by ks dt g_t and is capped at mu Fn (no viscous shear while
+    capped, else cs g_t is added); velocities then positions are advanced. The first overlap is half a step of
+    approach (mean over impact phases).
+
+    kn, ks [N/m]; cn, cs [kg/s]; meff [kg]; mu [-]; psi1 = |g_t| / |g_n| before impact [-]; dt [s]; vn [m/s].
+    Returns (e, beta, duration [s]): normal and tangential restitution of the contact-point velocity.
+    """
+    gn, gt = vn, psi1 * vn
+    d = 0.5 * vn * dt
+    fs = 0.0
+    inv_m, inv_mt = 1.0 / meff, 3.5 / meff
+    steps = 0
+    while d >= 0.0 and steps < max_steps:
+        fn = kn * d + cn * gn
+        if fn < 0.0:
+            fn = 0.0
+        fs += ks * dt * gt
+        cap = mu * fn
+        if abs(fs) > cap:
+            fs = math.copysign(cap, fs)
+            ft = fs
+        else:
+            ft = fs + cs * gt
+        gn -= fn * inv_m * dt
+        gt -= ft * inv_mt * dt
+        d += gn * dt
+        steps += 1
+    if steps >= max_steps:
+        raise GransegError("YADE contact replica did not separate; the contact settings are degenerate")
+    return -gn / vn, (-gt / (psi1 * vn) if psi1 > 0 else float("nan")), steps * dt
+
+
+@dataclass(frozen=True)
+class YadePair:
+    """ViscElMat settings of one pair and what they give.
+
+    a, b: body keys (YADE_MATERIALS); i, j: YADE material ids; e, mu, beta0: Walton targets (beta0_used: the
+    target after clipping to what the law can reach); meff: real effective mass [kg]; m_yade: the mass YADE uses
+    [kg]; tc, en, et: the MatchMaker settings; kn, cn, ks, cs: resulting constants [N/m, kg/s];
+    t_contact: real contact duration [s]; e_replica, beta_replica: replica outcomes at psi_cal; max_overlap [m] at
+    v_ref; psi_cal: calibration psi_1 [-].
+    """
+    a: str
+    b: str
+    i: int
+    j: int
+    e: float
+    mu: float
+    beta0: float
+    beta0_used: float
+    meff: float
+    m_yade: float
+    tc: float
+    en: float
+    et: float
+    kn: float
+    cn: float
+    ks: float
+    cs: float
+    t_contact: float
+    e_replica: float
+    beta_replica: float
+    max_overlap: float
+    psi_cal: float
+
+
+def yade_pair_settings(e, mu, beta0, meff, m_yade, kn, dt, psi_cal):
+    """Find ViscElMat settings (tc, en, et) giving restitution e and sticking tangential restitution beta0 for a
+    pair of real effective mass meff and YADE mass m_yade [kg], at normal stiffness kn [N/m] and step dt [s].
+
+    Normal: kn is kept, cn is root-found on the replica so that e comes out (this absorbs the clipped attractive
+    force, the wall-mass mismatch and the finite step); tc and en then follow from YADE's formulas for m_yade.
+    Tangential: with that tc, et is root-found so that the replica's beta at psi_1 = psi_cal equals beta0 (clipped
+    to the reachable range [beta(et=0.999)..beta(et=0.001)], noted in beta0_used).
+    Returns dict(tc, en, et, kn, cn, ks, cs, t_contact, e_replica, beta_replica, beta0_used).
+    """
+    def settings_from_cn(cn):
+        tc = math.pi / math.sqrt(kn / m_yade - (cn / (2.0 * m_yade)) ** 2)
+        en = math.exp(-cn * tc / (2.0 * m_yade))
+        return tc, en
+
+    def e_of_cn(cn):
+        tc, en = settings_from_cn(cn)
+        k, c, _, _ = viscel_constants(tc, en, 0.5, m_yade)
+        return replica_impact(k, c, 0.0, 0.0, meff, 0.0, 0.0, dt)[0]
+
+    # cn up to 0.9 of YADE's own critical value keeps the formulas invertible
+    cn_max = 0.9 * 2.0 * math.sqrt(kn * m_yade)
+    if e >= 1.0:
+        cn = 0.0
+    else:
+        lo, hi = 0.0, cn_max
+        if not (e_of_cn(hi) < e < e_of_cn(lo) + 1e-12):
+            raise GransegError(f"restitution e = {e} is out of reach of YADE's ViscElMat at this stiffness; "
+                               "fix: check the pair's e in the case (0.05 < e <= 1)")
+        cn = brentq(lambda c: e_of_cn(c) - e, lo, hi, xtol=1e-14 * cn_max + 1e-30, rtol=1e-12)
+    tc, en = settings_from_cn(cn)
+    en = min(en, 1.0 - 1e-12)
+
+    def beta_of_et(et):
+        k, c, ks, cs = viscel_constants(tc, en, et, m_yade)
+        return replica_impact(k, c, ks, cs, meff, mu, psi_cal, dt)[1]
+
+    et_lo, et_hi = 1e-3, 0.999
+    b_lo, b_hi = beta_of_et(et_lo), beta_of_et(et_hi)
+    target = min(max(beta0, b_lo), b_hi)
+    if target == b_lo:
+        et = et_lo
+    elif target == b_hi:
+        et = et_hi
+    else:
+        et = brentq(lambda x: beta_of_et(x) - target, et_lo, et_hi, xtol=1e-12)
+    k, c, ks, cs = viscel_constants(tc, en, et, m_yade)
+    e_r, b_r, t_contact = replica_impact(k, c, ks, cs, meff, mu, psi_cal, dt)
+    return dict(tc=tc, en=en, et=et, kn=k, cn=c, ks=ks, cs=cs, t_contact=t_contact, e_replica=e_r,
+                beta_replica=b_r, beta0_used=target)
+
+
+def yade_contact_table(case, knobs=None):
+    """Per-pair ViscElMat settings for a case, and the time step.
+
+    Stiffness follows the same hard-sphere-like criterion as the LIGGGHTS backend (wrapper.contact: largest overlap
+    `overlap_fraction` of the smaller radius at `impact_speed_factor` * U, or a prescribed `contact_time`), with the
+    real effective mass of each pair; dt = shortest real contact time / `steps_per_contact`.
+    knobs: contact knobs (wrapper.contact.DEFAULT_KNOBS); others are ignored here.
+    Returns (pairs: list of YadePair, dt [s], notes: list of str).
+    """
+    k = _contact.resolve_knobs(knobs)
+    v_ref = float(k["impact_speed"]) if k["impact_speed"] else float(k["impact_speed_factor"]) * case.U
+    entries = _contact.pair_table(case)
+    sp = {s.name: s for s in case.species}
+    stiff = []
+    for p in entries:
+        imp = p.impact
+        if k["contact_time"]:
+            kn = _contact.kn_for_contact_time(p.meff, imp.e, float(k["contact_time"]))
+        else:
+            kn = _contact.kn_for_overlap(p.meff, imp.e, v_ref, float(k["overlap_fraction"]) * p.r_min)
+        stiff.append(kn)
+    # first dt from the ideal oscillators, then refined from the replica durations
+    t_ideal = [math.pi / math.sqrt(kn / p.meff) for kn, p in zip(stiff, entries)]
+    dt = min(t_ideal) / float(k["steps_per_contact"])
+    out, notes = [], []
+    for p, kn in zip(entries, stiff):
+        imp = p.impact
+        ma = sp[p.a].mass
+        m_yade = ma * sp[p.b].mass / (ma + sp[p.b].mass) if p.b in sp else 0.5 * ma
+        psi_cal = PSI_CAL_FRACTION * _contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)
+        s = yade_pair_settings(imp.e, imp.mu_f, imp.beta0, p.meff, m_yade, kn, dt, psi_cal)
+        if abs(s["beta0_used"] - imp.beta0) > 1e-9:
+            notes.append(f"{p.a}-{p.b}: beta0 = {imp.beta0} is outside what ViscElMat reaches here; "
+                         f"using {s['beta0_used']:.4f}")
+        w0 = math.sqrt(kn / p.meff)
+        out.append(YadePair(a=p.a, b=p.b, i=p.i, j=p.j, e=imp.e, mu=imp.mu_f, beta0=imp.beta0,
+                            beta0_used=s["beta0_used"], meff=p.meff, m_yade=m_yade, tc=s["tc"], en=s["en"],
+                            et=s["et"], kn=s["kn"], cn=s["cn"], ks=s["ks"], cs=s["cs"], t_contact=s["t_contact"],
+                            e_replica=s["e_replica"], beta_replica=s["beta_replica"],
+                            max_overlap=v_ref * _contact.max_overlap_factor(imp.e) / w0, psi_cal=psi_cal))
+    return out, dt, notes
+
+
+# ---------------------------------------------------------------- rendering and running
+def render_template(name, **context):
+    """Render templates/yade/<name> (Jinja2, StrictUndefined) with `context`; returns the script text."""
+    import jinja2
+    from templates import template_dir
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir() / "yade")),
+                             undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
+    return env.get_template(name).render(**context)
+
+
+def _contact_context(case, pairs):
+    """Template context shared by every YADE script: material densities and MatchMaker rows."""
+    sp = {s.name: s for s in case.species}
+    densities = [(k, float(sp[k].density) if k in sp else 1000.0) for k in YADE_MATERIALS]
+    rows = []
+    seen = set()
+    for p in pairs:
+        rows.append((p.i, p.j, p.tc, p.en, p.et, math.atan(p.mu)))
+        seen.add((p.i, p.j))
+    # wall-wall pairs never touch (no dynamic body); entries keep MatchMaker total, with neutral values
+    n = len(YADE_MATERIALS)
+    tc0 = min(p.tc for p in pairs)
+    for i in range(n):
+        for j in range(i, n):
+            if (i, j) not in seen:
+                rows.append((i, j, tc0, 0.5, 0.5, 0.0))
+    return dict(materials=list(YADE_MATERIALS), densities=densities, pair_rows=rows)
+
+
+def yade_command():
+    """The YADE command line as a list (env GRANSEG_YADE_COMMAND, default `yade`)."""
+    return YadeEngine().command()
+
+
+def _yade_traceback(text, limit=40):
+    """The Python traceback (or last lines) in YADE's output, for error messages."""
+    lines = text.splitlines()
+    for k, line in enumerate(lines):
+        if line.startswith("Traceback (most recent call last)"):
+            return "\n".join(lines[k:k + limit])
+    return "\n".join(lines[-limit:])
+
+
+def run_yade_script(script, cwd, threads=1, log_path=None, on_line=None, timeout=None):
+    """Run `yade -n -x script` (plus `-j threads`) in `cwd` and return its combined output.
+
+    on_line(line) is called for each output line (progress parsing). Raises EngineNotFound if the command is
+    missing and EngineError with YADE's traceback if the script fails.
+    """
+    eng = YadeEngine()
+    eng.check_available()
+    cmd = eng.command() + ["-n", "-j", str(int(threads)), "-x", str(script)]
+    env = dict(os.environ)
+    env.setdefault("OMP_NUM_THREADS", str(int(threads)))
+    log = open(log_path, "w") if log_path else None
+    out = []
+    try:
+        proc = subprocess.Popen(cmd, cwd=str(cwd), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                bufsize=1, env=env, stdin=subprocess.DEVNULL)
+        t0 = time.monotonic()
+        for line in proc.stdout:
+            out.append(line)
+            if log:
+                log.write(line)
+                log.flush()
+            if on_line:
+                on_line(line.rstrip("\n"))
+            if timeout and time.monotonic() - t0 > timeout:
+                proc.kill()
+                raise EngineError(f"YADE ran longer than {timeout} s; killed")
+        rc = proc.wait()
+    except FileNotFoundError:
+        raise EngineNotFound(f"engine 'yade': command '{cmd[0]}' not found. Fix: apt-get install yade, or set "
+                             "GRANSEG_YADE_COMMAND to the full command") from None
+    except KeyboardInterrupt:
+        proc.kill()
+        raise
+    finally:
+        if log:
+            log.close()
+    text = "".join(out)
+    if rc != 0 or "Traceback (most recent call last)" in text:
+        where = f" (full output: {log_path})" if log_path else ""
+        raise EngineError(f"YADE script {script} failed with exit code {rc}{where}:\n{_yade_traceback(text)}")
+    return text
+
+
+# ---------------------------------------------------------------- single impacts
+def impact_outcome(rec, spec, radii):
+    """Walton's e and beta of one measured impact (walton_model.md).
+
+    g = v1 - v2 - (r1 w1 + r2 w2) x n, n from the target to the sphere; e = -n.g'/n.g, beta = -t.g'/t.g with t the
+    unit tangential direction of the incoming g. Returns (e, beta, psi1).
+    """
+    n = np.asarray(spec["n"], float)
+    r1 = radii[spec["sphere"]]
+
+    def g(state1, state2):
+        v1, w1 = np.asarray(state1["vel"]), np.asarray(state1["angVel"])
+        if state2 is None:
+            return v1 - np.cross(r1 * w1, n)
+        r2 = radii[spec["other"]]
+        v2, w2 = np.asarray(state2["vel"]), np.asarray(state2["angVel"])
+        return v1 - v2 - np.cross(r1 * w1 + r2 * w2, n)
+
+    g0 = np.asarray(spec["v"], float)               # target at rest, no spin before
+    g1 = g(rec["sphere"], rec.get("other"))
+    gt0 = g0 - n * (g0 @ n)
+    t = gt0 / np.linalg.norm(gt0) if np.linalg.norm(gt0) > 0 else np.zeros(3)
+    e = -(g1 @ n) / (g0 @ n)
+    beta = -(g1 @ t) / (g0 @ t) if np.linalg.norm(gt0) > 0 else float("nan")
+    return float(e), float(beta), float(np.linalg.norm(gt0) / abs(g0 @ n))
+
+
+def run_impacts(case, impacts, workdir, knobs=None, vn=None, rod_segments=16):
+    """Run a batch of single impacts in one YADE process and measure e and beta of each.
+
+    impacts: list of dicts with keys sphere ("A"/"B"), target ("A"/"B" for a free sphere at rest, or a wall key:
+    "bumps"/"chain" -> faceted rod of diameter case.cell.d, "camera_side"/"far_side" -> flat facet), psi1 [-]
+    (|g_t|/|g_n| before impact), optional phi [rad] (azimuth of the normal in the xy plane, default pi/2) and
+    phi0 [rad] (rod facet phase). vn: normal approach speed [m/s] (default 2U).
+    Returns list of dicts: the spec plus e, beta, psi1, max_contacts (largest number of simultaneous contacts).
+    """
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    pairs, dt, _ = yade_contact_table(case, knobs)
+    sp = {s.name: s for s in case.species}
+    radii = {k: s.radius for k, s in sp.items()}
+    vn = 2.0 * case.U if vn is None else float(vn)
+    r_max = max(radii.values())
+    specs = []
+    for k, im in enumerate(impacts):
+        phi = float(im.get("phi", math.pi / 2))
+        n = np.array([math.cos(phi), math.sin(phi), 0.0])
+        t = np.array([0.0, 0.0, 1.0])
+        v = -vn * n + float(im["psi1"]) * vn * t
+        origin = np.array([30.0 * r_max * k, 0.0, 0.0])   # impacts far apart along x
+        target = im["target"]
+        spec = dict(sphere=im["sphere"], n=n.tolist(), t=t.tolist(), v=v.tolist(), psi1=float(im["psi1"]),
+                    t_pre=3.0 * dt)
+        if target in sp:
+            spec.update(target="sphere", other=target, contact=origin.tolist())
+        elif target in _contact.ROD_KEYS:
+            R = 0.5 * case.cell.d
+            spec.update(target="rod", axis=origin.tolist(), rod_radius=R, phi0=float(im.get("phi0", 0.0)),
+                        contact=(origin + R * n).tolist(), mat=YADE_MATERIALS.index(target))
+        elif target in _contact.WALL_KEYS:
+            spec.update(target="plane", contact=origin.tolist(), mat=YADE_MATERIALS.index(target))
+        else:
+            raise GransegError(f"impact target '{target}' unknown; use A, B or one of {list(_contact.WALL_KEYS)}")
+        specs.append(spec)
+    t_max = max(p.t_contact for p in pairs)
+    steps = int(math.ceil((6.0 * dt + 2.5 * t_max) / dt))
+    ctx = _contact_context(case, pairs)
+    script = render_template("impact.py.j2", impacts=specs, dt=dt, steps=steps, out_file="impacts_out.json",
+                             species={k: (radii[k], YADE_MATERIALS.index(k)) for k in radii},
+                             rod_segments=int(rod_segments), script_name="impact.py", yade_version="2023.02a",
+                             **ctx)
+    (workdir / "impact.py").write_text(script)
+    run_yade_script("impact.py", workdir, threads=1, log_path=workdir / "log.txt", timeout=600)
+    recs = json.loads((workdir / "impacts_out.json").read_text())
+    out = []
+    for spec, rec in zip(specs, recs):
+        e, beta, psi1 = impact_outcome(rec, spec, radii)
+        out.append({**spec, "e": e, "beta": beta, "psi1": psi1, "max_contacts": rec["max_contacts"]})
+    return out
+
+
+# ---------------------------------------------------------------- the engine adapter
+class YadeEngine(Engine):
+    """YADE backend of `granseg run --engine yade --scene window` (the full track is not available in YADE)."""
+    name = "yade"
+    scenes = ("window",)
+    command_env = "GRANSEG_YADE_COMMAND"
+    default_command = "yade"
+    install_hint = "apt-get install yade (Debian/Ubuntu package 'yade')"
+    default_knobs = {
+        **_contact.DEFAULT_KNOBS,
+        "np": 1,                  # YADE threads (-j N)
+        "n_frames": 100,          # output frames over the run (ignored if output_interval is set)
+        "output_interval": None,  # time between frames [s]
+        "rod_segments": 16,       # facets per rod half-circle
+        "panel_fraction": 0.3,    # wall panel length / Lx (must stay below 0.5: YADE's periodic collider)
+        "vtk": True,              # write vtk/particles_NNNNNN.vtu for each frame
+        "max_overlap_fraction": 0.2,  # abort if any overlap exceeds this fraction of the smaller radius
+    }
+
+    def check_scene(self, scene_kind):
+        if scene_kind == "track":
+            raise GransegError("engine 'yade' simulates only the periodic window (--scene window); the full race "
+                               "track is not available in YADE. Fix: use --scene window, or --engine liggghts / "
+                               "reference for --scene track")
+        super().check_scene(scene_kind)
+
+    def version(self):
+        try:
+            out = subprocess.run(self.command() + ["--version"], capture_output=True, text=True, timeout=60)
+        except (OSError, subprocess.TimeoutExpired):
+            return ""
+        m = re.search(r"Yade version:\s*(\S+)", out.stdout + out.stderr)
+        return m.group(1) if m else ""
