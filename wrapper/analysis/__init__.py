@@ -1,0 +1,21 @@
+"""Post-processing of run directories (paper sections 3 and 5, Fig 3).
+
+Compute objects over plain arrays (freud style: construct with the geometry, ``accumulate`` frames, read tables):
+  TransverseProfiles  center-averaged profiles across the gap, eqs 3, 4, 28, block-jackknife errors
+  VirtualCamera       the experiment's imaging: visible spheres, tracked displacements at F, strip area fractions
+  FlowDevelopment     cross-sectional averaged volume fraction along the track (Fig 3)
+Run-directory drivers (used by the CLI): run_profiles, run_camera, run_development (wrapper.analysis.run).
+Comparisons: compare_profiles (run vs run, in standard errors), rms_vs_theory (Fig 6 overlay).
+"""
+
+from .camera import VirtualCamera, camera_strip_edges
+from .compare import compare_profiles, rms_vs_theory, summarize_comparison
+from .development import FlowDevelopment, track_abscissa
+from .profiles import AnalysisError, TransverseProfiles, relative_number_fraction, slice_edges
+from .run import AnalysisResult, run_camera, run_development, run_profiles
+
+__all__ = [
+    "TransverseProfiles", "VirtualCamera", "FlowDevelopment", "AnalysisError", "AnalysisResult",
+    "slice_edges", "camera_strip_edges", "relative_number_fraction", "track_abscissa",
+    "compare_profiles", "summarize_comparison", "rms_vs_theory", "run_profiles", "run_camera", "run_development",
+]

@@ -42,11 +42,13 @@ class VirtualCamera:
         for the mixture velocity (eq 3); Y : gap [m] for y/Y.
     period : x period [m] for displacements of a periodic window (minimum image), None for the track.
     n_blocks : time blocks for the jackknife errors.
+    strict : if True, images not 1/F apart raise AnalysisError; if False such a gap only breaks the tracking
+        (no velocities across it; counted in ``gaps``).
 
     Feed frames in time order, exactly 1/F apart, with ``accumulate(t, x, species, radius, ids)``.
     """
 
-    def __init__(self, edges, x_range, wall_z, depth, F, U, radii, masses, Y, period=None, n_blocks=10):
+    def __init__(self, edges, x_range, wall_z, depth, F, U, radii, masses, Y, period=None, n_blocks=10, strict=True):
         self.edges = np.asarray(edges, dtype=float)
         self.x_lo, self.x_hi = float(x_range[0]), float(x_range[1])
         if self.x_hi <= self.x_lo:
@@ -59,6 +61,7 @@ class VirtualCamera:
         self.masses = np.asarray(masses, dtype=float)
         self.period = None if period is None else float(period)
         self.n_blocks = int(n_blocks)
+        self.strict = bool(strict)
         self.reset()
 
     @property
@@ -74,6 +77,7 @@ class VirtualCamera:
         self._frames = {"area": [], "count": [], "sv": [], "sv2": [], "pairs": [], "lost": []}
         self._prev = None
         self.times = []
+        self.gaps = 0
 
     def _visible(self, x):
         return (x[:, 2] >= self.wall_z - self.depth) & (x[:, 0] >= self.x_lo) & (x[:, 0] < self.x_hi)
@@ -96,12 +100,18 @@ class VirtualCamera:
         sv = np.zeros((M, 2, 2))
         sv2 = np.zeros((M, 2, 2))
         pairs = lost = 0
+        gap = False
         if self._prev is not None:
+            dt = t - self._prev[0]
+            if not abs(dt * self.F - 1.0) < 0.02:
+                if self.strict:
+                    raise AnalysisError(f"camera frames are {dt * 1e3:.4g} ms apart, the camera needs 1/F = "
+                                        f"{1e3 / self.F:.4g} ms -- fix: feed frames sampled at the case's F")
+                self.gaps += 1
+                gap = True
+        if self._prev is not None and not gap:
             t0, x0, id0 = self._prev
             dt = t - t0
-            if not abs(dt * self.F - 1.0) < 0.02:
-                raise AnalysisError(f"camera frames are {dt * 1e3:.4g} ms apart, the camera needs 1/F = "
-                                    f"{1e3 / self.F:.4g} ms -- fix: feed frames sampled at the case's F")
             common, i0, i1 = np.intersect1d(id0, idv, assume_unique=True, return_indices=True)
             d = xv[i1, :2] - x0[i0, :2]
             if self.period is not None:      # minimum image across the periodic x boundary

@@ -1,0 +1,152 @@
+"""Run-directory analysis and the CLI (profiles, camera, development, compare) on run directories holding
+synthetic frames of known content: a sheared Maxwellian gas in the window of Test II."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from wrapper.analysis.compare import compare_profiles, summarize_comparison
+from wrapper.analysis.run import run_camera, run_development, run_profiles
+from wrapper.cases import load_case
+from wrapper.cli import main
+from wrapper.errors import GransegError, RunDirError
+from wrapper.geometry import track_scene, window_scene
+from wrapper.rundir import RunDir
+
+CASE = load_case("test-II")
+SIGMA = 0.05      # m/s, fluctuation velocity of the synthetic gas
+
+
+def write_gas_run(path, n_frames=40, dt=None, status="complete", seed=0, n=300, drift=0.0, fresh=False):
+    """Window run of spheres uniform in the gap (y in [d/2 + r, Y - d/2 - r]), u_x = 0.5 U y / Y plus Maxwellian
+    noise, advanced ballistically between frames so that the camera can track them (dt defaults to 1/(2F)), or
+    with fresh=True drawn anew every frame (independent frames)."""
+    scene = window_scene(CASE)
+    rng = np.random.default_rng(seed)
+    dt = 0.5 / CASE.F if dt is None else dt
+    run = RunDir.create(path, case=CASE, engine="synthetic", scene=scene, knobs={"sigma": SIGMA}, seed=seed,
+                        t_dagger=n_frames * dt / CASE.time_scale)
+    sp = (rng.uniform(size=n) < 0.5).astype(np.int8)
+    r = np.where(sp == 0, CASE.species[0].radius, CASE.species[1].radius)
+    lo, hi = CASE.cell.d / 2 + r, CASE.cell.Y - CASE.cell.d / 2 - r
+    def draw():
+        return np.c_[rng.uniform(0, scene.Lx, n), rng.uniform(lo, hi), rng.uniform(-CASE.cell.Z / 2 + r,
+                                                                                 CASE.cell.Z / 2 - r)]
+    x = draw()
+    for k in range(n_frames):
+        if fresh:
+            x = draw()
+        v = rng.normal(0, SIGMA, (n, 3))
+        v[:, 0] += (0.5 + drift * k) * CASE.U * x[:, 1] / CASE.cell.Y
+        run.write_frame(k * dt, x, v, np.zeros((n, 3)), sp, r, np.arange(n))
+        x = x + 0.2 * v * dt      # small moves keep the distribution uniform and the camera tracking
+        x[:, 0] %= scene.Lx
+        x[:, 1] = np.clip(x[:, 1], lo, hi)
+        x[:, 2] = np.clip(x[:, 2], -CASE.cell.Z / 2 + r, CASE.cell.Z / 2 - r)
+    if status != "running":
+        run.finish(status, "synthetic")
+    return run
+
+
+def test_profiles_of_a_run_and_cli_outputs(tmp_path, capsys):
+    write_gas_run(tmp_path / "r")
+    res = run_profiles(tmp_path / "r", n_slices=10)
+    t = res.table
+    assert len(t) == 30 and set(t.species) == {"A", "B", "mixture"}
+    assert res.meta["n_frames_used"] == 20 and not res.meta["partial"]          # second half by default
+    mix = t[(t.species == "mixture") & (t["count"] > 50)]
+    assert np.allclose(mix.u_over_U, 0.5 * mix.y_over_Y, atol=0.03)
+    assert np.allclose(mix.uy_rms_over_U, SIGMA / CASE.U, rtol=0.2)
+    assert main(["profiles", str(tmp_path / "r"), "--slices", "10", "--from", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "40 of 40 frames" in out
+    df = pd.read_csv(tmp_path / "r" / "profiles.csv")
+    assert {"phi", "phi_se", "sqrtT_over_U", "T_dagger_se", "y_over_Y"} <= set(df.columns)
+    meta = json.loads((tmp_path / "r" / "profiles.json").read_text())
+    assert meta["engine"] == "synthetic" and meta["n_slices"] == 10
+    assert (tmp_path / "r" / "profiles.png").stat().st_size > 10000
+
+
+def test_bad_run_directories_get_clear_messages(tmp_path, capsys):
+    with pytest.raises(RunDirError, match="not a directory"):
+        run_profiles(tmp_path / "missing")
+    RunDir.create(tmp_path / "empty", case=CASE, engine="synthetic", scene=window_scene(CASE))
+    with pytest.raises(RunDirError, match="no frames"):
+        run_profiles(tmp_path / "empty")
+    (tmp_path / "alien").mkdir()
+    (tmp_path / "alien" / "record.json").write_text(json.dumps({"format": "other/9"}))
+    with pytest.raises(RunDirError, match="format"):
+        run_profiles(tmp_path / "alien")
+    write_gas_run(tmp_path / "short", n_frames=6)
+    with pytest.raises(RunDirError, match="averaging window starts at t-dagger = 50"):
+        run_profiles(tmp_path / "short", t_from_dagger=50)
+    assert main(["profiles", str(tmp_path / "short"), "--from", "50"]) == 2
+    assert "fix:" in capsys.readouterr().err
+
+
+def test_partial_run_is_analysed_and_says_so(tmp_path, capsys):
+    write_gas_run(tmp_path / "p", n_frames=12, status="running")
+    res = run_profiles(tmp_path / "p", n_slices=5)
+    assert res.meta["partial"] and "partial run" in res.notes[0]
+    assert main(["profiles", str(tmp_path / "p"), "--slices", "5"]) == 0
+    assert "partial run (status 'running')" in capsys.readouterr().out
+
+
+def test_camera_of_a_run_and_frame_rate_check(tmp_path, capsys):
+    write_gas_run(tmp_path / "c", n_frames=60)
+    res = run_camera(tmp_path / "c")
+    assert res.meta["frame_stride"] == 2 and res.meta["n_images"] == 15 and res.meta["lost"] == 0
+    t = res.table
+    seen = t[(t.species != "mixture") & (t["count"] > 20)]
+    # the camera infers velocities from displacements: x 0.2 v dt per frame -> 0.2 of the simulated velocity
+    assert np.allclose(seen.uy_rms_over_U, 0.2 * SIGMA / CASE.U, rtol=0.3)
+    assert np.allclose(seen.phi, 1.0, atol=0.5)
+    assert main(["camera", str(tmp_path / "c"), "--no-interior"]) == 0
+    assert (tmp_path / "c" / "camera.csv").exists() and (tmp_path / "c" / "camera_phi.png").exists()
+    write_gas_run(tmp_path / "sparse", n_frames=10, dt=3.0 / CASE.F)
+    with pytest.raises(RunDirError, match="frames must be written every 1/F"):
+        run_camera(tmp_path / "sparse")
+
+
+def test_compare_runs_of_one_flow_agree(tmp_path, capsys):
+    # independent frames: a frozen configuration would differ between seeds by more than its time errors
+    write_gas_run(tmp_path / "a", seed=1, fresh=True)
+    write_gas_run(tmp_path / "b", seed=2, fresh=True)
+    write_gas_run(tmp_path / "c", seed=3, drift=0.05, fresh=True)       # a different (accelerating) flow
+    pa, pb, pc = (run_profiles(tmp_path / s, n_slices=8, t_from_dagger=0).table for s in "abc")
+    same = summarize_comparison(compare_profiles(pa, pb))
+    assert same[same.quantity.isin(["n", "nu", "uy_rms_over_U"])].agree.all()
+    diff = summarize_comparison(compare_profiles(pa, pc))
+    assert not diff[(diff.quantity == "u_over_U") & (diff.species == "mixture")].agree.iloc[0]
+    with pytest.raises(GransegError, match="different slices"):
+        compare_profiles(pa, run_profiles(tmp_path / "b", n_slices=5).table)
+    fig = tmp_path / "cmp.png"
+    assert main(["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--slices", "8", "--out", str(fig)]) == 0
+    rms = pd.read_csv(tmp_path / "cmp_rms.csv")
+    assert {"run", "reference", "quantity", "rms_z"} <= set(rms.columns)
+    assert fig.stat().st_size > 10000
+
+
+def test_development_needs_a_track_run_and_measures_it(tmp_path):
+    write_gas_run(tmp_path / "w", n_frames=4)
+    with pytest.raises(RunDirError, match="full-track run"):
+        run_development(tmp_path / "w")
+    scene = track_scene(CASE)
+    Rc, Y, L = scene.to_dict()["Rc"], CASE.cell.Y, CASE.cell.L
+    run = RunDir.create(tmp_path / "t", case=CASE, engine="synthetic", scene=scene)
+    rng = np.random.default_rng(0)
+    n = 2000
+    r = np.full(n, CASE.species[0].radius)
+    for k in range(6):
+        # spheres only in the lower straight, uniform: nu = n V_s / (L Y Z) there, 0 elsewhere
+        x = np.c_[rng.uniform(0, L, n), rng.uniform(-(Rc + Y), -Rc, n), rng.uniform(-0.02, 0.02, n)]
+        run.write_frame(k * 1e-3, x, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, np.int8), r, np.arange(n))
+    run.finish("complete")
+    res = run_development(tmp_path / "t", t_from_dagger=0, bin_width=0.05)
+    t = res.table
+    low = t[t.section == "lower straight"]
+    nu_true = n * 4 / 3 * np.pi * r[0] ** 3 / (L * Y * CASE.cell.Z)
+    assert np.allclose(low.nu, nu_true, rtol=0.15)
+    assert (t[t.section != "lower straight"].nu == 0).all()
