@@ -341,13 +341,12 @@ def impact_outcome(rec, spec, radii):
     return float(e), float(beta), float(np.linalg.norm(gt0) / abs(g0 @ n))
 
 
-def run_impacts(case, impacts, workdir, knobs=None, vn=None, rod_segments=16):
+def run_impacts(case, impacts, workdir, knobs=None, vn=None):
     """Run a batch of single impacts in one YADE process and measure e and beta of each.
 
     impacts: list of dicts with keys sphere ("A"/"B"), target ("A"/"B" for a free sphere at rest, or a wall key:
-    "bumps"/"chain" -> faceted rod of diameter case.cell.d, "camera_side"/"far_side" -> flat facet), psi1 [-]
-    (|g_t|/|g_n| before impact), optional phi [rad] (azimuth of the normal in the xy plane, default pi/2) and
-    phi0 [rad] (rod facet phase). vn: normal approach speed [m/s] (default 2U).
+    "bumps"/"chain" -> rod (GridConnection cylinder) of diameter case.cell.d, "camera_side"/"far_side" -> flat facet), psi1 [-]
+    (|g_t|/|g_n| before impact), optional phi [rad] (azimuth of the normal in the xy plane, default pi/2). vn: normal approach speed [m/s] (default 2U).
     Returns list of dicts: the spec plus e, beta, psi1, max_contacts (largest number of simultaneous contacts).
     """
     workdir = Path(workdir)
@@ -371,7 +370,7 @@ def run_impacts(case, impacts, workdir, knobs=None, vn=None, rod_segments=16):
             spec.update(target="sphere", other=target, contact=origin.tolist())
         elif target in _contact.ROD_KEYS:
             R = 0.5 * case.cell.d
-            spec.update(target="rod", axis=origin.tolist(), rod_radius=R, phi0=float(im.get("phi0", 0.0)),
+            spec.update(target="rod", axis=origin.tolist(), rod_radius=R,
                         contact=(origin + R * n).tolist(), mat=YADE_MATERIALS.index(target))
         elif target in _contact.WALL_KEYS:
             spec.update(target="plane", contact=origin.tolist(), mat=YADE_MATERIALS.index(target))
@@ -383,7 +382,7 @@ def run_impacts(case, impacts, workdir, knobs=None, vn=None, rod_segments=16):
     ctx = _contact_context(case, pairs)
     script = render_template("impact.py.j2", impacts=specs, dt=dt, steps=steps, out_file="impacts_out.json",
                              species={k: (radii[k], YADE_MATERIALS.index(k)) for k in radii},
-                             rod_segments=int(rod_segments), script_name="impact.py", yade_version="2023.02a",
+                             script_name="impact.py", yade_version="2023.02a",
                              **ctx)
     (workdir / "impact.py").write_text(script)
     run_yade_script("impact.py", workdir, threads=1, log_path=workdir / "log.txt", timeout=600)
@@ -408,7 +407,6 @@ class YadeEngine(Engine):
         "np": 1,                  # YADE threads (-j N)
         "n_frames": 100,          # output frames over the run (ignored if output_interval is set)
         "output_interval": None,  # time between frames [s]
-        "rod_segments": 16,       # facets per rod half-circle
         "panel_fraction": 0.3,    # wall panel length / Lx (must stay below 0.5: YADE's periodic collider)
         "vtk": True,              # write vtk/particles_NNNNNN.vtu for each frame
         "max_overlap_fraction": 0.2,  # abort if any overlap exceeds this fraction of the smaller radius
@@ -428,3 +426,116 @@ class YadeEngine(Engine):
             return ""
         m = re.search(r"Yade version:\s*(\S+)", out.stdout + out.stderr)
         return m.group(1) if m else ""
+
+    # ---- protocol ----
+    def write_input(self, run, case, scene, state, duration_s, knobs):
+        """Render input/window.py and write input/spheres.npy, ids.npy, species.npy and contacts.json.
+
+        state: the initial State (x, v, omega (N, 3); species, radius, id (N,)), in window coordinates.
+        """
+        if getattr(scene, "kind", "window") != "window":
+            self.check_scene(getattr(scene, "kind", "?"))
+        k = self.resolve_knobs(knobs)
+        threads = int(k["np"])
+        if threads < 1:
+            raise GransegError(f"YADE threads (--np / setting 'np') must be >= 1, got {k['np']}")
+        frac = float(k["panel_fraction"])
+        if not 0.0 < frac < 0.5:
+            raise GransegError(f"setting 'panel_fraction' = {frac}: wall panels must be shorter than half the "
+                               "periodic length (YADE's periodic collider); fix: use a value in (0, 0.5), e.g. 0.25")
+        pairs, dt, notes = yade_contact_table(case, k)
+        n_steps = max(1, int(round(duration_s / dt)))
+        if k["output_interval"]:
+            frame_every = max(1, int(round(float(k["output_interval"]) / dt)))
+        else:
+            n_frames = int(k["n_frames"])
+            if n_frames < 1:
+                raise GransegError(f"setting 'n_frames' must be >= 1, got {n_frames}")
+            frame_every = max(1, n_steps // n_frames)
+            n_steps = frame_every * max(1, int(round(n_steps / frame_every)))   # last step is a frame step
+        x = np.asarray(state.x, float)
+        n = len(x)
+        if n == 0:
+            raise GransegError("the initial state holds no spheres; fix: check the case volume fractions")
+        cols = np.column_stack([x, np.asarray(state.v, float), np.asarray(state.omega, float),
+                                np.asarray(state.radius, float), np.asarray(state.species, float)])
+        inp = run.input_dir
+        np.save(inp / "spheres.npy", cols)
+        np.save(inp / "ids.npy", np.asarray(state.id, np.int64))
+        np.save(inp / "species.npy", np.asarray(state.species, np.int8))
+        out_dir = run.path / "yade_out"
+        out_dir.mkdir(exist_ok=True)
+        for f in out_dir.glob("frame_*"):
+            f.unlink()
+        cell_factor = 3.0
+        Ly = cell_factor * (scene.Y + 2.0 * scene.d)
+        Lz = cell_factor * (scene.Z + 2.0 * scene.d)
+        r_min = float(np.min(state.radius))
+        ctx = _contact_context(case, pairs)
+        script = render_template(
+            "window.py.j2", case_name=case.name, yade_version=self.version() or "2023.02a",
+            script_name="window.py", cell_factor=cell_factor, Lx=scene.Lx, Ly=Ly, Lz=Lz, Y=scene.Y, Z=scene.Z,
+            d=scene.d, U=scene.U, y_off=0.5 * (Ly - scene.Y), z_off=0.5 * Lz, dt=dt, n_steps=n_steps,
+            frame_every=frame_every, out_dir=str(out_dir), max_overlap=float(k["max_overlap_fraction"]) * r_min,
+            stationary_x=[float(v) for v in scene.stationary_x], chain_x0=[float(v) for v in scene.chain_x0],
+            n_panels=int(math.ceil(1.0 / frac)), spheres_file=str(inp / "spheres.npy"), **ctx)
+        (inp / "window.py").write_text(script)
+        (inp / "contacts.json").write_text(json.dumps(
+            {"dt": dt, "notes": notes, "pairs": [asdict(p) for p in pairs],
+             "psi_cal_fraction": PSI_CAL_FRACTION}, indent=1))
+        run.update(yade={"dt": dt, "n_steps": n_steps, "frame_every": frame_every, "threads": threads,
+                         "notes": notes, "script": "input/window.py"})
+
+    def execute(self, run, progress=True):
+        """Run input/window.py under YADE with a tqdm progress bar fed by the script's GRANSEG-PROGRESS lines."""
+        info = run.record.get("yade", {})
+        n_steps, threads = int(info.get("n_steps", 0)), int(info.get("threads", 1))
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n_steps, unit="step", desc=f"yade {run.path.name}", leave=True, dynamic_ncols=True)
+        pat = re.compile(r"GRANSEG-PROGRESS iter (\d+) of (\d+)")
+
+        def on_line(line):
+            m = pat.search(line)
+            if m and bar is not None:
+                bar.n = int(m.group(1))
+                bar.refresh()
+
+        try:
+            run_yade_script(run.input_dir / "window.py", run.path, threads=threads, log_path=run.log_path,
+                            on_line=on_line)
+        except EngineError as exc:
+            log = run.log_path.read_text() if run.log_path.exists() else ""
+            m = re.search(r"GRANSEG-INSTABILITY (.*)", log)
+            if m:
+                raise InstabilityError(m.group(1).strip(), "steps_per_contact",
+                                       "raise it (smaller dt) or lower overlap_fraction") from None
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def read_results(self, run):
+        """Convert yade_out/frame_NNNNNN.npy (+ .json time) into frames/ (and vtk/), record YADE's statistics."""
+        out_dir = run.path / "yade_out"
+        files = sorted(out_dir.glob("frame_*[0-9].npy"))
+        if not files:
+            raise EngineError(f"YADE wrote no frames into {out_dir}; see {run.log_path}")
+        ids = np.load(run.input_dir / "ids.npy")
+        species = np.load(run.input_dir / "species.npy")
+        radius = np.load(run.input_dir / "spheres.npy")[:, 9]
+        vtk = bool(run.record.get("knobs", {}).get("vtk", True))
+        for i, f in enumerate(files):
+            a = np.load(f)
+            t = json.loads(f.with_suffix(".json").read_text())["t"]
+            idx = run.write_frame(t, a[:, 0:3], a[:, 3:6], a[:, 6:9], species, radius, ids, index=i)
+            if vtk:
+                run.write_vtk_particles(idx, run.frame(idx))
+        stats_path = out_dir / "stats.json"
+        stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
+        run.record["stats"].update({f"yade_{k}": v for k, v in stats.items()})
+        run.save_record()
+        # the frames now live in frames/; the raw YADE output is a duplicate
+        for f in out_dir.glob("frame_*"):
+            f.unlink()
