@@ -1,0 +1,64 @@
+"""`granseg deck CASE --engine liggghts --scene window|track --out DIR`: render an engine's input without running it.
+
+Dispatches by engine through the adapter protocol (`engine.write_input`), so every engine that implements it
+(LIGGGHTS, YADE, ...) gets the command for free. DIR becomes a run directory whose record says it was only
+rendered; `input/` holds the deck, data file, meshes and initial.npz.
+"""
+from __future__ import annotations
+
+from ..cases import load_case
+from ..engines import engine_names, get_engine
+from ..errors import GransegError
+from ._common import add_case_argument, parse_knobs
+
+
+def register(sub):
+    p = sub.add_parser("deck", help="render an engine's deck/script (and inputs) into a folder without running it")
+    add_case_argument(p)
+    p.add_argument("--engine", default="liggghts", choices=engine_names(), help="engine whose input to render")
+    p.add_argument("--scene", default="window", choices=["window", "track"], help="periodic window or full track")
+    p.add_argument("--out", required=True, help="folder to write (becomes a run directory, not run)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated t-dagger = t U / Y (default: the case's Table 2 value)")
+    p.add_argument("--seed", type=int, default=12345, help="seed of the initial state")
+    p.add_argument("--periods", type=int, default=None, help="window length in common rod periods")
+    p.add_argument("--np", type=int, default=None, help="MPI ranks / threads the deck is prepared for")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="engine setting (repeatable)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
+    p.set_defaults(func=_deck)
+
+
+def render_deck(case, engine, scene_kind, out, t_dagger=None, knobs=None, seed=12345, n_periods=None,
+                overwrite=False):
+    """Render `engine`'s input for `case` into the run directory `out` without running; returns (RunDir, deck)."""
+    from ..initial import make_initial_state
+    from ..rundir import RunDir
+    from ..runner import build_scene
+    eng = get_engine(engine) if isinstance(engine, str) else engine
+    eng.check_scene(scene_kind)
+    knobs = eng.resolve_knobs(knobs)
+    t_dagger = case.t_dagger if t_dagger is None else float(t_dagger)
+    if not t_dagger > 0:
+        raise GransegError(f"--duration must be > 0 (t-dagger = t U / Y), got {t_dagger}")
+    scene = build_scene(case, scene_kind, n_periods=n_periods)
+    state = make_initial_state(case, scene, seed=seed)
+    duration_s = t_dagger * case.time_scale
+    rd = RunDir.create(out, case=case, engine=eng.name, scene=scene, knobs=knobs, seed=seed,
+                       engine_version="", duration_s=duration_s, t_dagger=t_dagger, overwrite=overwrite)
+    state.save(rd.input_dir / "initial.npz")
+    deck = eng.write_input(rd, case, scene, state, duration_s, knobs)
+    rd.update(message="rendered by `granseg deck`; not run")
+    return rd, deck
+
+
+def _deck(args):
+    case = load_case(args.case)
+    knobs = parse_knobs(args.set)
+    if args.np is not None:
+        knobs["np"] = args.np
+    rd, deck = render_deck(case, args.engine, args.scene, args.out, t_dagger=args.duration, knobs=knobs,
+                           seed=args.seed, n_periods=args.periods, overwrite=args.overwrite)
+    print(f"{args.engine} {args.scene} input for {case.name} written to {rd.input_dir}")
+    if deck:
+        print(f"deck: {deck}")
+    return 0

@@ -1,0 +1,790 @@
+"""LIGGGHTS adapter: renders Jinja decks (templates/liggghts), runs `liggghts`, parses its dumps into the run dir.
+
+Scenes: "window" (periodic observation window, this module) and "track" (full race track; deck rendered by
+`wrapper.engines.liggghts_track.render_track_deck`). Also single-impact decks for calibrating the contact
+parameters against Walton's model (`run_impacts`).
+
+Command: $GRANSEG_LIGGGHTS_COMMAND (e.g. "srun liggghts") or `liggghts`; knob `np` > 1 prefixes
+`mpirun --allow-run-as-root -np N` (plus `--oversubscribe` beyond the core count) unless the command already starts
+with an MPI launcher. Everything runs under `stdbuf -oL` with `-screen FILE` (LIGGGHTS errors can be lost when
+stdout is a pipe, and `-screen none` crashes on STL input; engine_facts.md).
+"""
+from __future__ import annotations
+
+import math
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..contact import TYPE_KEYS, N_TYPES, DEFAULT_KNOBS as CONTACT_KNOBS, hooke_parameters, psi1_crossover, type_index
+from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
+from .base import Engine
+
+DONE_MARKER = "GRANSEG_DECK_COMPLETE"   # printed by the last line of every deck (templates/liggghts/_done.j2)
+MPI_LAUNCHERS = ("mpirun", "mpiexec", "srun", "aprun", "orterun")
+
+
+# ---------------------------------------------------------------- templates
+def _jinja_env():
+    import jinja2
+    from templates import template_dir
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir() / "liggghts")), undefined=jinja2.StrictUndefined,
+                              keep_trailing_newline=True, trim_blocks=False, lstrip_blocks=False)
+
+
+def render_template(name, **ctx):
+    """Render templates/liggghts/<name> with the context `ctx` (StrictUndefined: a missing value is an error)."""
+    return _jinja_env().get_template(name).render(template=name, **ctx)
+
+
+def contact_context(params):
+    """Template context of the `_contacts.j2` partial from `contact.HookeParams`."""
+    k = params.knobs
+    if k["contact_time"]:
+        rule = f"a prescribed contact time tc = {float(k['contact_time']):.6g} s"
+    else:
+        rule = (f"the largest overlap {k['overlap_fraction']:.4g} x (smaller sphere radius) at a normal impact speed "
+                f"of {params.v_ref:.6g} m/s")
+    lines = []
+    for p in params.pairs:
+        i, j = p.i, p.j
+        lines.append(
+            f"{i + 1}-{j + 1} {p.a}-{p.b}: e={p.impact.e:g} mu_f={p.impact.mu_f:g} beta0={p.impact.beta0:g} "
+            f"meff={params.meff[i, j]:.6g} kg kn={params.kn[i, j]:.6g} N/m kt={params.kt[i, j]:.6g} N/m "
+            f"gamman={params.gamman[i, j]:.6g} 1/s gammat={params.gammat[i, j]:.6g} 1/s "
+            f"zeta_n={params.zeta_n[i, j]:.5f} zeta_t={params.zeta_t[i, j]:.5f} tc={params.tc[i, j]:.6g} s "
+            f"max_overlap={params.max_overlap[i, j]:.4g} m")
+    return dict(types=list(TYPE_KEYS), n=params.n_types, kn_rule=rule, pair_lines=lines, notes=params.notes,
+                tc_min=params.tc_min, dt=params.dt, steps_per_contact=k["steps_per_contact"],
+                kn=params.matrix_string("kn"), kt=params.matrix_string("kt"), gamman=params.matrix_string("gamman"),
+                gammat=params.matrix_string("gammat"), mu=params.matrix_string("mu"))
+
+
+def _header(case, title, lines=()):
+    return dict(title=title, case_name=case.name, case_digest=case.digest(), header_lines=list(lines))
+
+
+# ---------------------------------------------------------------- running the binary
+def base_command():
+    """The LIGGGHTS command as a list: $GRANSEG_LIGGGHTS_COMMAND or `liggghts`."""
+    raw = os.environ.get("GRANSEG_LIGGGHTS_COMMAND", "").strip() or "liggghts"
+    return shlex.split(raw)
+
+
+def check_binary(cmd=None):
+    """Raise EngineNotFound naming the apt package if the LIGGGHTS executable is not on PATH."""
+    cmd = cmd or base_command()
+    exe = next((c for c in cmd if c not in MPI_LAUNCHERS and not c.startswith("-")
+                and Path(c).name not in MPI_LAUNCHERS), cmd[-1])
+    # with a launcher in front, the binary is the last word that is not an option of the launcher
+    if Path(cmd[0]).name in MPI_LAUNCHERS:
+        exe = cmd[-1]
+    for c in {cmd[0], exe}:
+        if shutil.which(c) is None:
+            via = " (from $GRANSEG_LIGGGHTS_COMMAND)" if os.environ.get("GRANSEG_LIGGGHTS_COMMAND") else ""
+            raise EngineNotFound(f"engine 'liggghts': command '{c}'{via} not found on PATH. Fix: "
+                                 "`apt-get install liggghts` (Debian/Ubuntu package 'liggghts', LIGGGHTS-PUBLIC 3.8)"
+                                 + (" and openmpi-bin for mpirun" if Path(c).name in MPI_LAUNCHERS else "")
+                                 + ", or set GRANSEG_LIGGGHTS_COMMAND to the full command")
+
+
+def mpi_command(np_ranks, cmd=None):
+    """Command list for `np_ranks` MPI ranks (root-safe; oversubscribe beyond the core count)."""
+    cmd = list(cmd or base_command())
+    if np_ranks is None or int(np_ranks) <= 1 or Path(cmd[0]).name in MPI_LAUNCHERS:
+        return cmd
+    n = int(np_ranks)
+    pre = ["mpirun", "--allow-run-as-root", "-np", str(n)]
+    if n > (os.cpu_count() or 1):
+        pre.append("--oversubscribe")
+    return pre + cmd
+
+
+def processors_grid(n, lengths, prefer=(2, 0, 1)):
+    """Processor grid (px, py, pz) for n ranks over a box of edge lengths (Lx, Ly, Lz) [m].
+
+    Minimises the total sub-domain surface (communication) per rank; ties go to cutting the axes in `prefer`
+    order (z first: no moving mesh crosses z cuts, and the window is longest in z).
+    """
+    n = int(n)
+    best = None
+    for px in range(1, n + 1):
+        if n % px:
+            continue
+        for py in range(1, n // px + 1):
+            if (n // px) % py:
+                continue
+            pz = n // px // py
+            g = (px, py, pz)
+            sub = [lengths[i] / g[i] for i in range(3)]
+            area = sub[0] * sub[1] + sub[1] * sub[2] + sub[0] * sub[2]
+            # tie-break: prefer many cuts along the first preferred axis
+            key = (round(area / max(lengths) ** 2, 9), tuple(-g[a] for a in prefer))
+            if best is None or key < best[0]:
+                best = (key, g)
+    return best[1]
+
+
+def _tail(path, n=25):
+    try:
+        lines = Path(path).read_text(errors="replace").splitlines()
+    except OSError:
+        return "(no output)"
+    return "\n".join(lines[-n:])
+
+
+_ERROR_RE = re.compile(r"^(ERROR(?: on proc \d+)?:.*)$", re.M)
+
+
+def diagnose_output(screen_text, deck_text=""):
+    """Explain a failed LIGGGHTS run from its screen/log text: (message, offending_line or None, is_instability)."""
+    m = _ERROR_RE.search(screen_text)
+    if not m:
+        return None, None, False
+    err = m.group(1).strip()
+    before = screen_text[:m.start()].splitlines()
+    deck_lines = {ln.strip() for ln in deck_text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")}
+    offending = None
+    for ln in reversed(before):
+        if ln.strip() in deck_lines:
+            offending = ln.strip()
+            break
+    unstable = any(s in err for s in ("Lost atoms", "Out of range atoms", "Dangerous", "exceeds", "NaN"))
+    return err, offending, unstable
+
+
+def run_liggghts(deck, workdir, screen, log, np_ranks=None, timeout=None, on_line=None):
+    """Run LIGGGHTS on `deck` in `workdir`; return the elapsed wall time [s].
+
+    on_line(line) is called for each new screen line while it runs (progress). Raises EngineError with the error
+    line, the offending deck line and the log tail; InstabilityError for lost atoms; EngineError for a silent abort
+    (the deck's last line prints DONE_MARKER; LIGGGHTS 3.8 writes no "Total wall time") or a killed process.
+    """
+    base = base_command()
+    check_binary(base)
+    cmd = mpi_command(np_ranks, base)
+    if shutil.which("stdbuf"):
+        cmd = ["stdbuf", "-oL", "-eL"] + cmd
+    # -echo screen: the last command echoed before an ERROR is the offending deck line
+    cmd += ["-in", str(Path(deck).resolve()), "-echo", "screen", "-screen", str(Path(screen).resolve()),
+            "-log", str(Path(log).resolve())]
+    t0 = time.perf_counter()
+    Path(screen).write_text("")
+    with open(Path(screen).with_suffix(".stdout"), "w") as out:
+        proc = subprocess.Popen(cmd, cwd=str(workdir), stdout=out, stderr=subprocess.STDOUT)
+        pos = 0
+        buf = ""
+        try:
+            while True:
+                try:
+                    rc = proc.wait(timeout=0.5)
+                except subprocess.TimeoutExpired:
+                    rc = None
+                if on_line is not None:
+                    with open(screen, "r", errors="replace") as fh:
+                        fh.seek(pos)
+                        chunk = fh.read()
+                        pos = fh.tell()
+                    buf += chunk
+                    *lines, buf = buf.split("\n")
+                    for ln in lines:
+                        on_line(ln)
+                if rc is not None:
+                    break
+                if timeout is not None and time.perf_counter() - t0 > timeout:
+                    proc.kill()
+                    proc.wait()
+                    raise EngineError(f"LIGGGHTS exceeded the time limit of {timeout:.0f} s and was stopped; "
+                                      f"log tail:\n{_tail(screen)}")
+        except BaseException:
+            if proc.poll() is None:
+                proc.terminate()
+                try:
+                    proc.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+            raise
+    elapsed = time.perf_counter() - t0
+    text = Path(screen).read_text(errors="replace")
+    extra = Path(screen).with_suffix(".stdout").read_text(errors="replace")
+    deck_text = Path(deck).read_text()
+    err, offending, unstable = diagnose_output(text + "\n" + extra, deck_text)
+    if err:
+        where = f"\noffending deck line: {offending}" if offending else ""
+        if unstable:
+            raise InstabilityError(f"LIGGGHTS reported '{err}'{where}", "steps_per_contact",
+                                   "raise it (smaller dt) or lower overlap_fraction; see " + str(screen))
+        raise EngineError(f"LIGGGHTS failed: {err}{where}\nlog tail ({screen}):\n{_tail(screen)}")
+    if rc < 0:
+        raise EngineError(f"LIGGGHTS was killed by signal {-rc} (out of memory, a time limit or the user); "
+                          f"finished frames stay readable. Log tail ({screen}):\n{_tail(screen)}")
+    if rc != 0 or DONE_MARKER not in text:
+        raise EngineError(f"LIGGGHTS stopped without finishing (exit status {rc}, no '{DONE_MARKER}' line; "
+                          "silent aborts happen e.g. with a random seed that is not a prime > 10000, or "
+                          f"-screen none with STL input). Log tail ({screen}):\n{_tail(screen)}\n{extra[-2000:]}")
+    return elapsed
+
+
+def liggghts_version():
+    """Version string from `liggghts -h` (first line naming LIGGGHTS), or ''."""
+    try:
+        out = subprocess.run(base_command() + ["-h"], capture_output=True, text=True, timeout=20).stdout
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    for ln in out.splitlines():
+        if "LIGGGHTS" in ln:
+            return ln.strip()
+    return ""
+
+
+# ---------------------------------------------------------------- dumps
+def read_dump(path):
+    """Parse one `dump custom` snapshot file: (timestep, dict column -> array (N,)), rows sorted by id."""
+    with open(path) as fh:
+        lines = fh.read().splitlines()
+    if len(lines) < 9 or not lines[0].startswith("ITEM: TIMESTEP"):
+        raise EngineError(f"{path} is not a LIGGGHTS dump file (truncated?)")
+    step = int(lines[1])
+    n = int(lines[3])
+    cols = lines[8].split()[2:]
+    data = np.loadtxt(lines[9:9 + n], ndmin=2) if n else np.zeros((0, len(cols)))
+    if data.shape[0] != n:
+        raise EngineError(f"{path}: expected {n} atoms, found {data.shape[0]} rows (truncated dump)")
+    out = {c: data[:, k] for k, c in enumerate(cols)}
+    if "id" in out:
+        order = np.argsort(out["id"])
+        out = {c: v[order] for c, v in out.items()}
+    return step, out
+
+
+def read_dump_series(path):
+    """Parse a multi-snapshot dump file: list of (timestep, columns dict)."""
+    text = Path(path).read_text().split("ITEM: TIMESTEP\n")
+    out = []
+    import tempfile
+    for block in text:
+        if not block.strip():
+            continue
+        with tempfile.NamedTemporaryFile("w", suffix=".txt", delete=False) as fh:
+            fh.write("ITEM: TIMESTEP\n" + block)
+        try:
+            out.append(read_dump(fh.name))
+        finally:
+            os.unlink(fh.name)
+    return out
+
+
+# ---------------------------------------------------------------- single impacts (calibration)
+def impact_layout(case, params, pairs, psi1_values, speed, wall_key=None, relative=False):
+    """Atoms of one impact deck: every (pair, psi1) collision placed along z, spaced so none interact.
+
+    pairs: list of (a, b) body keys; for a wall deck every b must equal wall_key. Collision normal n = +y (from
+    body 2 to body 1); relative contact velocity before impact g = (psi1 * speed, -speed, 0) [m/s].
+    relative: psi1_values are fractions of each pair's Walton crossover psi_c (sticking below 1).
+    Returns (atoms, impacts, box, spacing, steps): atoms list of dicts (id, type, x, radius, density, v),
+    impacts list of dicts (a, b, psi1, id1, id2 or None), box [xlo xhi ylo yhi zlo zhi] [m], steps.
+    """
+    sp = {s.name: s for s in case.species}
+    rmax = max(s.radius for s in case.species)
+    r_rod = 0.5 * case.cell.d
+    spacing = 6.0 * rmax
+    atoms, impacts = [], []
+    tc_max = 0.0
+    z = 0.0
+    for a, b in pairs:
+        i, j = type_index(a) - 1, type_index(b) - 1
+        tc = params.tc[i, j]
+        if tc <= 0:
+            raise GransegError(f"no contact parameters for the pair {a}-{b}")
+        tc_max = max(tc_max, tc)
+        gap = 0.5 * speed * tc        # contact starts half a contact time after t = 0
+        ip = case.impact(a, b)
+        scale = psi1_crossover(ip.e, ip.mu_f, ip.beta0) if relative else 1.0
+        for psi1 in (scale * f for f in psi1_values):
+            g = np.array([psi1 * speed, -speed, 0.0])
+            s1 = sp[a]
+            if b in sp:
+                s2 = sp[b]
+                m1, m2 = s1.mass, s2.mass
+                y2 = 0.0
+                y1 = s1.radius + s2.radius + gap
+                # centre of mass at rest: v1 - v2 = g
+                v1, v2 = g * m2 / (m1 + m2), -g * m1 / (m1 + m2)
+                id1, id2 = len(atoms) + 1, len(atoms) + 2
+                atoms.append(dict(id=id1, type=i + 1, x=(0.0, y1, z), radius=s1.radius, density=s1.density,
+                                  v=tuple(v1)))
+                atoms.append(dict(id=id2, type=j + 1, x=(0.0, y2, z), radius=s2.radius, density=s2.density,
+                                  v=tuple(v2)))
+            else:
+                surface = r_rod if b in ("bumps", "chain") else 0.0
+                id1, id2 = len(atoms) + 1, None
+                atoms.append(dict(id=id1, type=i + 1, x=(0.0, surface + s1.radius + gap, z), radius=s1.radius,
+                                  density=s1.density, v=tuple(g)))
+            impacts.append(dict(a=a, b=b, psi1=float(psi1), id1=id1, id2=id2))
+            z += spacing
+    box = [-spacing, spacing, -r_rod - spacing, 2 * rmax + spacing + speed * tc_max * 5,
+           -spacing, z + spacing]
+    steps = int(math.ceil(2.5 * tc_max / params.dt))
+    return atoms, impacts, box, spacing, steps
+
+
+def render_impact_deck(case, params, pairs, psi1_values, speed, out_dir, wall_key=None, relative=False):
+    """Write an impact deck (templates/liggghts/impact.j2) into out_dir; returns (deck path, impacts, dump path)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    atoms, impacts, box, spacing, steps = impact_layout(case, params, pairs, psi1_values, speed, wall_key, relative)
+    wall = None
+    if wall_key:
+        t = type_index(wall_key)
+        if wall_key in ("bumps", "chain"):
+            wall = dict(type=t, key=wall_key, shape=f"rod of diameter d = {case.cell.d:g} m, axis along z at x=y=0",
+                        args=f"zcylinder {0.5 * case.cell.d:.10g} 0 0")
+        else:
+            wall = dict(type=t, key=wall_key, shape="flat plane y = 0", args="yplane 0")
+    dump = "impact_dump.txt"
+    text = render_template(
+        "impact.j2", **_header(case, f"single impacts {', '.join(f'{a}-{b}' for a, b in pairs)}",
+                               [f"normal impact speed {speed:.6g} m/s, psi1 values {list(psi1_values)}",
+                                f"{steps} steps of dt = {params.dt:.6g} s (2.5 longest contact times)"]),
+        contact=contact_context(params), impacts=impacts, atoms=atoms, box=[f"{v:.10g}" for v in box],
+        spacing=spacing, skin=0.2 * min(s.radius for s in case.species), wall=wall, steps=steps, dump_file=dump)
+    deck = out_dir / "impact.in"
+    deck.write_text(text)
+    return deck, impacts, out_dir / dump
+
+
+def measure_impacts(case, impacts, dump_path):
+    """Post-impact e, psi2 and beta from the final snapshot of an impact dump.
+
+    Relative contact velocity g = v1 - v2 - (r1 w1 + r2 w2) x n with n = +y (walls: v2 = 0, no r2 term).
+    Returns a list of dicts: a, b, psi1, e, psi2, beta (= -psi2/psi1) and the Walton targets.
+    """
+    from ..contact import walton_psi2
+    snaps = read_dump_series(dump_path)
+    (_, first), (_, last) = snaps[0], snaps[-1]
+    n = np.array([0.0, 1.0, 0.0])
+    idx = {int(i): k for k, i in enumerate(last["id"])}
+
+    def rel(snap, id1, id2):
+        k1 = idx[id1]
+        v = np.array([snap["vx"][k1], snap["vy"][k1], snap["vz"][k1]])
+        w = snap["radius"][k1] * np.array([snap["omegax"][k1], snap["omegay"][k1], snap["omegaz"][k1]])
+        if id2 is not None:
+            k2 = idx[id2]
+            v = v - np.array([snap["vx"][k2], snap["vy"][k2], snap["vz"][k2]])
+            w = w + snap["radius"][k2] * np.array([snap["omegax"][k2], snap["omegay"][k2], snap["omegaz"][k2]])
+        return v - np.cross(w, n)
+
+    out = []
+    for imp in impacts:
+        g0, g1 = rel(first, imp["id1"], imp["id2"]), rel(last, imp["id1"], imp["id2"])
+        gn0 = g0 @ n
+        t_hat = np.array([1.0, 0.0, 0.0])
+        e = -(g1 @ n) / gn0
+        psi1 = (g0 @ t_hat) / abs(gn0)
+        psi2 = (g1 @ t_hat) / abs(gn0)
+        ip = case.impact(imp["a"], imp["b"])
+        out.append(dict(a=imp["a"], b=imp["b"], psi1=psi1, e=e, psi2=psi2,
+                        beta=(-psi2 / psi1) if psi1 else float("nan"), e_target=ip.e, mu_f=ip.mu_f,
+                        beta0_target=ip.beta0, psi2_walton=float(walton_psi2(psi1, ip.e, ip.mu_f, ip.beta0))))
+    return out
+
+
+def run_impacts(case, psi1_values=(0.1, 0.25, 0.4), knobs=None, workdir="impacts", speed=None, pairs=None,
+                relative=True):
+    """Run real LIGGGHTS single impacts for every sphere-sphere and sphere-wall pair of `case`.
+
+    psi1_values: tangential/normal incidence ratios to test [-], as fractions of each pair's Walton crossover
+    psi_c if `relative` (default: the sticking regime); speed: normal impact speed [m/s] (default the reference
+    speed of the stiffness criterion). One LIGGGHTS run for the sphere-sphere pairs and one per wall type.
+    Returns (results list of dicts as `measure_impacts`, HookeParams).
+    """
+    params = hooke_parameters(case, knobs)
+    speed = params.v_ref if speed is None else float(speed)
+    from ..contact import pair_table
+    all_pairs = [(p.a, p.b) for p in pair_table(case)] if pairs is None else list(pairs)
+    groups = {}
+    for a, b in all_pairs:
+        groups.setdefault(b if b not in ("A", "B") else None, []).append((a, b))
+    results = []
+    for wall_key, grp in groups.items():
+        d = Path(workdir) / (wall_key or "spheres")
+        deck, impacts, dump = render_impact_deck(case, params, grp, psi1_values, speed, d, wall_key, relative)
+        run_liggghts(deck, d, d / "screen.txt", d / "log.lammps", timeout=300)
+        results += measure_impacts(case, impacts, dump)
+    return results, params
+
+
+# ---------------------------------------------------------------- periodic window
+#: window/engine knobs and defaults (the contact knobs of wrapper.contact.DEFAULT_KNOBS come on top)
+WINDOW_KNOBS = {
+    "np": 1,                    # MPI ranks
+    "output_interval": None,    # time between frames [s]; default output_dtdagger * Y / U
+    "output_dtdagger": 0.5,     # time between frames in units of Y / U [-]
+    "vtk": True,                # write LIGGGHTS .vtu/.vtk dumps of grains and meshes
+    "vtk_every_frames": 10,     # one VTK dump every this many frames
+    "restart_every_frames": 20,  # one restart file every this many frames
+    "residual_accel": "0 0 0",  # residual acceleration ax ay az [m/s^2] (KC-135 jitter ~ 0.1), off by default
+    "skin": 0.5,                # neighbour skin in units of the larger radius [-]
+    "timeout": None,            # wall-clock limit of one LIGGGHTS run [s]
+    "mesh_n_arc": 8,            # facets per rod half circle (wrapper.geometry.mesh)
+}
+
+
+def _vector3(v, name):
+    if isinstance(v, str):
+        v = v.replace(",", " ").split()
+    try:
+        g = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        g = ()
+    if len(g) != 3:
+        raise GransegError(f"knob '{name}' = {v!r} must be three numbers 'ax ay az' [m/s^2]; "
+                           f"fix: e.g. --set {name}='0 0.1 0'")
+    return g
+
+
+def _pos_number(k, name, integer=False):
+    v = k[name]
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        raise GransegError(f"knob '{name}' = {k[name]!r} must be a positive number; fix: e.g. "
+                           f"--set {name}={WINDOW_KNOBS.get(name)}") from None
+    if not v > 0 or (integer and v != int(v)):
+        raise GransegError(f"knob '{name}' = {k[name]!r} must be a positive {'whole ' if integer else ''}number; "
+                           f"fix: e.g. --set {name}={WINDOW_KNOBS.get(name)}")
+    return int(v) if integer else v
+
+
+def resolve_window_knobs(knobs=None):
+    """WINDOW_KNOBS overlaid with `knobs` (other keys ignored), converted and validated."""
+    k = dict(WINDOW_KNOBS)
+    for key in WINDOW_KNOBS:
+        if knobs and knobs.get(key) is not None:
+            k[key] = knobs[key]
+    k["np"] = _pos_number(k, "np", integer=True)
+    for name in ("output_dtdagger", "skin"):
+        k[name] = _pos_number(k, name)
+    for name in ("vtk_every_frames", "restart_every_frames", "mesh_n_arc"):
+        k[name] = _pos_number(k, name, integer=True)
+    for name in ("output_interval", "timeout"):
+        if k[name] is not None:
+            k[name] = _pos_number(k, name)
+    if isinstance(k["vtk"], str):
+        k["vtk"] = k["vtk"].lower() in ("1", "true", "yes", "on")
+    k["residual_accel"] = _vector3(k["residual_accel"], "residual_accel")
+    return k
+
+
+def write_data_file(path, box, state, case):
+    """LAMMPS/LIGGGHTS data file (atom_style sphere) from a State: Atoms `id type diameter density x y z`,
+    Velocities `id vx vy vz wx wy wz`. Grain i becomes atom i + 1 of type species + 1. box: 6 bounds [m]."""
+    x = np.asarray(state.x, float)
+    n = len(x)
+    sp = np.asarray(state.species, int)
+    dens = np.array([s.density for s in case.species])[sp]
+    ids = np.arange(1, n + 1)
+    with open(path, "w") as f:
+        f.write(f"granseg {case.name}: {n} grains (SI units), written from input/initial.npz\n\n")
+        f.write(f"{n} atoms\n{N_TYPES} atom types\n\n")
+        for lo, hi, ax in zip(box[0::2], box[1::2], "xyz"):
+            f.write(f"{lo:.12g} {hi:.12g} {ax}lo {ax}hi\n")
+        f.write("\nAtoms\n\n")
+        np.savetxt(f, np.column_stack([ids, sp + 1, 2 * np.asarray(state.radius, float), dens, x]),
+                   fmt=["%d", "%d", "%.12g", "%.12g", "%.15g", "%.15g", "%.15g"])
+        f.write("\nVelocities\n\n")
+        np.savetxt(f, np.column_stack([ids, np.asarray(state.v, float), np.asarray(state.omega, float)]),
+                   fmt=["%d"] + ["%.12g"] * 6)
+
+
+def _check_window_state(case, scene, state):
+    """Grains must lie inside the window's gap and box; raise a clear error otherwise."""
+    x = np.asarray(state.x, float)
+    if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
+        raise GransegError("initial state has no grains (x must be (N, 3)); fix: build it with "
+                           "wrapper.initial.make_initial_state(case, window_scene(case))")
+    r = np.asarray(state.radius, float)
+    # grains may sit between rods, but never behind the base planes y = 0 and y = Y
+    bad = (x[:, 1] - r < -1e-9) | (x[:, 1] + r > scene.Y + 1e-9) | (np.abs(x[:, 2]) + r > 0.5 * scene.Z + 1e-9)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise GransegError(f"initial state: grain {i} at {x[i].tolist()} m (radius {r[i]:g} m) is outside the "
+                           f"window gap 0 <= y +- r <= Y, |z| + r <= Z/2; fix: generate the state for this "
+                           "window scene (make_initial_state(case, window_scene(case)))")
+
+
+def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, dump_dir, vtk_dir, restart_dir,
+                       restart_file=None, start_step=0):
+    """Render the periodic-window deck and its inputs (data file, STL meshes) into out_dir.
+
+    case: Case; scene: WindowScene; state: initial State in window coordinates (ignored when restart_file is given);
+    params: contact.HookeParams; knobs: resolved window knobs; duration_s: simulated time to reach [s] (absolute,
+    from t = 0); dump_dir, vtk_dir, restart_dir: output folders; restart_file/start_step: continue from a restart.
+    Returns (deck path, info dict with every derived number).
+    """
+    from ..geometry import mesh as gmesh
+    out_dir, dump_dir, vtk_dir, restart_dir = (Path(p).resolve() for p in (out_dir, dump_dir, vtk_dir, restart_dir))
+    for p in (out_dir, dump_dir, vtk_dir, restart_dir):
+        p.mkdir(parents=True, exist_ok=True)
+    if getattr(scene, "kind", None) != "window":
+        raise GransegError(f"render_window_deck needs a window scene, got {getattr(scene, 'kind', scene)!r}")
+    dt = params.dt
+    interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
+    dump_every = max(1, int(round(interval / dt)))
+    # end on a frame: the last step is the first whole multiple of dump_every at or after the duration
+    end_step = int(math.ceil(duration_s / dt / dump_every - 1e-9)) * dump_every
+    if end_step <= start_step:
+        raise GransegError(f"duration {duration_s:g} s does not go beyond the restart at t = {start_step * dt:g} s; "
+                           "fix: give a longer --duration")
+    t_start = start_step * dt
+    rmax = max(s.radius for s in case.species)
+    d, Y, Z, Lx = scene.d, scene.Y, scene.Z, scene.Lx
+    margin = 0.5 * d
+    box = (0.0, Lx, -0.5 * d - margin, Y + 0.5 * d + margin, -0.5 * Z - margin, 0.5 * Z + margin)
+    data_file = out_dir / "window.data"
+    if restart_file is None:
+        _check_window_state(case, scene, state)
+        write_data_file(data_file, box, state, case)
+        n_grains = len(state.x)
+        data_note = f"{data_file.name} (written from the run's initial state)"
+    else:
+        n_grains = int(knobs.get("_n_grains", 0))
+        data_note = f"restart file {Path(restart_file).name} (t = {t_start:.6g} s)"
+    meshes = gmesh.window_meshes(scene, n_arc=knobs["mesh_n_arc"], t=t_start)
+    chain_stl, stat_stl = out_dir / "window_chain.stl", out_dir / "window_stationary.stl"
+    gmesh.write_stl(chain_stl, *meshes["chain"])
+    gmesh.write_stl(stat_stl, *meshes["stationary"])
+    g = np.array(knobs["residual_accel"], float)
+    gmag = float(np.linalg.norm(g))
+    lengths = (box[1] - box[0], box[3] - box[2], box[5] - box[4])
+    procs = processors_grid(knobs["np"], lengths)
+    n_steps = end_step - start_step
+    thermo_every = max(1, min(n_steps // 200 or 1, 2000))
+    ctx = dict(
+        **_header(case, "periodic window", [scene.notes] if getattr(scene, "notes", "") else []),
+        contact=contact_context(params), Lx=Lx, Y=Y, Z=Z, U=scene.U, n_grains=n_grains, data_note=data_note,
+        t_end=end_step * dt, t_start=t_start, n_steps=n_steps, start_step=start_step, end_step=end_step,
+        dump_every=dump_every, restart_every=dump_every * knobs["restart_every_frames"],
+        vtk_every=dump_every * knobs["vtk_every_frames"], vtk=knobs["vtk"], processors=procs,
+        restart_file=str(restart_file) if restart_file else "", data_file=str(data_file),
+        skin=knobs["skin"] * rmax, chain_stl=str(chain_stl), stationary_stl=str(stat_stl),
+        T_CHAIN=type_index("chain"), T_BUMPS=type_index("bumps"), T_CAMERA=type_index("camera_side"),
+        T_FAR=type_index("far_side"), accel_mag=gmag, accel_dir=tuple(g / gmag) if gmag > 0 else (0.0, 0.0, 0.0),
+        thermo_every=thermo_every, dump_dir=str(dump_dir), vtk_dir=str(vtk_dir), restart_dir=str(restart_dir))
+    deck = out_dir / ("window.in" if restart_file is None else f"window_continue_{start_step}.in")
+    deck.write_text(render_template("window.j2", **ctx))
+    info = dict(deck=str(deck), scene="window", dt=dt, start_step=start_step, end_step=end_step,
+                dump_every=dump_every, dump_dir=str(dump_dir), vtk_dir=str(vtk_dir), restart_dir=str(restart_dir),
+                n_grains=n_grains, processors=list(procs), np=knobs["np"], box=list(box),
+                t_start=t_start, t_end=end_step * dt)
+    return deck, info
+
+
+# ---------------------------------------------------------------- the adapter
+class _Progress:
+    """tqdm bar over simulated t-dagger, fed with LIGGGHTS thermo lines (`step atoms ke vx_mean cpu`)."""
+
+    def __init__(self, enabled, dt, time_scale, t0, t1, U):
+        self.dt, self.ts, self.U = dt, time_scale, U
+        self.bar = None
+        self.last = t0 / time_scale
+        if enabled:
+            from tqdm import tqdm
+            self.total = t1 / time_scale - t0 / time_scale
+            self.bar = tqdm(total=self.total, unit="t+", desc="liggghts", mininterval=1.0,
+                            bar_format="{l_bar}{bar}| t+ {n:.2f}/{total:.2f} [{elapsed}<{remaining}] {postfix}")
+        self.t0 = t0 / time_scale
+        self.n_atoms = None
+
+    def __call__(self, line):
+        parts = line.split()
+        if len(parts) < 4 or not parts[0].isdigit():
+            return
+        try:
+            step, atoms, vxm = int(parts[0]), int(parts[1]), float(parts[3])
+        except ValueError:
+            return
+        self.n_atoms = atoms
+        td = step * self.dt / self.ts
+        if self.bar is not None:
+            inc = min(max(0.0, td - self.last), self.total - self.bar.n)
+            self.bar.update(inc)
+            self.bar.set_postfix_str(f"<vx>/U = {vxm / self.U:.3f}, {atoms} grains")
+        self.last = td
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+class LiggghtsEngine(Engine):
+    """LIGGGHTS-PUBLIC 3.8 adapter (window and track scenes)."""
+    name = "liggghts"
+    scenes = ("window", "track")
+    command_env = "GRANSEG_LIGGGHTS_COMMAND"
+    default_command = "liggghts"
+    install_hint = "`apt-get install liggghts` (Debian/Ubuntu package; LIGGGHTS-PUBLIC 3.8)"
+
+    @property
+    def default_knobs(self):
+        from . import liggghts_track as lt
+        k = dict(lt.DEFAULT_KNOBS)
+        k.update(WINDOW_KNOBS)
+        k.update(CONTACT_KNOBS)
+        return k
+
+    def check_available(self):
+        check_binary(base_command())
+
+    def version(self):
+        return liggghts_version()
+
+    # ---- protocol
+    def write_input(self, run, case, scene, state, duration_s, knobs):
+        """Render the deck for `scene` into run.input_dir and record the derived numbers in the run record."""
+        params = hooke_parameters(case, _contact_knobs(knobs))
+        wk = resolve_window_knobs(knobs)
+        dump_dir = run.path / "dump"
+        if scene.kind == "track":
+            from .liggghts_track import render_track_deck, track_deck_info
+            tk = dict(knobs or {})
+            tk.update(duration_s=duration_s, dump_dir=str(dump_dir))
+            if wk["np"] > 1 and not tk.get("processors"):
+                tk["processors"] = list(processors_grid(wk["np"], (2 * case.cell.L, case.cell.L, case.cell.Z),
+                                                        prefer=(0, 1, 2)))
+            deck = render_track_deck(case, scene, state, params, tk, run.input_dir)
+            ti = track_deck_info(run.input_dir)
+            info = dict(deck=str(deck), scene="track", dt=ti["dt"], start_step=0, dump_every=ti["dump_every"],
+                        dump_dir=str(dump_dir), vtk_dir=str(run.vtk_dir), n_grains=ti["n_grains"], np=wk["np"],
+                        end_step=ti["steps_per_pitch"] * ti["n_cycles"], t_start=0.0,
+                        t_end=ti["dt"] * ti["steps_per_pitch"] * ti["n_cycles"], track=ti)
+        else:
+            deck, info = render_window_deck(case, scene, state, params, wk, run.input_dir, duration_s, dump_dir,
+                                            run.vtk_dir, run.path / "restart")
+        info["contact"] = params.to_dict()
+        info["timeout"] = wk["timeout"]
+        run.update(liggghts=info)
+        return deck
+
+    def execute(self, run, progress=True):
+        """Run the deck recorded by write_input; engine screen output goes to run.log_path (log.txt)."""
+        info = run.record.get("liggghts")
+        if not info:
+            raise EngineError(f"{run.path}: no LIGGGHTS deck recorded; run write_input first")
+        case = run.case
+        bar = _Progress(progress, info["dt"], case.time_scale, info["t_start"], info["t_end"], case.U)
+        try:
+            elapsed = run_liggghts(info["deck"], run.input_dir, run.log_path, run.path / "liggghts.log",
+                                   np_ranks=info.get("np"), timeout=info.get("timeout"), on_line=bar)
+        finally:
+            bar.close()
+        steps = info["end_step"] - info["start_step"]
+        stats = run.record.get("stats", {})
+        stats.update(liggghts_wall_s=stats.get("liggghts_wall_s", 0.0) + elapsed, dt=info["dt"],
+                     steps=stats.get("steps", 0) + steps,
+                     particle_steps_per_s=info["n_grains"] * steps / elapsed if elapsed > 0 else None)
+        run.update(stats=stats)
+
+    def read_results(self, run):
+        """Convert the dump files not yet converted into frames (time order), and name VTK files per frame."""
+        info = run.record["liggghts"]
+        dump_dir = Path(info["dump_dir"])
+        pattern = "grains_*.dump" if info["scene"] == "track" else "dump_*.txt"
+        files = sorted(dump_dir.glob(pattern), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+        done_steps = set(run.record.get("liggghts_frames_steps", []))
+        dt = info["dt"]
+        n_grains = info["n_grains"]
+        converted = list(done_steps)
+        for f in files:
+            step, cols = read_dump(f)
+            if step in done_steps:
+                continue
+            keep = cols["type"] <= 2          # grains only (the track's chain spheres have their own type)
+            ids = cols["id"][keep].astype(np.int64)
+            if info["scene"] == "track":
+                keep &= cols["id"] <= n_grains
+                ids = cols["id"][keep].astype(np.int64)
+            x = np.column_stack([cols["x"], cols["y"], cols["z"]])[keep]
+            v = np.column_stack([cols["vx"], cols["vy"], cols["vz"]])[keep]
+            w = np.column_stack([cols["omegax"], cols["omegay"], cols["omegaz"]])[keep]
+            i = run.write_frame(step * dt, x, v, w, (cols["type"][keep] - 1).astype(np.int8), cols["radius"][keep],
+                                ids - 1)
+            vtu = Path(info["vtk_dir"]) / f"liggghts_particles_{step}.vtu"
+            if vtu.exists():
+                vtu.rename(Path(info["vtk_dir"]) / f"particles_{i:06d}.vtu")
+            converted.append(step)
+        if not files:
+            raise EngineError(f"LIGGGHTS wrote no dump files in {dump_dir}; see {run.log_path}")
+        run.update(liggghts_frames_steps=sorted(converted))
+        stats = run.record.get("stats", {})
+        stats.update(n_frames=run.n_frames, n_grains=n_grains)
+        run.update(stats=stats)
+
+    # ---- continuation
+    def extend(self, run, t_dagger, progress=True):
+        """Continue a window run from its last restart file to a longer duration t_dagger (t U / Y, from t = 0).
+
+        Writes input/window_continue_<step>.in, runs it, appends the new frames and marks the run complete.
+        Grain-wall tangential history is re-started (meshes are re-read); grain-grain history is kept.
+        """
+        info = dict(run.record.get("liggghts") or {})
+        if info.get("scene") != "window":
+            raise GransegError(f"{run.path}: only LIGGGHTS window runs can be continued (this is "
+                               f"{info.get('scene') or 'not a LIGGGHTS run'})")
+        restarts = sorted((run.path / "restart").glob("window_*.restart"),
+                          key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+        if not restarts:
+            raise GransegError(f"{run.path}/restart holds no restart file; the run cannot be continued -- fix: "
+                               "start a new run with the longer --duration")
+        last = restarts[-1]
+        start_step = int(re.findall(r"\d+", last.name)[-1])
+        case = run.case
+        from ..geometry import window_scene
+        scene = window_scene(case, n_periods=run.scene.get("n_periods"))
+        knobs = dict(run.record.get("knobs") or {})
+        params = hooke_parameters(case, _contact_knobs(knobs))
+        if abs(params.dt - info["dt"]) > 1e-12 * info["dt"]:
+            raise GransegError(f"{run.path}: the contact parameters changed since the run started (dt "
+                               f"{info['dt']:g} -> {params.dt:g} s); continue with the same granseg version and knobs")
+        wk = resolve_window_knobs(knobs)
+        wk["_n_grains"] = info["n_grains"]
+        duration_s = float(t_dagger) * case.time_scale
+        deck, new = render_window_deck(case, scene, None, params, wk, run.input_dir, duration_s, info["dump_dir"],
+                                       info["vtk_dir"], info["restart_dir"], restart_file=last, start_step=start_step)
+        new["n_grains"] = info["n_grains"]
+        new["contact"] = info.get("contact")
+        new["timeout"] = wk["timeout"]
+        run.update(liggghts=new, status="running", t_dagger=float(t_dagger), duration_s=duration_s)
+        t0 = time.perf_counter()
+        try:
+            self.execute(run, progress=progress)
+            self.read_results(run)
+        except GransegError as exc:
+            run.finish("failed", str(exc), {})
+            raise
+        run.finish("complete", "", {"extend_wall_s": time.perf_counter() - t0})
+        return run
+
+
+def _contact_knobs(knobs):
+    """The contact knobs among `knobs`, strings converted to numbers."""
+    out = {}
+    for key in CONTACT_KNOBS:
+        v = (knobs or {}).get(key)
+        if v is None:
+            continue
+        if isinstance(v, str):
+            try:
+                v = float(v)
+            except ValueError:
+                raise GransegError(f"knob '{key}' = {v!r} must be a number; fix: e.g. --set "
+                                   f"{key}={CONTACT_KNOBS[key] or 1e-5}") from None
+        out[key] = v
+    return out
