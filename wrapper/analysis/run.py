@@ -174,7 +174,7 @@ def camera_stride(times, F):
         raise RunDirError(
             f"the run's frames are {dt * 1e3:.4g} ms apart but the virtual camera samples at F = {F:g} Hz "
             f"(every {1e3 / F:.4g} ms, Table 2), so frames must be written every 1/F or a whole fraction of it -- "
-            f"fix: rerun with the engine's frame interval set to {1e3 / F:.4g} ms (or {0.5e3 / F:.4g} ms)")
+            f"fix: rerun with `--set output_interval={1 / F:.6g}` (seconds; or a whole fraction of it)")
     return k
 
 
