@@ -1,0 +1,133 @@
+"""YADE backend: contact calibration (replica), single impacts and a short window run with the real YADE binary."""
+import math
+import os
+import subprocess
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from wrapper import contact
+from wrapper.cases import load_case
+from wrapper.errors import EngineError, EngineNotFound, GransegError
+from wrapper.engines import get_engine
+from wrapper.engines.yade import (YadeEngine, replica_impact, run_impacts, run_yade_script, viscel_constants,
+                                  yade_contact_table)
+
+TARGETS = ("A", "B", "bumps", "chain", "camera_side", "far_side")
+
+
+def test_replica_settings_hit_targets_and_compensate_wall_mass():
+    """Replica of YADE's law with the chosen settings gives e and beta0; wall settings compensate m_yade = m/2."""
+    case = load_case("test-II")
+    pairs, dt, _ = yade_contact_table(case)
+    assert dt > 0 and dt < min(p.t_contact for p in pairs) / 40
+    for p in pairs:
+        kn, cn, ks, cs = viscel_constants(p.tc, p.en, p.et, p.m_yade)
+        e, beta, dur = replica_impact(kn, cn, ks, cs, p.meff, p.mu, p.psi_cal, dt)
+        assert e == pytest.approx(p.e, abs=1e-6)
+        assert beta == pytest.approx(p.beta0_used, abs=1e-6)
+        if p.b in contact.WALL_KEYS:
+            # YADE sees half the real mass against a wall: the real contact lasts about sqrt(2) times the setting
+            assert dur / p.tc == pytest.approx(math.sqrt(2), rel=0.05)
+            assert p.en < p.e       # restitution setting pre-compensated downwards
+        else:
+            assert dur / p.tc == pytest.approx(1.0, rel=0.05)
+
+
+def test_naive_settings_would_miss_wall_targets():
+    """Without the compensation (tc, en, et = targets) a wall impact misses e by more than the 1 % tolerance."""
+    case = load_case("test-II")
+    pairs, dt, _ = yade_contact_table(case)
+    p = next(q for q in pairs if q.b == "camera_side")
+    kn, cn, ks, cs = viscel_constants(p.t_contact, p.e, p.beta0, p.m_yade)
+    e, _, _ = replica_impact(kn, cn, ks, cs, p.meff, p.mu, p.psi_cal, dt)
+    assert abs(e - p.e) > 0.01 * p.e
+
+
+def _impacts(case, fractions):
+    out = []
+    for s in ("A", "B"):
+        for t in TARGETS:
+            imp = case.impact(s, t)
+            for f in fractions:
+                out.append(dict(sphere=s, target=t, psi1=f * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)))
+    return out
+
+
+@pytest.mark.yade
+@pytest.mark.parametrize("name", ["test-I", "test-II"])
+def test_single_impacts_reproduce_walton(name, tmp_path):
+    """Real YADE impacts: e within 1 % and sticking-regime beta within 0.03, sphere-sphere, rods and flat walls,
+    each impact touching exactly one body."""
+    case = load_case(name)
+    res = run_impacts(case, _impacts(case, (0.1, 0.3)), tmp_path)
+    bad = []
+    for r in res:
+        target = r.get("other") or contact.TYPE_KEYS[r["mat"]]
+        imp = case.impact(r["sphere"], target)
+        if abs(r["e"] - imp.e) > 0.01 * imp.e or abs(r["beta"] - imp.beta0) > 0.03 or r["max_contacts"] != 1:
+            bad.append((r["sphere"], target, round(r["psi1"], 3), r["e"], imp.e, r["beta"], imp.beta0,
+                        r["max_contacts"]))
+    assert not bad, bad
+
+
+@pytest.mark.yade
+def test_sliding_impact_follows_coulomb(tmp_path):
+    """Far into the sliding regime beta follows Walton's sliding branch -1 + (7/2) mu (1 + e) / psi1."""
+    case = load_case("test-II")
+    imp = case.impact("A", "A")
+    psi1 = 3.0 * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)
+    (r,) = run_impacts(case, [dict(sphere="A", target="A", psi1=psi1)], tmp_path)
+    assert r["beta"] == pytest.approx(float(contact.walton_beta(psi1, imp.e, imp.mu_f, imp.beta0)), abs=0.03)
+
+
+@pytest.mark.yade
+def test_short_window_run_shears_the_bed(tmp_path):
+    """A bed started at rest is dragged by the moving chain rods (and not by the stationary ones)."""
+    from wrapper.initial import make_initial_state
+    from wrapper.runner import build_scene, run
+    case = load_case("test-II")
+    scene = build_scene(case, "window")
+    st = make_initial_state(case, scene, seed=7)
+    st.v[:] = 0.0
+    rd = run(case, "yade", "window", t_dagger=0.2, out=tmp_path / "run", knobs={"n_frames": 2}, state=st,
+             progress=False)
+    assert rd.status == "complete" and rd.n_frames == 3
+    assert len(list(rd.vtk_dir.glob("particles_*.vtu"))) == 3
+    f0, f1 = rd.frame(0), rd.frame(-1)
+    assert f1.t == pytest.approx(0.2 * case.time_scale, rel=1e-3)
+    np.testing.assert_array_equal(f1.id, st.id)
+    Y, U = case.cell.Y, case.U
+    near_chain = f1.x[:, 1] > Y - 2.5 * case.cell.d
+    near_still = f1.x[:, 1] < 2.5 * case.cell.d
+    assert f1.v[near_chain, 0].mean() > 0.05 * U
+    assert abs(f1.v[near_still, 0].mean()) < 0.5 * f1.v[near_chain, 0].mean()
+    assert (f1.x[:, 0] >= 0).all() and (f1.x[:, 0] < scene.Lx).all()
+    assert (np.abs(f1.x[:, 2]) < 0.5 * case.cell.Z).all()
+    assert rd.record["stats"]["yade_max_overlap_m"] < 0.05 * f1.radius.min()
+
+
+def test_track_scene_is_refused_clearly():
+    with pytest.raises(GransegError, match="not available in YADE"):
+        get_engine("yade").check_scene("track")
+
+
+def test_missing_binary_names_the_package(monkeypatch):
+    monkeypatch.setenv("GRANSEG_YADE_COMMAND", "/nonexistent/yade-binary")
+    with pytest.raises(EngineNotFound, match="apt-get install yade"):
+        YadeEngine().check_available()
+
+
+def test_bad_panel_fraction_is_rejected(tmp_path):
+    eng = YadeEngine()
+    with pytest.raises(GransegError, match="panel_fraction"):
+        eng.write_input(None, load_case("test-II"), None, None, 1.0, {"panel_fraction": 0.7})
+
+
+@pytest.mark.yade
+def test_script_failure_shows_yade_traceback(tmp_path):
+    (tmp_path / "bad.py").write_text("O.bodies.append(utils.sphere((0, 0, 0), 1.0))\nraise ValueError('boom here')\n")
+    with pytest.raises(EngineError, match="boom here") as exc:
+        run_yade_script("bad.py", tmp_path)
+    assert "Traceback" in str(exc.value)
