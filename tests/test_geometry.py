@@ -282,3 +282,23 @@ def test_write_scene_meshes_names(tmp_path, case):
         f"test-I_window_{n}.stl" for n in ("chain", "stationary", "side_camera", "side_far"))
     with pytest.raises(GransegError, match="n_arc"):
         scene_meshes(window_scene(case), n_arc=1)
+
+
+def test_adapter_pieces_match_the_scene(track):
+    from wrapper.geometry.mesh import chain_rods_mesh, loop_wall_mesh, stationary_rods_mesh
+    V, F = stationary_rods_mesh(track, n_seg=6)
+    assert len(F) == track.n_stationary * 6 * 2
+    c = V[F].mean(axis=1)
+    _, e = spine_distance(c[:, :2], track.L)
+    assert np.all(np.sum(triangle_normals(V, F)[:, :2] * e, axis=1) < 0)          # face inward, to the grains
+    V, F = chain_rods_mesh(track, t=0.0, rods=np.arange(10))
+    assert len(F) == 10 * 8 * 2
+    for R, facing, sign in ((track.Rc, "out", 1), (track.R_outer, "in", -1)):
+        V, F = loop_wall_mesh(track, R, facing=facing)
+        rho, e = spine_distance(V[:, :2], track.L)
+        assert np.allclose(rho, R)
+        c = V[F].mean(axis=1)
+        _, e = spine_distance(c[:, :2], track.L)
+        assert np.all(sign * np.sum(triangle_normals(V, F)[:, :2] * e, axis=1) > 0.99)
+    with pytest.raises(GransegError, match="facing"):
+        loop_wall_mesh(track, track.Rc, facing="up")

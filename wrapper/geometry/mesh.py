@@ -278,6 +278,41 @@ def chain_section_meshes(scene, t=0.0, n_arc=DEFAULT_N_ARC, n_z=DEFAULT_N_Z):
             for k, name in enumerate(REGIONS)}
 
 
+def chain_rods_mesh(scene, t=0.0, n_seg=DEFAULT_N_ARC, rods=None, n_z=DEFAULT_N_Z):
+    """Track chain rods at time t [s] as separate half tubes (no base): (V, F), normals facing the grains.
+
+    rods: optional indices (k,) into the chain rods (e.g. one section); n_seg: facets per half circle."""
+    _check_knobs(n_seg, n_z, 1.0)
+    xy, tg, nm, _ = scene.chain_rods(t)
+    if rods is not None:
+        rods = np.asarray(rods, dtype=np.int64)
+        xy, tg, nm = xy[rods], tg[rods], nm[rods]
+    return rods_mesh(xy, tg, nm, scene.d, scene.Z, n_seg, n_z)
+
+
+def stationary_rods_mesh(scene, n_seg=DEFAULT_N_ARC, n_z=DEFAULT_N_Z):
+    """Track stationary rods alone (half tubes, no base strips): (V, F), normals facing the grains.
+
+    Pair it with `loop_wall_mesh(scene, scene.R_outer, "in")` for the base; the "stationary" piece of
+    `track_meshes` is the same boundary as one crack-free sheet (rods + strips): do not use both, coincident
+    surfaces would double the contact forces."""
+    _check_knobs(n_seg, n_z, 1.0)
+    xy, tg, nm, _ = scene.stationary_frames()
+    return rods_mesh(xy, tg, nm, scene.d, scene.Z, n_seg, n_z)
+
+
+def loop_wall_mesh(scene, R, facing="out", max_edge=DEFAULT_MAX_EDGE, n_z=DEFAULT_N_Z):
+    """Smooth race-track wall through the loop of radius R [m] (straights at y = +-R, semicircles about the
+    sprocket axes), height Z: (V, F). facing "out": normals away from the spine (the chain base, R = Rc);
+    "in": towards it (the outer base, R = Rc + Y)."""
+    if facing not in ("in", "out"):
+        raise MeshError(f"loop wall facing = {facing!r}: must be 'in' or 'out' -- fix: 'out' for the chain base")
+    _check_knobs(2, n_z, max_edge)
+    s = _loop_samples(scene.L, R, max_edge)
+    base = loop_frame(s, scene.L, R)[0]
+    return extrude(base, -0.5 * scene.Z, 0.5 * scene.Z, n_z, closed=True, flip=(facing == "in"))
+
+
 def scene_meshes(scene, n_arc=DEFAULT_N_ARC, n_z=DEFAULT_N_Z, max_edge=DEFAULT_MAX_EDGE, t=0.0):
     """All boundary pieces of a window or track scene: dict name -> (V (n, 3) [m], F (m, 3) int64)."""
     if scene.kind == "window":
