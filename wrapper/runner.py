@@ -4,6 +4,8 @@ case -> scene geometry -> initial state -> engine.write_input -> execute -> read
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from pathlib import Path
 
@@ -22,13 +24,25 @@ def build_scene(case, scene_kind, n_periods=None):
     raise GransegError(f"unknown scene '{scene_kind}'; choose 'window' or 'track'")
 
 
+def run_key(case, engine_name, scene_kind, t_dagger, knobs, seed, n_periods, state):
+    """Hash of everything that determines a run's result (for reusing finished runs)."""
+    h = hashlib.sha256(json.dumps({"case": case.digest(), "engine": engine_name, "scene": scene_kind,
+                                   "t_dagger": t_dagger, "knobs": knobs, "seed": seed, "n_periods": n_periods},
+                                  sort_keys=True, default=str).encode())
+    for a in (state.x, state.v, state.omega, state.species, state.radius):
+        h.update(a.tobytes())
+    return h.hexdigest()[:20]
+
+
 def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, seed=12345, state=None,
-        n_periods=None, overwrite=False, progress=True, command=None):
+        n_periods=None, overwrite=False, progress=True, command=None, reuse=False):
     """Simulate `case` with `engine` ("reference", "liggghts", "yade") for `t_dagger` (t U / Y; default the
     case's Table 2 value) and return the finished RunDir.
 
     Everything that can be checked is checked before the run directory is created, so bad input leaves no output.
     A failure marks the run "failed" with the message; frames written so far stay readable.
+    reuse=True returns the run already in `out` if it finished with identical inputs (same run_key); otherwise
+    the folder is replaced.
     """
     eng = get_engine(engine) if isinstance(engine, str) else engine
     eng.check_scene(scene_kind)
@@ -43,8 +57,18 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
     if state is None:
         from .initial import make_initial_state
         state = make_initial_state(case, scene, seed=seed)
+    key = run_key(case, eng.name, scene_kind, t_dagger, knobs, seed, n_periods, state)
+    if reuse and (out / "record.json").exists():
+        try:
+            old = RunDir.open(out)
+            if old.is_complete and old.record.get("run_key") == key:
+                return old
+        except GransegError:
+            pass
+        overwrite = True
     rd = RunDir.create(out, case=case, engine=eng.name, scene=scene, knobs=knobs, seed=seed, command=command,
                        engine_version=eng.version(), duration_s=duration_s, t_dagger=t_dagger, overwrite=overwrite)
+    rd.record["run_key"] = key
     t0 = time.perf_counter()
     try:
         state.save(rd.input_dir / "initial.npz")

@@ -1,0 +1,45 @@
+"""`granseg crosscheck CASE --engines reference,liggghts[,yade] [--duration TDAGGER]`."""
+from __future__ import annotations
+
+from ..cases import load_case
+from ..errors import GransegError
+from ._common import add_case_argument, parse_knobs
+
+
+def register(sub):
+    p = sub.add_parser("crosscheck", help="run the periodic window in several engines from one initial state and "
+                                          "compare their profiles in units of the combined standard error")
+    add_case_argument(p)
+    p.add_argument("--engines", default="reference,liggghts",
+                   help="comma-separated engines; the first is the reference of the comparison")
+    p.add_argument("--duration", type=float, default=30.0, help="simulated t-dagger for every engine (default 30)")
+    p.add_argument("--from", dest="t_from", type=float, default=None, metavar="TDAGGER",
+                   help="start of the averaging window (default: second half of the runs)")
+    p.add_argument("--slices", type=int, default=12, help="slices across the gap (default 12)")
+    p.add_argument("--seed", type=int, default=12345)
+    p.add_argument("--set", action="append", metavar="ENGINE.KEY=VALUE",
+                   help="engine setting, e.g. liggghts.dt_factor=0.02 (repeatable)")
+    p.add_argument("--out", default=None, help="output folder (default runs/crosscheck-CASE)")
+    p.add_argument("--no-reuse", action="store_true", help="rerun even if identical finished runs exist")
+    p.set_defaults(func=_crosscheck)
+
+
+def _crosscheck(args):
+    from ..crosscheck import crosscheck
+    case = load_case(args.case)
+    engines = [e.strip() for e in args.engines.split(",") if e.strip()]
+    knobs = {}
+    for k, v in parse_knobs(args.set).items():
+        if "." not in k:
+            raise GransegError(f"--set {k}={v}: name the engine, e.g. liggghts.{k}={v}")
+        eng, key = k.split(".", 1)
+        knobs.setdefault(eng, {})[key] = v
+    res = crosscheck(case, engines, args.duration, args.out or f"runs/crosscheck-{case.name}", knobs=knobs,
+                     seed=args.seed, t_from_dagger=args.t_from, n_slices=args.slices, reuse=not args.no_reuse)
+    for e, rd in res.runs.items():
+        st = rd.record.get("stats", {})
+        print(f"{e:10s} {rd.path}  wall {st.get('wall_time_s', float('nan')):8.1f} s")
+    for line in res.verdict:
+        print(line)
+    print(f"wrote {res.figure} and {res.figure.parent / 'crosscheck_summary.csv'}")
+    return 0

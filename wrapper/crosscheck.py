@@ -1,0 +1,104 @@
+"""Engines cross-check on the periodic window: the same case, the same initial state, the same duration, the same
+averaging window in every engine; profiles compared slice by slice in units of the combined standard error.
+
+This is what the reference DEM exists for: where a soft-sphere engine departs from the hard-sphere reference beyond
+noise, the report names the quantity, species and slices.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .errors import GransegError
+
+Z_LIMIT = 3.0   # |difference| / combined standard error beyond which a slice counts as a disagreement
+
+
+@dataclass
+class CrosscheckResult:
+    runs: dict                  # engine -> RunDir
+    profiles: dict              # engine -> AnalysisResult (wrapper.analysis.run)
+    detail: pd.DataFrame        # per engine pair, slice, species, quantity: diff, se, z
+    summary: pd.DataFrame       # per engine pair, species, quantity: rms_diff, rms_z, max_abs_z, agree
+    figure: Path
+    verdict: list = field(default_factory=list)   # one line per compared engine
+
+    @property
+    def agree(self):
+        return bool(len(self.summary)) and bool(self.summary.agree.all())
+
+
+def disagreements(detail, z_limit=Z_LIMIT):
+    """Rows of a compare table whose |z| exceeds z_limit, as short 'quantity species @ y/Y=..' strings."""
+    bad = detail[np.abs(detail.z) > z_limit]
+    out = []
+    for (q, sp), d in bad.groupby(["quantity", "species"], sort=False):
+        ys = ", ".join(f"{y:.2f}" for y in d.y_over_Y.values[:6])
+        more = f" (+{len(d) - 6} more)" if len(d) > 6 else ""
+        out.append(f"{q} [{sp}] at y/Y = {ys}{more} (max |z| = {np.abs(d.z).max():.1f})")
+    return out
+
+
+def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_dagger=None, n_slices=12,
+               n_blocks=8, n_periods=None, reuse=True, progress=True):
+    """Run the window in each engine of `engines` (the first is the reference of the comparison) from one initial
+    state and compare their profiles.
+
+    knobs: {engine: {setting: value}}; t_dagger: simulated t U / Y for every engine; t_from_dagger: start of the
+    averaging window (default: second half). Writes out_dir/<engine>/ run directories, crosscheck_detail.csv,
+    crosscheck_summary.csv and crosscheck.png. All engines are checked for availability before anything runs.
+    """
+    from .analysis.compare import compare_profiles, summarize_comparison
+    from .analysis.run import run_profiles
+    from .engines import get_engine
+    from .figures import plot_compare
+    from .initial import make_initial_state
+    from .runner import build_scene, run
+
+    engines = list(engines)
+    if len(engines) < 2:
+        raise GransegError("--engines needs at least two engines to compare, e.g. reference,liggghts")
+    adapters = {e: get_engine(e) for e in engines}
+    for a in adapters.values():
+        a.check_scene("window")
+        a.check_available()
+    knobs = knobs or {}
+    out_dir = Path(out_dir)
+    scene = build_scene(case, "window", n_periods=n_periods)
+    state = make_initial_state(case, scene, seed=seed)
+    runs, profiles = {}, {}
+    for e in engines:
+        runs[e] = run(case, adapters[e], "window", t_dagger=t_dagger, out=out_dir / e, knobs=knobs.get(e),
+                      seed=seed, state=state, n_periods=n_periods, reuse=reuse, progress=progress)
+        profiles[e] = run_profiles(runs[e].path, t_from_dagger=t_from_dagger, n_slices=n_slices, n_blocks=n_blocks)
+    ref = engines[0]
+    details, summaries, verdict = [], [], []
+    for e in engines[1:]:
+        det = compare_profiles(profiles[e].table, profiles[ref].table)
+        det.insert(0, "engine", e)
+        det.insert(1, "reference", ref)
+        summ = summarize_comparison(det)
+        summ.insert(0, "engine", e)
+        summ.insert(1, "reference", ref)
+        details.append(det)
+        summaries.append(summ)
+        bad = disagreements(det)
+        n_q = len(summ)
+        n_ok = int(summ.agree.sum())
+        if not bad and n_ok == n_q:
+            verdict.append(f"{e} agrees with {ref} within noise: every quantity has rms z < 2 and no slice has "
+                           f"|z| > {Z_LIMIT:g}")
+        else:
+            verdict.append(f"{e} vs {ref}: {n_ok}/{n_q} quantities agree (rms z < 2); beyond {Z_LIMIT:g} standard "
+                           f"errors: " + ("; ".join(bad) if bad else "none"))
+    detail = pd.concat(details, ignore_index=True)
+    summary = pd.concat(summaries, ignore_index=True)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    detail.to_csv(out_dir / "crosscheck_detail.csv", index=False, float_format="%.6g")
+    summary.to_csv(out_dir / "crosscheck_summary.csv", index=False, float_format="%.6g")
+    fig = plot_compare([(profiles[e].table, profiles[e].meta) for e in engines], out_dir / "crosscheck.png")
+    (out_dir / "crosscheck_verdict.txt").write_text("\n".join(verdict) + "\n")
+    return CrosscheckResult(runs, profiles, detail, summary, Path(fig), verdict)
