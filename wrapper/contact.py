@@ -172,7 +172,8 @@ def zeta_t_for_beta(beta0, zeta_n, zeta_t_max=3.0):
 
 @njit(cache=True)
 def simulate_hooke_impact(kn, kt, gamman, gammat, mu, meff, vn, vt, dt, phase=0.0, max_steps=200000):
-    """Replay one impact exactly as LIGGGHTS integrates it; returns (e, beta) = (-u'/u, -w'/w).
+    """Replay one impact exactly as LIGGGHTS integrates it; returns (e, beta, q) with e = -u'/u, beta = -w'/w and
+    q = (integral of Fn dt) / (integral of |Fn| dt), the share of the Coulomb limit that Walton's model counts.
 
     A 1-D image of `hooke/stiffness tangential history` under velocity-Verlet (`nve/sphere`): forces use the
     half-step velocities; normal Fn = kn delta + meff gamman u (u: approach speed); the tangential spring
@@ -193,6 +194,7 @@ def simulate_hooke_impact(kn, kt, gamman, gammat, mu, meff, vn, vt, dt, phase=0.
     sep, u, w, s = gap, vn, vt, 0.0
     fn = ft = 0.0
     touched = False
+    imp = imp_abs = 0.0
     for _ in range(max_steps):
         u -= 0.5 * dt * fn / meff
         w += 0.5 * dt * 3.5 * ft / meff
@@ -200,6 +202,8 @@ def simulate_hooke_impact(kn, kt, gamman, gammat, mu, meff, vn, vt, dt, phase=0.
         if sep < 0.0:
             touched = True
             fn = -kn * sep + meff * gamman * u
+            imp += fn * dt
+            imp_abs += abs(fn) * dt
             s += w * dt
             fts = -kt * s
             cap = mu * abs(fn)
@@ -216,13 +220,15 @@ def simulate_hooke_impact(kn, kt, gamman, gammat, mu, meff, vn, vt, dt, phase=0.
         u -= 0.5 * dt * fn / meff
         w += 0.5 * dt * 3.5 * ft / meff
     beta = -w / vt if vt != 0.0 else np.nan
-    return -u / vn, beta
+    q = imp / imp_abs if imp_abs > 0.0 else 1.0
+    return -u / vn, beta, q
 
 
 #: sticking-regime incidences used to calibrate gammat, as fractions of Walton's crossover psi_c, and the
 #: step phases averaged over (an impact's beta depends a little on where it falls between steps)
 CALIBRATION_PSI_FRACTIONS = (0.1, 0.25, 0.4)
 CALIBRATION_PHASES = (0.0, 0.25, 0.5, 0.75)
+SLIDING_PSI_FRACTION = 3.0
 
 
 def calibrate_pair(e, mu_f, beta0, kn, meff, dt, v_ref, zeta_t_max=3.0):
@@ -231,8 +237,14 @@ def calibrate_pair(e, mu_f, beta0, kn, meff, dt, v_ref, zeta_t_max=3.0):
     kt = (2/7) kn.
 
     Starts from the analytic values (`gamman_from_e`, `zeta_t_for_beta`) and root-finds on the replay, so the
-    time-discretisation error at this dt and the end-of-contact loss are both compensated.
-    Returns (gamman, gammat, zeta_t, capped).
+    time-discretisation error at this dt and the end-of-contact loss are both compensated. The friction
+    coefficient given to LIGGGHTS is root-found too, so that at psi1 = SLIDING_PSI_FRACTION psi_c the replay sits
+    on Walton's sliding branch psi2 = psi1 - (7/2) mu_f (1 + e): LIGGGHTS caps the tangential force with |Fn|
+    (friction also acts in the attractive end of a damped contact) and adds the tangential damping uncapped
+    while the spring is below the cap, so strongly damped pairs slide with too much friction at mu = mu_f
+    (ceramic on aluminium, e = 0.61: psi2 = 1.26 instead of 1.41 at 4 psi_c). gammat and mu are alternated
+    three times (each changes the other's target a little).
+    Returns (gamman, gammat, zeta_t, capped, mu_engine).
     """
     kt = 2.0 / 7.0 * kn
     w0 = math.sqrt(kn / meff)
@@ -249,24 +261,40 @@ def calibrate_pair(e, mu_f, beta0, kn, meff, dt, v_ref, zeta_t_max=3.0):
     gn = 2.0 * zn * w0
     if mu_f <= 0.0:          # no sticking regime: tangential spring irrelevant, keep the analytic damping
         zt, capped = zeta_t_for_beta(beta0, zn0, zeta_t_max)
-        return gn, 4.0 / 7.0 * zt * w0, zt, capped
+        return gn, 4.0 / 7.0 * zt * w0, zt, capped, 0.0
     psi_c = psi1_crossover(e, mu_f, beta0)
     psis = [f * psi_c for f in CALIBRATION_PSI_FRACTIONS]
+    psi_s = SLIDING_PSI_FRACTION * psi_c
+    target_s = psi_s - 3.5 * mu_f * (1.0 + e)         # Walton's sliding branch
 
-    def beta_of(zt):
+    def beta_of(zt, mu):
         gt = 4.0 / 7.0 * zt * w0
-        return sum(simulate_hooke_impact(kn, kt, gn, gt, mu_f, meff, v_ref, p * v_ref, dt, ph)[1]
+        return sum(simulate_hooke_impact(kn, kt, gn, gt, mu, meff, v_ref, p * v_ref, dt, ph)[1]
                    for p in psis for ph in CALIBRATION_PHASES) / (len(psis) * len(CALIBRATION_PHASES))
 
-    b_max, b_min = beta_of(0.0), beta_of(zeta_t_max)
-    if beta0 >= b_max:
-        raise CaseError("pairs.*.beta0", f"beta0 = {beta0} exceeds {b_max:.3f}, the largest sticking restitution "
-                        "of the hooke/stiffness model with kt = 2/7 kn (gammat = 0)",
-                        "use a smaller beta0 or another contact model")
-    if beta0 <= b_min:
-        return gn, 4.0 / 7.0 * zeta_t_max * w0, zeta_t_max, True
-    zt = brentq(lambda z: beta_of(z) - beta0, 0.0, zeta_t_max, xtol=1e-8)
-    return gn, 4.0 / 7.0 * zt * w0, zt, False
+    def psi2_sliding(zt, mu):
+        gt = 4.0 / 7.0 * zt * w0
+        return -psi_s * sum(simulate_hooke_impact(kn, kt, gn, gt, mu, meff, v_ref, psi_s * v_ref, dt, ph)[1]
+                            for ph in (0.0, 0.5)) / 2.0
+
+    # alternate: gammat for beta0 at the current friction, then friction for Walton's sliding branch
+    mu_eng = mu_f * simulate_hooke_impact(kn, kt, gn, 0.0, 0.0, meff, v_ref, 0.0, dt)[2]
+    zt, capped = 0.0, False
+    for _ in range(3):
+        b_max, b_min = beta_of(0.0, mu_eng), beta_of(zeta_t_max, mu_eng)
+        if beta0 >= b_max:
+            raise CaseError("pairs.*.beta0", f"beta0 = {beta0} exceeds {b_max:.3f}, the largest sticking restitution "
+                            "of the hooke/stiffness model with kt = 2/7 kn (gammat = 0)",
+                            "use a smaller beta0 or another contact model")
+        if beta0 <= b_min:
+            zt, capped = zeta_t_max, True
+        else:
+            zt, capped = brentq(lambda z: beta_of(z, mu_eng) - beta0, 0.0, zeta_t_max, xtol=1e-8), False
+        f = lambda m: psi2_sliding(zt, m) - target_s
+        lo, hi = 0.3 * mu_f, 1.5 * mu_f
+        if f(lo) * f(hi) < 0:
+            mu_eng = brentq(f, lo, hi, xtol=1e-9 * mu_f)
+    return gn, 4.0 / 7.0 * zt * w0, zt, capped, mu_eng
 
 
 # ---------------------------------------------------------------- pairs of a case
@@ -314,7 +342,8 @@ def pair_table(case):
 class HookeParams:
     """Per-type-pair hooke/stiffness matrices for LIGGGHTS; all arrays (N_TYPES, N_TYPES), symmetric, wall-wall 0.
 
-    kn, kt [N/m]; gamman, gammat [1/s] (multiplied by meff in the force); mu [-]; tc [s]; meff [kg];
+    kn, kt [N/m]; gamman, gammat [1/s] (multiplied by meff in the force); mu: the engine's friction [-] (mu_f q,
+    see `calibrate_pair`); mu_f: Table 1's friction [-]; tc [s]; meff [kg];
     e, beta0 (targets) and zeta_n, zeta_t [-]; dt [s]; v_ref [m/s]; knobs: the resolved knob values;
     notes: human-readable remarks (e.g. capped gammat) recorded in the deck.
     """
@@ -323,6 +352,7 @@ class HookeParams:
     gamman: np.ndarray
     gammat: np.ndarray
     mu: np.ndarray
+    mu_f: np.ndarray
     tc: np.ndarray
     meff: np.ndarray
     e: np.ndarray
@@ -352,7 +382,8 @@ class HookeParams:
 
     def to_dict(self):
         """JSON-able record of every derived number."""
-        d = {k: getattr(self, k).tolist() for k in ("kn", "kt", "gamman", "gammat", "mu", "tc", "meff", "e", "beta0",
+        d = {k: getattr(self, k).tolist() for k in ("kn", "kt", "gamman", "gammat", "mu", "mu_f", "tc", "meff", "e",
+                                                      "beta0",
                                                       "zeta_n", "zeta_t", "max_overlap")}
         d.update(dt=self.dt, v_ref=self.v_ref, knobs=dict(self.knobs), notes=list(self.notes),
                  types=list(TYPE_KEYS))
@@ -389,7 +420,7 @@ def hooke_parameters(case, knobs=None):
     k = resolve_knobs(knobs)
     v_ref = float(k["impact_speed"]) if k["impact_speed"] else float(k["impact_speed_factor"]) * case.U
     shape = (N_TYPES, N_TYPES)
-    mats = {n: np.zeros(shape) for n in ("kn", "kt", "gamman", "gammat", "mu", "tc", "meff", "e", "beta0",
+    mats = {n: np.zeros(shape) for n in ("kn", "kt", "gamman", "gammat", "mu", "mu_f", "tc", "meff", "e", "beta0",
                                          "zeta_n", "zeta_t", "max_overlap")}
     pairs = pair_table(case)
     notes = []
@@ -412,13 +443,13 @@ def hooke_parameters(case, knobs=None):
         imp = p.impact
         kn = kns[(p.i, p.j)]
         w0 = math.sqrt(kn / p.meff)
-        gn, gt, zt, capped = calibrate_pair(imp.e, imp.mu_f, imp.beta0, kn, p.meff, dt, v_ref,
-                                            float(k["zeta_t_max"]))
+        gn, gt, zt, capped, mu_eng = calibrate_pair(imp.e, imp.mu_f, imp.beta0, kn, p.meff, dt, v_ref,
+                                                    float(k["zeta_t_max"]))
         if capped:
             notes.append(f"{p.a}-{p.b}: beta0 = {imp.beta0} is below what zeta_t_max = {zt} reaches; gammat capped "
                          "(knob zeta_t_max)")
         zn = gn / (2.0 * w0)
-        vals = dict(kn=kn, kt=2.0 / 7.0 * kn, gamman=gn, gammat=gt, mu=imp.mu_f,
+        vals = dict(kn=kn, kt=2.0 / 7.0 * kn, gamman=gn, gammat=gt, mu=mu_eng, mu_f=imp.mu_f,
                     tc=contact_time(kn, p.meff, gn), meff=p.meff, e=imp.e, beta0=imp.beta0, zeta_n=zn, zeta_t=zt,
                     max_overlap=v_ref * max_overlap_factor(imp.e) / w0)
         for name, v in vals.items():

@@ -56,6 +56,7 @@ def contact_context(params):
         i, j = p.i, p.j
         lines.append(
             f"{i + 1}-{j + 1} {p.a}-{p.b}: e={p.impact.e:g} mu_f={p.impact.mu_f:g} beta0={p.impact.beta0:g} "
+            f"coefficientFriction={params.mu[i, j]:.5g} "
             f"meff={params.meff[i, j]:.6g} kg kn={params.kn[i, j]:.6g} N/m kt={params.kt[i, j]:.6g} N/m "
             f"gamman={params.gamman[i, j]:.6g} 1/s gammat={params.gammat[i, j]:.6g} 1/s "
             f"zeta_n={params.zeta_n[i, j]:.5f} zeta_t={params.zeta_t[i, j]:.5f} tc={params.tc[i, j]:.6g} s "
