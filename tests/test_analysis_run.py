@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wrapper.analysis.compare import compare_profiles, summarize_comparison
+from wrapper.analysis.compare import camera_vs_interior, compare_profiles, summarize_comparison
 from wrapper.analysis.run import run_camera, run_development, run_profiles
 from wrapper.cases import load_case
 from wrapper.cli import main
@@ -95,15 +95,24 @@ def test_partial_run_is_analysed_and_says_so(tmp_path, capsys):
 
 
 def test_camera_of_a_run_and_frame_rate_check(tmp_path, capsys):
-    write_gas_run(tmp_path / "c", n_frames=60)
+    write_gas_run(tmp_path / "c", n_frames=60, n=1500)
     res = run_camera(tmp_path / "c")
     assert res.meta["frame_stride"] == 2 and res.meta["n_images"] == 15 and res.meta["lost"] == 0
     t = res.table
     seen = t[(t.species != "mixture") & (t["count"] > 20)]
-    # the camera infers velocities from displacements: x 0.2 v dt per frame -> 0.2 of the simulated velocity
-    assert np.allclose(seen.uy_rms_over_U, 0.2 * SIGMA / CASE.U, rtol=0.3)
+    # the camera infers velocities from displacements over 1/F = 2 frames, each a step 0.2 v dt with an
+    # independent v: rms velocity 0.2 sigma sqrt(2) dt / (2 dt) = 0.2 sigma / sqrt(2)
+    expect = 0.2 * SIGMA / np.sqrt(2) / CASE.U
+    assert seen.uy_rms_over_U.mean() == pytest.approx(expect, rel=0.1)
+    assert np.allclose(seen.uy_rms_over_U, expect, rtol=0.35)
     assert np.allclose(seen.phi, 1.0, atol=0.5)
-    assert main(["camera", str(tmp_path / "c"), "--no-interior"]) == 0
+    # uniform mixture: the camera's phi matches the interior's (both 1); its velocities (0.2 v by construction)
+    # do not, and the check says so
+    cvi = camera_vs_interior(t, run_profiles(tmp_path / "c").table).set_index(["species", "quantity"])
+    assert cvi.loc[("A", "phi"), "rms_diff"] < 0.3
+    assert cvi.loc[("A", "uy_rms_over_U"), "rms_z"] > 5
+    assert main(["camera", str(tmp_path / "c")]) == 0
+    assert "camera vs interior" in capsys.readouterr().out
     assert (tmp_path / "c" / "camera.csv").exists() and (tmp_path / "c" / "camera_phi.png").exists()
     write_gas_run(tmp_path / "sparse", n_frames=10, dt=3.0 / CASE.F)
     with pytest.raises(RunDirError, match="frames must be written every 1/F"):

@@ -9,7 +9,7 @@ Comparisons: compare_profiles (run vs run, in standard errors), rms_vs_theory (F
 """
 
 from .camera import VirtualCamera, camera_strip_edges
-from .compare import compare_profiles, rms_vs_theory, summarize_comparison
+from .compare import camera_vs_interior, compare_profiles, rms_vs_theory, summarize_comparison
 from .development import FlowDevelopment, track_abscissa
 from .profiles import AnalysisError, TransverseProfiles, relative_number_fraction, slice_edges
 from .run import AnalysisResult, run_camera, run_development, run_profiles
@@ -17,5 +17,5 @@ from .run import AnalysisResult, run_camera, run_development, run_profiles
 __all__ = [
     "TransverseProfiles", "VirtualCamera", "FlowDevelopment", "AnalysisError", "AnalysisResult",
     "slice_edges", "camera_strip_edges", "relative_number_fraction", "track_abscissa",
-    "compare_profiles", "summarize_comparison", "rms_vs_theory", "run_profiles", "run_camera", "run_development",
+    "compare_profiles", "camera_vs_interior", "summarize_comparison", "rms_vs_theory", "run_profiles", "run_camera", "run_development",
 ]

@@ -88,3 +88,34 @@ def rms_vs_theory(profiles, theory):
                      "rms_z": float(np.sqrt(np.mean(z ** 2))) if z.size else np.nan,
                      "n_points": int(ok.sum())})
     return pd.DataFrame(rows)
+
+
+def camera_vs_interior(camera, profiles, quantities=("phi", "ux_rms_over_U", "uy_rms_over_U")):
+    """How well the virtual camera represents the interior (section 4: "profiles of phi produced by this method
+    closely represent the state of segregation in the interior").
+
+    camera: VirtualCamera.strips table; profiles: TransverseProfiles.profiles table. The interior profile is
+    interpolated linearly onto the strip centres. Returns a DataFrame per species and quantity: rms_diff,
+    rms_z (in units of the combined standard errors, the interior's interpolated), n_points.
+    """
+    rows = []
+    for sp in ("A", "B"):
+        c = camera[camera.species == sp]
+        p = profiles[profiles.species == sp]
+        for q in quantities:
+            ok_p = np.isfinite(p[q].values)
+            if ok_p.sum() < 2:
+                continue
+            yi, vi, si = p.y_over_Y.values[ok_p], p[q].values[ok_p], p[q + "_se"].values[ok_p]
+            inter = np.interp(c.y_over_Y.values, yi, vi)
+            inter_se = np.interp(c.y_over_Y.values, yi, np.nan_to_num(si))
+            diff = c[q].values - inter
+            se = np.sqrt(np.nan_to_num(c[q + "_se"].values) ** 2 + inter_se ** 2)
+            ok = np.isfinite(diff)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                z = diff[ok] / se[ok]
+            z = z[np.isfinite(z)]
+            rows.append({"species": sp, "quantity": q,
+                         "rms_diff": float(np.sqrt(np.mean(diff[ok] ** 2))) if ok.any() else np.nan,
+                         "rms_z": float(np.sqrt(np.mean(z ** 2))) if z.size else np.nan, "n_points": int(ok.sum())})
+    return pd.DataFrame(rows, columns=["species", "quantity", "rms_diff", "rms_z", "n_points"])

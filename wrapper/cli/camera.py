@@ -31,6 +31,11 @@ def _camera(args):
     p4 = plot_camera_fluctuations(res.table, res.meta, out / "camera_fluctuations.png", interior=interior)
     p5 = plot_camera_phi(res.table, res.meta, out / "camera_phi.png", interior=interior)
     m = res.meta
+    if interior is not None:
+        from ..analysis.compare import camera_vs_interior
+        cvi = camera_vs_interior(res.table, interior)
+        print("camera vs interior (section 4: the camera's phi represents the interior):")
+        print(cvi.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     print(f"{m['run']}: {m['n_images']} camera images at F = {m['F']:g} Hz (every {m['frame_stride']} frame(s)), "
           f"{m['tracked']} displacements tracked, {m['lost']} lost (moved more than a radius)")
     print_notes(res)
