@@ -1,0 +1,633 @@
+"""Off-screen pictures and movies of run directories with pyvista (no display, no X server).
+
+Every engine writes the same run directory (docs/contracts.md), so one renderer serves them all: spheres are
+drawn as glyphs with their own radii from `frames/frame_NNNNNN.npz`; the boundaries are rebuilt from the scene
+dict in `record.json`:
+
+* window: stationary hemi-cylindrical rods (axes at y = 0) and chain rods (axes at y = Y, moving along +x at U,
+  x = x0 + U t mod Lx), the flat base planes behind them, the far aluminium side wall at z = -Z/2 and the outline of
+  the camera-side glass wall at z = +Z/2;
+* track: the triangulated boundaries of `wrapper.geometry.mesh` (rods, base strips, side walls), chain rods
+  placed at time t.
+
+The camera looks through the glass wall at z = +Z/2 towards -z, with +x (the flow) to the right and +y up, so in
+the window the stationary boundary is at the bottom and the chain at the top.
+
+Head-less rendering: VTK >= 9.4 wheels pick their OpenGL window at run time (X, EGL or OSMesa). Without a
+display, `configure_offscreen` selects EGL through Mesa (Debian 12: libegl1 + libegl-mesa0 + libgl1-mesa-dri,
+software rasteriser llvmpipe), else OSMesa (libosmesa6), so no X server or Xvfb is needed. Movies: GIF through
+Pillow (a matplotlib dependency); MP4 through an `ffmpeg` executable (Debian's ffmpeg on PATH, or the one the
+PyPI package imageio-ffmpeg ships), fed raw RGB frames on a pipe.
+
+All lengths are metres, times seconds; images are (height, width, 3) uint8 RGB arrays.
+"""
+from __future__ import annotations
+
+import ctypes.util
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from .errors import GransegError, RunDirError
+from .rundir import RunDir
+
+COLOR_MODES = ("species", "speed")
+
+# Species colours (0 = A, 1 = B): hues far apart and far from the greys of the walls, so both are recognisable in
+# print, on screen and by the pixel test (tests/test_render.py).
+SPECIES_COLORS = ((0.90, 0.33, 0.05), (0.13, 0.44, 0.80))     # orange, blue (RGB in [0, 1])
+ROD_COLOR = (0.62, 0.64, 0.67)          # stainless steel rods and base strips
+WALL_COLOR = (0.80, 0.80, 0.80)         # far aluminium side wall
+GLASS_COLOR = (0.35, 0.55, 0.60)        # outline of the glass wall
+WINDOW_BOX_COLOR = (0.85, 0.10, 0.55)   # observation window x1..x2 drawn on the track
+BACKGROUND = (1.0, 1.0, 1.0)
+SPEED_CMAP = "viridis"
+
+# Facets per sphere glyph and per rod half-turn: enough to look round at the default picture size (a few mm per
+# 100 px), few enough that the ~8000 spheres of the full track stay a few million triangles.
+SPHERE_RESOLUTION = 16
+ROD_RESOLUTION = 12
+
+_VTK_WINDOW_ENV = "VTK_DEFAULT_OPENGL_WINDOW"
+_TITLE_PX = 80          # picture rows kept for the title and subtitle
+_LEGEND_PX = 70         # picture rows kept for the species legend or the speed scalar bar
+
+
+class RenderError(GransegError):
+    """Rendering is impossible here (no OpenGL back end, no movie encoder) or a render option is invalid."""
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# head-less set-up
+# ----------------------------------------------------------------------------------------------------------------
+def configure_offscreen():
+    """Make pyvista render off-screen without a display and return the VTK window class chosen.
+
+    With a DISPLAY (or WAYLAND_DISPLAY) or an explicit VTK_DEFAULT_OPENGL_WINDOW, VTK's own choice is kept.
+    Otherwise EGL is selected when libEGL is installed, else OSMesa; with neither, RenderError names the packages.
+    """
+    import pyvista as pv
+    pv.OFF_SCREEN = True
+    if os.environ.get(_VTK_WINDOW_ENV):
+        return os.environ[_VTK_WINDOW_ENV]
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return "vtkXOpenGLRenderWindow"
+    if ctypes.util.find_library("EGL"):
+        choice = "vtkEGLRenderWindow"
+    elif ctypes.util.find_library("OSMesa"):
+        choice = "vtkOSOpenGLRenderWindow"
+    else:
+        raise RenderError("no display and no head-less OpenGL library (libEGL or libOSMesa) was found; fix: install "
+                          "Debian's `libegl1 libegl-mesa0 libgl1-mesa-dri` (or `libosmesa6`), or run under a display")
+    # Read by VTK when the render window is created, so setting it here (after import) is enough.
+    os.environ[_VTK_WINDOW_ENV] = choice
+    return choice
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# frame selection
+# ----------------------------------------------------------------------------------------------------------------
+def _open(run):
+    return run if isinstance(run, RunDir) else RunDir.open(run)
+
+
+def _require_frames(run):
+    n = run.n_frames
+    if n == 0:
+        raise RunDirError(f"{run.path} has no frames to render (status: {run.status}); wait until the engine has "
+                          f"written frames/frame_000000.npz, or rerun `granseg run`")
+    return n
+
+
+def resolve_frame_index(run, spec):
+    """Frame index in [0, n_frames) from `spec`: an int (negative counts from the end), a digit string, or "last".
+
+    Raises RunDirError for an empty run directory and RenderError for an index out of range."""
+    run = _open(run)
+    n = _require_frames(run)
+    if isinstance(spec, str):
+        s = spec.strip().lower()
+        if s == "last":
+            return n - 1
+        try:
+            spec = int(s)
+        except ValueError:
+            raise RenderError(f"--frame must be an integer or 'last', got {spec!r}") from None
+    if isinstance(spec, (bool, float)) or not isinstance(spec, (int, np.integer)):
+        raise RenderError(f"frame index must be an integer or 'last', got {spec!r}")
+    i = int(spec)
+    if not -n <= i < n:
+        raise RenderError(f"--frame {i} is out of range: {run.path} has {n} frame(s), 0..{n - 1}; "
+                          "use an index in that range or 'last'")
+    return i % n
+
+
+def parse_frame_range(spec, n_frames):
+    """Frame indices from a Python-style slice string "A:B" or "A:B:STEP" (B exclusive, negatives from the end,
+    empty parts = the ends) or None (all frames). Returns a list of ints; RenderError when it selects nothing."""
+    if spec is None:
+        idx = list(range(n_frames))
+    else:
+        parts = str(spec).split(":")
+        if len(parts) not in (2, 3):
+            raise RenderError(f"--frames expects A:B or A:B:STEP, got {spec!r}")
+        try:
+            vals = [int(p) if p.strip() else None for p in parts]
+        except ValueError:
+            raise RenderError(f"--frames expects integers in A:B[:STEP], got {spec!r}") from None
+        if len(vals) == 3 and vals[2] is not None and vals[2] <= 0:
+            raise RenderError(f"--frames step must be a positive integer, got {vals[2]}")
+        idx = list(range(n_frames))[slice(*vals)]
+    if not idx:
+        raise RenderError(f"--frames {spec!r} selects no frame out of {n_frames} (0..{n_frames - 1})")
+    return idx
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# meshes
+# ----------------------------------------------------------------------------------------------------------------
+def sphere_glyphs(x, radius, resolution=SPHERE_RESOLUTION, **point_arrays):
+    """Triangulated spheres: x (N, 3) centres [m], radius (N,) [m]; extra (N,) arrays are copied to every glyph
+    vertex (for colouring). Returns a pyvista PolyData (empty for N = 0)."""
+    import pyvista as pv
+    x = np.asarray(x, dtype=float).reshape(-1, 3)
+    if len(x) == 0:
+        return pv.PolyData()
+    cloud = pv.PolyData(x)
+    cloud["radius"] = np.asarray(radius, dtype=float).reshape(-1)
+    for k, v in point_arrays.items():
+        cloud[k] = np.asarray(v).reshape(-1)
+    # A unit-radius template scaled by each sphere's radius gives the true radii.
+    geom = pv.Sphere(radius=1.0, theta_resolution=resolution, phi_resolution=resolution)
+    return cloud.glyph(scale="radius", factor=1.0, geom=geom, orient=False)
+
+
+def hemicylinders(axes, tangents, normals, d, Z, resolution=ROD_RESOLUTION):
+    """Half-cylinders of diameter d [m] with axes along z through `axes`, z in [-Z/2, Z/2], closed by half-disc
+    caps at z = +-Z/2 (the caps are what the camera sees: looking along the axes, the curved surface is edge-on).
+
+    axes (n, 2) [m]; tangents, normals (n, 2) unit vectors, normal pointing to the grains (the side the rod bulges
+    to). Returns a PolyData of n * resolution quads and 2 n caps."""
+    import pyvista as pv
+    ax = np.asarray(axes, dtype=float).reshape(-1, 2)
+    tg = np.broadcast_to(np.asarray(tangents, dtype=float).reshape(-1, 2), ax.shape)
+    nm = np.broadcast_to(np.asarray(normals, dtype=float).reshape(-1, 2), ax.shape)
+    n = len(ax)
+    if n == 0:
+        return pv.PolyData()
+    m = resolution
+    phi = np.linspace(0.0, np.pi, m + 1)[None, :, None]                  # around the half-turn
+    ring = (ax[:, None, :] - 0.5 * d * np.cos(phi) * tg[:, None, :]
+            + 0.5 * d * np.sin(phi) * nm[:, None, :]).reshape(-1, 2)      # (n (m+1), 2)
+    nr = len(ring)
+    pts = np.concatenate([np.column_stack([ring, np.full(nr, -Z / 2)]),
+                          np.column_stack([ring, np.full(nr, Z / 2)])])
+    k = (np.arange(n)[:, None] * (m + 1) + np.arange(m)[None, :]).reshape(-1)
+    quads = np.column_stack([np.full(len(k), 4), k, k + 1, k + 1 + nr, k + nr]).reshape(-1)
+    # Caps: the arc's m+1 points close into a convex half-disc polygon. They get their own copies of the points so
+    # that shading does not mix the flat cap normals with those of the curved surface.
+    arc = 2 * nr + np.arange(n)[:, None] * (m + 1) + np.arange(m + 1)[None, :]     # (n, m+1)
+    caps = np.concatenate([np.column_stack([np.full(n, m + 1), arc]).reshape(-1),
+                           np.column_stack([np.full(n, m + 1), arc[:, ::-1] + nr]).reshape(-1)])
+    return pv.PolyData(np.concatenate([pts, pts]), faces=np.concatenate([quads, caps]))
+
+
+def _row_of_rods(x_axes, y_axis, facing, d, Z):
+    """Window rods with axes at (x_axes, y_axis) bulging towards +y (facing = +1) or -y (facing = -1)."""
+    x = np.asarray(x_axes, float).reshape(-1)
+    axes = np.column_stack([x, np.full(len(x), y_axis)])
+    return hemicylinders(axes, (1.0, 0.0), (0.0, float(facing)), d, Z)
+
+
+def _box(x0, x1, y0, y1, z0, z1):
+    """Axis-aligned box surface [m]."""
+    import pyvista as pv
+    return pv.Box(bounds=(x0, x1, y0, y1, z0, z1))
+
+
+def _rect(origin, u, v):
+    """A single quad from corner `origin` spanned by vectors u, v (3,) [m]."""
+    import pyvista as pv
+    o, u, v = (np.asarray(a, float) for a in (origin, u, v))
+    return pv.PolyData(np.array([o, o + u, o + u + v, o + v]), faces=[4, 0, 1, 2, 3])
+
+
+def _periodic_images(x, half_width, Lx):
+    """x (n,) in [0, Lx) plus the images x -+ Lx of those within half_width of an end, so that a rod straddling the
+    periodic boundary shows on both sides."""
+    x = np.asarray(x, float)
+    return np.concatenate([x, x[x > Lx - half_width] - Lx, x[x < half_width] + Lx])
+
+
+def _clip_x(mesh, x0, x1):
+    """Keep the part of `mesh` with x0 <= x <= x1."""
+    if mesh.n_points == 0:
+        return mesh
+    return mesh.clip(normal=(-1, 0, 0), origin=(x0, 0, 0)).clip(normal=(1, 0, 0), origin=(x1, 0, 0))
+
+
+def scene_kind(scene):
+    """'window', 'track' or None (no scene geometry recorded) from a scene dict."""
+    if not scene:
+        return None
+    kind = scene.get("kind")
+    if kind is None and {"Lx", "chain_x0", "stationary_x"} <= set(scene):
+        kind = "window"
+    return kind
+
+
+def window_meshes(scene, t):
+    """Boundary meshes of the periodic window at time t [s] from its scene dict (fields of contracts.md).
+
+    Returns {name: (PolyData, style dict)}: stationary rods, chain rods at x = x0 + U t mod Lx, base planes
+    y = 0 and y = Y (slabs d/4 deep behind them), far side wall z = -Z/2 (opaque) and the glass wall z = +Z/2 (outline only, so it neither
+    hides nor tints the spheres)."""
+    try:
+        Lx, Y, Z, d, U = (float(scene[k]) for k in ("Lx", "Y", "Z", "d", "U"))
+        x0 = np.asarray(scene["chain_x0"], float)
+        xs = np.asarray(scene["stationary_x"], float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise RunDirError(f"the run record's scene lacks a valid window field ({exc}); it needs Lx, Y, Z, d, U, "
+                          "chain_x0 and stationary_x (wrapper.geometry.window_scene(...).to_dict())") from None
+    xc = np.mod(x0 + U * t, Lx)
+    rods_s = _clip_x(_row_of_rods(_periodic_images(xs, d / 2, Lx), 0.0, +1, d, Z), 0.0, Lx)
+    rods_c = _clip_x(_row_of_rods(_periodic_images(xc, d / 2, Lx), Y, -1, d, Z), 0.0, Lx)
+    solid = dict(color=ROD_COLOR)         # flat shading: the caps, which the camera sees, are planar
+    out = {
+        "stationary rods": (rods_s, solid),
+        "chain rods": (rods_c, solid),
+        # The flat base planes behind the rods, drawn as slabs of depth d/4 so that they show in the front view.
+        "stationary base": (_box(0, Lx, -d / 4, 0, -Z / 2, Z / 2), dict(color=ROD_COLOR)),
+        "chain base": (_box(0, Lx, Y, Y + d / 4, -Z / 2, Z / 2), dict(color=ROD_COLOR)),
+        "far wall": (_rect((0, 0, -Z / 2), (Lx, 0, 0), (0, Y, 0)), dict(color=WALL_COLOR)),
+        "glass wall": (_rect((0, 0, Z / 2), (Lx, 0, 0), (0, Y, 0)),
+                       dict(color=GLASS_COLOR, style="wireframe", line_width=2)),
+    }
+    return out
+
+
+def _poly(V, F):
+    """pyvista PolyData from vertices (n, 3) [m] and triangles (m, 3)."""
+    import pyvista as pv
+    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    return pv.PolyData(np.asarray(V, float), np.column_stack([np.full(len(F), 3), F]).reshape(-1))
+
+
+def _outline(poly):
+    """The free (boundary) edges of a surface, as lines."""
+    return poly.extract_feature_edges(boundary_edges=True, feature_edges=False, manifold_edges=False,
+                                      non_manifold_edges=False)
+
+
+def rebuild_track_scene(run):
+    """The run's TrackScene, rebuilt from its resolved case by wrapper.geometry.track_scene and checked against the
+    scene dict in the record (same chain loop and rod counts), with the recorded chain_s0 (n_chain,) [m]."""
+    import dataclasses
+    from .geometry import track_scene
+    rec = run.scene
+    scene = track_scene(run.case)
+    mism = [k for k in ("n_chain", "n_stationary") if k in rec and int(rec[k]) != int(getattr(scene, k))]
+    if "Rc" in rec and abs(float(rec["Rc"]) - scene.Rc) > 1e-9:
+        mism.append("Rc")
+    if mism:
+        raise RunDirError(f"{run.path}: the recorded track scene differs from wrapper.geometry.track_scene of the "
+                          f"run's case in {', '.join(mism)} (written by another granseg version?); rerun the case or "
+                          "render with the granseg that wrote it")
+    if "chain_s0" in rec:
+        scene = dataclasses.replace(scene, chain_s0=np.asarray(rec["chain_s0"], float))
+    return scene
+
+
+def track_meshes(run, t, scene=None):
+    """Boundary meshes of the full race track at time t [s].
+
+    The surfaces come from wrapper.geometry.mesh.track_meshes (the chain rods advanced by U t along the loop, the
+    inner base loop, the outer bumpy band, the side plates); the far plate is drawn opaque, the camera-side plate
+    as its outline, and every rod gets half-disc caps (hemicylinders), since the camera looks along the rod axes.
+    Returns {name: (PolyData, style dict)}."""
+    from .geometry import mesh as gmesh
+    scene = scene if scene is not None else rebuild_track_scene(run)
+    pieces = gmesh.track_meshes(scene, t=t)
+    xy, tg, nm, _ = scene.chain_rods(t)
+    sxy, stg, snm, _ = scene.stationary_frames()
+    solid = dict(color=ROD_COLOR)
+    out = {
+        "chain rods": (hemicylinders(xy, tg, nm, scene.d, scene.Z), solid),
+        "stationary rods": (hemicylinders(sxy, stg, snm, scene.d, scene.Z), solid),
+        "inner wall": (_poly(*pieces["inner_wall"]), solid),
+        "stationary band": (_poly(*pieces["stationary"]), solid),
+        "far wall": (_poly(*pieces["side_far"]), dict(color=WALL_COLOR)),
+        "glass wall": (_outline(_poly(*pieces["side_camera"])), dict(color=GLASS_COLOR, line_width=2)),
+        # The base lines of both boundaries as seen through the glass (their sheets are edge-on in this view).
+        "inner outline": (_outline(_poly(*pieces["inner_wall"])), dict(color=(0.3, 0.3, 0.3), line_width=2)),
+        "band outline": (_outline(_poly(*pieces["stationary"])), dict(color=(0.3, 0.3, 0.3), line_width=2)),
+    }
+    # The camera's observation window x1 <= x <= x2 in the lower straight (section 4), between the two boundaries.
+    ylo, yhi = -(scene.Rc + scene.Y), -scene.Rc
+    box = _rect((scene.x1, ylo, scene.Z / 2), (scene.x2 - scene.x1, 0, 0), (0, yhi - ylo, 0))
+    out["observation window"] = (box, dict(color=WINDOW_BOX_COLOR, style="wireframe", line_width=3))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# the renderer
+# ----------------------------------------------------------------------------------------------------------------
+def _species_label(case, k):
+    s = case.species[k]
+    return f"{s.name}: {s.material}, r = {s.radius * 1e3:.2f} mm"
+
+
+def _bounds(run, frames):
+    """(xmin, xmax, ymin, ymax, zmin, zmax) [m] of what the picture must show."""
+    sc = run.scene
+    if scene_kind(sc) == "window":
+        d = float(sc["d"])
+        return 0.0, float(sc["Lx"]), -d / 4, float(sc["Y"]) + d / 4, -float(sc["Z"]) / 2, float(sc["Z"]) / 2
+    if scene_kind(sc) == "track" and {"L", "R_outer", "d", "Z"} <= set(sc):
+        # Sprocket axes at (0, 0) and (L, 0); the outer rods' axes on the loop of radius R_outer.
+        R = float(sc["R_outer"]) + float(sc["d"]) / 2
+        return -R, float(sc["L"]) + R, -R, R, -float(sc["Z"]) / 2, float(sc["Z"]) / 2
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for f in frames:
+        if f.n:
+            lo = np.minimum(lo, (f.x - f.radius[:, None]).min(0))
+            hi = np.maximum(hi, (f.x + f.radius[:, None]).max(0))
+    if not np.all(np.isfinite(lo)):
+        lo, hi = np.full(3, -0.01), np.full(3, 0.01)
+    return lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
+
+
+def default_window_size(run, frames=(), width=None):
+    """(width, height) [px] fitting the scene's x-y extent plus room for the title and legend; both even (MP4).
+    Default width: 1200 px for a window, 2000 px for the track (about 3 px per millimetre)."""
+    if width is None:
+        width = 2000 if scene_kind(run.scene) == "track" else 1200
+    b = _bounds(run, frames)
+    w, h = b[1] - b[0], b[3] - b[2]
+    height = int(np.clip(width * h / max(w, 1e-12) * 1.04 + _TITLE_PX + _LEGEND_PX, 240, 1600))
+    return width - width % 2, height - height % 2
+
+
+class _Scene:
+    """One off-screen plotter reused for every frame of a run (pictures and movies)."""
+
+    def __init__(self, run, color, window_size, frames_for_bounds):
+        import pyvista as pv
+        configure_offscreen()
+        if color not in COLOR_MODES:
+            raise RenderError(f"--color must be one of {', '.join(COLOR_MODES)}, got {color!r}")
+        self.run, self.color = run, color
+        self.kind = scene_kind(run.scene)
+        self.case = run.case
+        self.bounds = _bounds(run, frames_for_bounds)
+        if window_size is None:
+            window_size = default_window_size(run, frames_for_bounds)
+        self.window_size = tuple(int(v) for v in window_size)
+        if len(self.window_size) != 2 or min(self.window_size) < 16:
+            raise RenderError(f"window_size must be (width, height) in pixels, each >= 16, got {window_size!r}")
+        self.pl = pv.Plotter(off_screen=True, window_size=list(self.window_size))
+        self.pl.set_background(BACKGROUND)
+        if self._want_ssaa():
+            self.pl.enable_anti_aliasing("ssaa")
+        self._legend_done = False
+        self._track = None
+        self._set_camera()
+
+    @staticmethod
+    def _want_ssaa():
+        # Supersampling doubles the rendering cost; worth it for the published pictures, not needed for checks.
+        return os.environ.get("GRANSEG_RENDER_FAST", "") == ""
+
+    def _set_camera(self):
+        """Parallel projection from the +z side looking along -z, +y up (x, the flow, to the right), framing the
+        x-y extent of the scene. Parallel, because the cell is as deep (Z) as it is wide: a perspective view would
+        show the far wall as a small inner rectangle; this one shows each rod as the half-disc of its cross-section,
+        as in the paper's Fig 1."""
+        x0, x1, y0, y1, z0, z1 = self.bounds
+        cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+        w, h = x1 - x0, y1 - y0
+        W, H = self.window_size
+        # Vertical fractions kept free for the title (top) and the legend or scalar bar (bottom).
+        top, bottom = _TITLE_PX / H, _LEGEND_PX / H
+        usable = 1.0 - top - bottom
+        half_h = max(h / 2 / usable, w / 2 * H / W / 0.96)
+        # Shift the focal point so the scene sits in the band between title and legend.
+        shift = (top - bottom) / 2 * 2 * half_h
+        cam = self.pl.camera
+        cam.parallel_projection = True
+        cam.focal_point = (cx, cy + shift, 0.0)
+        cam.position = (cx, cy + shift, z1 + 4 * max(w, h, z1 - z0))
+        cam.up = (0.0, 1.0, 0.0)
+        cam.parallel_scale = half_h
+
+    def _boundaries(self, t):
+        if self.kind == "window":
+            return window_meshes(self.run.scene, t)
+        if self.kind == "track":
+            if self._track is None:
+                self._track = rebuild_track_scene(self.run)
+            return track_meshes(self.run, t, self._track)
+        return {}
+
+    def draw(self, frame, index, n_frames):
+        """Draw `frame` (a rundir.Frame, number `index` of n_frames) and return the image (H, W, 3) uint8."""
+        pl = self.pl
+        for name, (mesh, style) in self._boundaries(frame.t).items():
+            if mesh.n_points:
+                pl.add_mesh(mesh, name=f"boundary:{name}", render=False, **style)
+        U = float(self.case.U)
+        if self.color == "species":
+            for k in (0, 1):
+                sel = frame.species == k
+                name = f"species{k}"
+                if not np.any(sel):
+                    pl.remove_actor(name, render=False)
+                    continue
+                g = sphere_glyphs(frame.x[sel], frame.radius[sel])
+                pl.add_mesh(g, name=name, color=SPECIES_COLORS[k], smooth_shading=True, specular=0.0, render=False)
+            if not self._legend_done:
+                W, H = self.window_size
+                leg = pl.add_legend([(_species_label(self.case, k), SPECIES_COLORS[k]) for k in (0, 1)],
+                                    bcolor="white", border=False, face="circle")
+                # Centred in the bottom band kept free by the camera (normalised viewport coordinates).
+                w, h = min(0.9, 420 / W), 0.8 * _LEGEND_PX / H
+                leg.SetPosition(0.5 - w / 2, 0.1 * _LEGEND_PX / H)
+                leg.SetPosition2(w, h)
+                self._legend_done = True
+        else:
+            speed = np.linalg.norm(frame.v, axis=1) / U if frame.n else np.zeros(0)
+            g = sphere_glyphs(frame.x, frame.radius, speed=speed)
+            if g.n_points:
+                # Fixed range [0, 1.2] U so that colours mean the same speed in every frame of a movie.
+                pl.add_mesh(g, name="spheres", scalars="speed", cmap=SPEED_CMAP, clim=(0.0, 1.2), render=False,
+                            smooth_shading=True, specular=0.0, show_scalar_bar=not self._legend_done,
+                            scalar_bar_args=dict(title="speed / U", color="black", vertical=False,
+                                                 position_x=0.30, position_y=0.1 * _LEGEND_PX / self.window_size[1],
+                                                 width=0.40, height=0.85 * _LEGEND_PX / self.window_size[1],
+                                                 fmt="%.1f", n_labels=4))
+                self._legend_done = True
+            else:
+                pl.remove_actor("spheres", render=False)
+        rec = self.run.record
+        t_dag = frame.t / float(self.case.time_scale)
+        title = f"{self.case.name} · {rec.get('engine', '?')} · t† = {t_dag:.2f}"
+        pl.add_text(title, position="upper_edge", font_size=14, color="black", name="title", render=False)
+        where = {"window": "periodic window, chain at the top",
+                 "track": "race track, chain = inner loop, observation window boxed"}.get(self.kind, "no scene geometry")
+        W = self.window_size[0]
+        sep = "  ·  " if W >= 1100 else "\n"          # narrow pictures: two lines instead of one cut off
+        sub = (f"{where}  ·  frame {index} of {n_frames}  ·  t = {frame.t:.4g} s  ·  {frame.n} spheres{sep}"
+               "seen through the glass wall z = +Z/2, +x to the right")
+        pl.add_text(sub, position=(10, self.window_size[1] - _TITLE_PX + (10 if W >= 1100 else -2)), font_size=8, color=(0.25, 0.25, 0.25),
+                    name="subtitle", render=False)
+        pl.renderer.reset_camera_clipping_range()
+        # screenshot() renders only the first time; every later frame needs its own render pass.
+        pl.render()
+        return pl.screenshot(return_img=True)
+
+    def close(self):
+        self.pl.close()
+
+
+def _load_frame(run, i):
+    return run.frame(i)
+
+
+def render_frame(run, index="last", color="species", out=None, window_size=None):
+    """Render one frame of a run directory to a PNG and return its path.
+
+    run: RunDir or path; index: int (negative from the end) or "last"; color: "species" (two colours with a legend)
+    or "speed" (|v| / U with a scalar bar); out: PNG path (default RUN_DIR/render/frame_NNNNNN_<color>.png);
+    window_size: (width, height) [px], default from the scene's aspect ratio."""
+    run = _open(run)
+    i = resolve_frame_index(run, index)
+    frame = _load_frame(run, i)
+    out = Path(out) if out is not None else run.path / "render" / f"frame_{i:06d}_{color}.png"
+    if out.suffix.lower() != ".png":
+        raise RenderError(f"--out must end in .png, got {out}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    sc = _Scene(run, color, window_size, [frame])
+    try:
+        img = sc.draw(frame, i, run.n_frames)
+    finally:
+        sc.close()
+    _write_png(out, img)
+    return out
+
+
+def _write_png(path, img):
+    from PIL import Image
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    Image.fromarray(np.ascontiguousarray(img)).save(tmp)
+    os.replace(tmp, path)
+
+
+def find_ffmpeg():
+    """Path of an ffmpeg executable (PATH first, then the one bundled by imageio-ffmpeg), or None."""
+    exe = shutil.which("ffmpeg")
+    if exe:
+        return exe
+    try:
+        import imageio_ffmpeg
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except Exception:            # not installed, or its binary is missing on this platform
+        return None
+
+
+def render_movie(run, out, frames=None, color="species", fps=10, window_size=None, progress=None):
+    """Render a range of frames into an animated GIF or an MP4 and return its path.
+
+    run: RunDir or path; out: path ending in .gif (Pillow) or .mp4 (H.264 through ffmpeg); frames: None (all), a
+    slice string "A:B[:STEP]" or a sequence of indices; fps: frames per second of the movie; window_size: (width,
+    height) [px]; progress: optional callable(done, total)."""
+    run = _open(run)
+    n = _require_frames(run)
+    out = Path(out)
+    fmt = out.suffix.lower()
+    if fmt not in (".gif", ".mp4"):
+        raise RenderError(f"--movie must end in .gif or .mp4, got {out}")
+    if not (isinstance(fps, (int, float)) and 0 < fps <= 100):
+        raise RenderError(f"fps must be in (0, 100], got {fps!r}")
+    if frames is None or isinstance(frames, str):
+        idx = parse_frame_range(frames, n)
+    else:
+        idx = [resolve_frame_index(run, int(i)) for i in frames]
+        if not idx:
+            raise RenderError("frames selects no frame")
+    ffmpeg = None
+    if fmt == ".mp4":
+        ffmpeg = find_ffmpeg()
+        if ffmpeg is None:
+            raise RenderError("--movie .mp4 needs an ffmpeg executable and none was found; fix: write a .gif "
+                              "instead, or install Debian's `ffmpeg` or the PyPI package `imageio-ffmpeg`")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    first = _load_frame(run, idx[0])
+    last = _load_frame(run, idx[-1]) if len(idx) > 1 else first
+    sc = _Scene(run, color, window_size, [first, last])
+    W, H = sc.window_size
+    tmp = out.with_name(f".{out.name}.tmp{fmt}")
+    try:
+        if fmt == ".gif":
+            _write_gif(sc, run, idx, n, tmp, fps, progress)
+        else:
+            _write_mp4(sc, run, idx, n, tmp, fps, ffmpeg, (W, H), progress)
+        os.replace(tmp, out)
+    finally:
+        sc.close()
+        if tmp.exists():
+            tmp.unlink()
+    return out
+
+
+def _write_gif(sc, run, idx, n, path, fps, progress):
+    from PIL import Image
+    images = []
+    for j, i in enumerate(idx):
+        img = sc.draw(_load_frame(run, i), i, n)
+        # Quantise at once (1 byte per pixel) so a long movie does not hold full RGB frames in memory.
+        images.append(Image.fromarray(img).convert("P", palette=Image.Palette.ADAPTIVE, colors=255))
+        if progress:
+            progress(j + 1, len(idx))
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=int(round(1000 / fps)),
+                   loop=0, disposal=1)
+
+
+def _write_mp4(sc, run, idx, n, path, fps, ffmpeg, size, progress):
+    W, H = size
+    cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{W}x{H}",
+           "-r", f"{fps}", "-i", "-", "-an", "-c:v", "libx264", "-pix_fmt", "yuv420p",
+           "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-f", "mp4", str(path)]
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        for j, i in enumerate(idx):
+            img = sc.draw(_load_frame(run, i), i, n)
+            if img.shape[:2] != (H, W):        # VTK may round odd sizes; keep the stream geometry fixed
+                img = _fit(img, H, W)
+            proc.stdin.write(np.ascontiguousarray(img[:, :, :3]).tobytes())
+            if progress:
+                progress(j + 1, len(idx))
+        proc.stdin.close()
+        err = proc.stderr.read().decode(errors="replace")
+        if proc.wait() != 0:
+            raise RenderError(f"ffmpeg ({ffmpeg}) failed writing {path}: {err.strip()[-400:]}; fix: write a .gif, "
+                              "or install an ffmpeg built with libx264")
+    except BrokenPipeError:
+        err = proc.stderr.read().decode(errors="replace")
+        proc.wait()
+        raise RenderError(f"ffmpeg ({ffmpeg}) stopped early: {err.strip()[-400:]}; fix: write a .gif instead") from None
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _fit(img, H, W):
+    """Crop or pad (white) an image to (H, W, 3)."""
+    out = np.full((H, W, 3), 255, np.uint8)
+    h, w = min(H, img.shape[0]), min(W, img.shape[1])
+    out[:h, :w] = img[:h, :w, :3]
+    return out
