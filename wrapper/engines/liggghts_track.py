@@ -1,0 +1,612 @@
+"""LIGGGHTS deck of the full race track with the chain moving around the closed loop (issue 4).
+
+No LIGGGHTS mover follows a closed path, so the chain is split into four sections -- lower straight (moving +x),
+right arc (about the sprocket axis (L, 0)), upper straight (moving -x) and left arc (about (0, 0)) -- each under a
+plain rigid mover, and the assignment of rods to sections is renewed every pitch time tau = p / U (engine_facts.md,
+"LIGGGHTS: geometry and motion"). Because the loop perimeter is a whole number n of pitches (the geometry adjusts
+the chain radius Rc) and tau / dt is an integer, after one tau every rod sits exactly where its neighbour sat, so a
+renewal is exact. A rod belongs, for a pitch, to the section that holds its position half a pitch later: only the
+"junction" rods, which cross a section boundary during that pitch, leave the exact path, by at most about
+(p/2)^2 / (2 Rc) (about 20 um for p = 3.2 mm, Rc = 62 mm), and are snapped back at the next renewal.
+
+Chain designs (knob ``chain``):
+
+* ``"spheres"`` (default): every rod is a column of frozen spheres of diameter d on the rod axis (centre spacing
+  ``sphere_spacing`` x d), in the chain atom type, excluded from the neighbour list among themselves, with a huge
+  density so a grain-rod contact acts as a wall contact, and not time-integrated. Each section group is driven by
+  ``fix move linear`` / ``fix move rotate``; every tau the groups are rebuilt from atom ids and the cycle number and
+  every rod is snapped to its exact path position with ``set``. Atom identities never change, so every contact
+  history survives. Side effect: ridges along z of height (d/2)(1 - sqrt(1 - (spacing/d)^2)) between spheres.
+* ``"sections"``: four STL section meshes (exact hemi-cylinder rods) under ``fix move/mesh linear`` / ``rotate``;
+  every tau the movers, the wall fix and the section meshes are unfixed and re-created at their start positions
+  (``run N post no``; ``pre no post no`` segfaults in FixMoveMesh). Each renewal loses every particle-mesh tangential
+  history, the static walls included (they share the one mesh wall fix).
+* ``"static"``: the whole chain as one static STL mesh. It does not drive the bed; it is the cost baseline of the
+  benchmark (benchmarks/bench_track_chain.py).
+
+Atom/wall types follow `wrapper.contact.TYPE_KEYS` (1 A, 2 B, 3 bumps, 4 chain, 5 camera side z = +Z/2, 6 far side
+z = -Z/2). The flat side walls are primitive planes. The outer boundary is one static mesh (`track_meshes`
+"stationary": rods with the spacing schedule, curves included, and the base strips between them, type bumps). The
+chain's base loop at radius Rc is added (far-side material, ASSUMPTION) only if a grain fits between two chain rods
+(`base_reachable`); with d = 3.2 mm rods and s_chain = 0 it cannot, and leaving it out matters: a static mesh under
+the frozen chain spheres makes LIGGGHTS' mesh neighbour list cost ~15x the grains' own work.
+
+Track coordinates (docs/contracts.md): sprocket axes at (0, 0) and (L, 0), chain rod axes on the stadium of radius
+Rc around them, counter-clockwise seen from +z; arc length s = 0 at (0, -Rc), the lower straight is s in [0, L).
+Chain rod k sits at s_k(t) = (k + 1/2) p + U t (mod n p).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import CaseError, GransegError
+from ..geometry.track import loop_frame, track_scene
+
+__all__ = [
+    "CHAIN_DESIGNS", "DEFAULT_KNOBS", "ChainLoop", "chain_loop", "pitch_steps", "resolve_track_knobs",
+    "render_track_deck", "sphere_column_ridge", "TrackDeckInfo",
+]
+
+CHAIN_DESIGNS = ("spheres", "sections", "static")
+
+#: Track-deck knobs and their defaults (units in the comments).
+DEFAULT_KNOBS = {
+    "chain": "spheres",           # chain design: "spheres" | "sections" | "static" (cost baseline, does not move)
+    "sphere_spacing": 0.25,       # centre spacing of the frozen spheres of a rod column, in rod diameters d [-]
+    "mesh_n_arc": 8,              # facets per rod half circle in STL meshes (wrapper.geometry.mesh) [-]
+    "residual_accel": "0 0 0",    # residual (KC-135 jitter) acceleration ax ay az on the grains [m/s^2], off by default
+    "output_interval": None,      # time between particle dumps [s]; default output_dtdagger * Y / U
+    "output_dtdagger": 0.5,       # time between particle dumps in units of Y / U [-]
+    "chain_dump_interval": None,  # time between chain-position dumps [s]; default output_interval
+    "vtk": True,                  # also write VTK (.vtu) particle dumps
+    "vtk_every_frames": 10,       # one VTK dump every this many particle dumps [-]
+    "skin": 0.5,                  # neighbour skin, in radii of the larger species [-]
+    "lost": "error",              # what LIGGGHTS does with a grain that leaves the box: "error" | "warn"
+    "thermo_every": 1000,         # thermo output every N steps [-]
+}
+
+# LIGGGHTS types (1-based), as in wrapper.contact.TYPE_KEYS
+T_A, T_B, T_BUMPS, T_CHAIN, T_CAMERA, T_FAR = 1, 2, 3, 4, 5, 6
+N_TYPES = 6
+CHAIN_DENSITY = 1.0e12   # kg/m^3: a frozen chain sphere outweighs a grain by ~1e12, so meff = m_grain (wall-like)
+
+
+# ---------------------------------------------------------------- the chain loop
+@dataclass(frozen=True)
+class ChainLoop:
+    """The closed chain path and its rods.
+
+    L: straight length = distance between sprocket axes [m]; Rc: chain-axis radius [m]; pitch: p = d + s_chain [m];
+    n_rods: number of rods, n p = 2 L + 2 pi Rc exactly; U: chain speed [m/s].
+    """
+    L: float
+    Rc: float
+    pitch: float
+    n_rods: int
+    U: float
+
+    @property
+    def perimeter(self):
+        """Loop length n p [m]."""
+        return self.n_rods * self.pitch
+
+    @property
+    def tau(self):
+        """Pitch time p / U [s]."""
+        return self.pitch / self.U
+
+    @property
+    def bounds(self):
+        """Arc lengths (5,) [m] of the section boundaries: lower straight, right arc, upper straight, left arc."""
+        L, a = self.L, math.pi * self.Rc
+        return np.array([0.0, L, L + a, 2 * L + a, 2 * L + 2 * a])
+
+    def s0(self):
+        """Rod arc lengths at t = 0, (n,) [m]: (k + 1/2) p."""
+        return (np.arange(self.n_rods) + 0.5) * self.pitch
+
+    def s_at(self, t):
+        """Rod arc lengths at time t [s], (n,) [m], in [0, perimeter)."""
+        return np.mod(self.s0() + self.U * t, self.perimeter)
+
+    def section_of(self, s):
+        """Section index 0..3 of arc lengths s (any shape) [m]."""
+        s = np.mod(np.asarray(s, float), self.perimeter)
+        return np.clip(np.searchsorted(self.bounds, s, side="right") - 1, 0, 3)
+
+    def xy(self, s):
+        """Points on the path at arc lengths s, shape s.shape + (2,) [m] (exact stadium, geometry.loop_frame)."""
+        return loop_frame(s, self.L, self.Rc)[0]
+
+    def outward(self, s):
+        """Unit outward normals (towards the grains) at arc lengths s, shape s.shape + (2,)."""
+        return loop_frame(s, self.L, self.Rc)[2]
+
+    def positions(self, t):
+        """Exact rod axis positions at time t [s], (n, 2) [m]."""
+        return self.xy(self.s_at(t))
+
+    def slot_sections(self):
+        """Section index driving each rod slot i in 0..n-1 during a pitch, (n,) int."""
+        return self.section_of((np.arange(self.n_rods) + 1.0) * self.pitch)
+
+    def slot_ranges(self):
+        """Cyclic slot range of each section: (4, 2) int rows (lo_j, len_j); section j drives the slots
+        lo_j, lo_j + 1, ..., lo_j + len_j - 1 (mod n). Slot i holds the rod at s = (i + 1/2) p at a pitch start and
+        goes to the section holding s + p/2, where the rod is half-way through the pitch."""
+        sec = self.slot_sections()
+        out = np.zeros((4, 2), dtype=int)
+        for j in range(4):
+            idx = np.flatnonzero(sec == j)
+            if idx.size == 0:
+                raise GransegError(f"chain section {j} holds no rod; fix: a longer straight or larger radius")
+            starts = [i for i in idx if sec[(i - 1) % self.n_rods] != j]
+            if len(starts) != 1:
+                raise GransegError("chain sections are not contiguous along the loop (internal error)")
+            out[j] = (starts[0], idx.size)
+        return out
+
+    def driven_positions(self, t):
+        """Rod positions produced by the section movers at time t [s] (rigid motion of each rod with the section it
+        was assigned at the last renewal), (n, 2) [m]: the design's path, exact except for junction rods."""
+        c = math.floor(t / self.tau + 1e-9)
+        dt = t - c * self.tau
+        s_start = np.mod(self.s0() + c * self.pitch, self.perimeter)
+        sec = self.section_of(s_start + 0.5 * self.pitch)
+        p0 = self.xy(s_start)
+        out = p0.copy()
+        d = self.U * dt
+        L, R = self.L, self.Rc
+        out[sec == 0, 0] += d
+        out[sec == 2, 0] -= d
+        for j, cx in ((1, L), (3, 0.0)):
+            m = sec == j
+            ang = d / R
+            dx, dy = p0[m, 0] - cx, p0[m, 1]
+            out[m, 0] = cx + dx * math.cos(ang) - dy * math.sin(ang)
+            out[m, 1] = dx * math.sin(ang) + dy * math.cos(ang)
+        return out
+
+
+def chain_loop(case, scene=None):
+    """The ChainLoop of a track scene (`wrapper.geometry.track_scene(case)` if scene is None): its Rc already makes
+    the loop a whole number of pitches, which is checked here because every renewal relies on it."""
+    scene = track_scene(case) if scene is None else scene
+    L, Rc, p, n = float(scene.L), float(scene.Rc), float(scene.chain_pitch), int(scene.n_chain)
+    if abs(n * p - (2 * L + 2 * math.pi * Rc)) > 1e-9 * n * p:
+        raise GransegError(f"track scene: the loop 2L + 2 pi Rc = {2 * L + 2 * math.pi * Rc:.9g} m is not a whole "
+                           f"number of chain pitches ({n} x {p} m); fix: build the scene with "
+                           "wrapper.geometry.track_scene, which adjusts Rc")
+    s0 = np.asarray(scene.chain_s0, float)
+    if s0.shape != (n,) or np.max(np.abs(s0 - (np.arange(n) + 0.5) * p)) > 1e-9 * p:
+        raise GransegError("track scene: chain rods are not at s_k = (k + 1/2) p, which the chain renewal assumes; "
+                           "fix: build the scene with wrapper.geometry.track_scene")
+    return ChainLoop(L=L, Rc=Rc, pitch=p, n_rods=n, U=float(scene.U))
+
+
+def pitch_steps(tau, dt_max):
+    """Whole number of steps per pitch time: returns (N, dt) with N = ceil(tau / dt_max), dt = tau / N [s]."""
+    if not dt_max > 0:
+        raise GransegError(f"time step must be positive, got {dt_max}; fix: check the contact knobs "
+                           "(steps_per_contact, overlap_fraction)")
+    n = int(math.ceil(tau / dt_max - 1e-9))
+    return n, tau / n
+
+
+def sphere_column_ridge(d, spacing):
+    """Ridge height [m] between neighbouring spheres of diameter d [m] spaced `spacing` [m] on a rod axis:
+    depth of the saddle below the cylinder of radius d/2, (d/2)(1 - sqrt(1 - (spacing/d)^2))."""
+    return 0.5 * d * (1.0 - math.sqrt(max(0.0, 1.0 - (spacing / d) ** 2)))
+
+
+def base_reachable(d, s, r):
+    """True if a grain of radius r [m] can touch the base plane behind a row of rods of diameter d [m] with edge
+    gap s [m]: resting on two neighbouring rods its centre is sqrt((d/2 + r)^2 - ((d + s)/2)^2) above the axes."""
+    h2 = (0.5 * d + r) ** 2 - (0.5 * (d + s)) ** 2
+    return h2 < r * r
+
+
+def resolve_track_knobs(knobs=None):
+    """DEFAULT_KNOBS overlaid with the track knobs in `knobs` (other keys are left for other layers); validated."""
+    k = dict(DEFAULT_KNOBS)
+    for key in DEFAULT_KNOBS:
+        if knobs and key in knobs and knobs[key] is not None:
+            k[key] = knobs[key]
+    if k["chain"] not in CHAIN_DESIGNS:
+        raise GransegError(f"knob 'chain' = {k['chain']!r} is not a chain design; fix: use one of "
+                           f"{', '.join(CHAIN_DESIGNS)} (e.g. --knob chain=spheres)")
+    sp = k["sphere_spacing"]
+    if isinstance(sp, bool) or not isinstance(sp, (int, float)) or not 0.0 < sp <= 0.5:
+        raise GransegError(f"knob 'sphere_spacing' = {sp!r} must be in (0, 0.5] rod diameters (ridges grow as "
+                           "spacing^2, the number of chain spheres as 1/spacing); fix: e.g. --knob sphere_spacing=0.25")
+    for key in ("mesh_n_arc", "vtk_every_frames", "thermo_every"):
+        v = k[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v or v < (2 if key == "mesh_n_arc"
+                                                                                         else 1):
+            raise GransegError(f"knob '{key}' = {v!r} must be a whole number (>= 2 for mesh_n_arc, else >= 1); "
+                               f"fix: e.g. --knob {key}={DEFAULT_KNOBS[key]}")
+        k[key] = int(v)
+    g = k["residual_accel"]
+    if isinstance(g, str):
+        g = [float(v) for v in g.replace(",", " ").split()]
+    try:
+        g = tuple(float(v) for v in g)
+    except TypeError:
+        g = ()
+    if len(g) != 3:
+        raise GransegError(f"knob 'residual_accel' = {k['residual_accel']!r} must be three numbers ax ay az "
+                           "[m/s^2]; fix: e.g. --knob residual_accel='0 0.1 0'")
+    k["residual_accel"] = g
+    if k["lost"] not in ("error", "warn"):
+        raise GransegError(f"knob 'lost' = {k['lost']!r}; fix: use 'error' (default) or 'warn'")
+    for key in ("output_interval", "chain_dump_interval", "output_dtdagger"):
+        v = k[key]
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0):
+            raise GransegError(f"knob '{key}' = {v!r} must be a positive time [s]; fix: e.g. 0.002, or drop it")
+    if not k["skin"] > 0:
+        raise GransegError(f"knob 'skin' = {k['skin']!r} must be positive (radii); fix: e.g. 0.5")
+    return k
+
+
+# ---------------------------------------------------------------- rendering
+@dataclass
+class TrackDeckInfo:
+    """What `render_track_deck` derived, recorded by the adapter (`to_dict`) and used by tests/benchmarks.
+
+    dt [s]; steps_per_pitch; n_cycles, start_cycle; n_grains; n_chain_atoms; spheres_per_rod; chain_id0 (LIGGGHTS id
+    of the first chain sphere); dump_dir; deck (path); loop (ChainLoop); R_nominal [m]; ridge [m]; meshes (names)."""
+    deck: Path
+    dump_dir: Path
+    loop: ChainLoop
+    chain: str
+    dt: float
+    steps_per_pitch: int
+    n_cycles: int
+    start_cycle: int
+    n_grains: int
+    n_chain_atoms: int
+    spheres_per_rod: int
+    chain_id0: int
+    dump_every: int
+    chain_dump_every: int
+    R_nominal: float
+    ridge: float
+    meshes: list
+
+    def to_dict(self):
+        lp = self.loop
+        return {"deck": str(self.deck), "dump_dir": str(self.dump_dir), "chain": self.chain, "dt": self.dt,
+                "steps_per_pitch": self.steps_per_pitch, "tau": lp.tau, "n_cycles": self.n_cycles,
+                "start_cycle": self.start_cycle, "n_grains": self.n_grains, "n_chain_atoms": self.n_chain_atoms,
+                "spheres_per_rod": self.spheres_per_rod, "chain_id0": self.chain_id0, "dump_every": self.dump_every,
+                "chain_dump_every": self.chain_dump_every, "Rc": lp.Rc, "R_nominal": self.R_nominal,
+                "Rc_change": lp.Rc - self.R_nominal, "n_rods": lp.n_rods, "pitch": lp.pitch,
+                "ridge": self.ridge, "meshes": list(self.meshes)}
+
+
+def _contact_context(params):
+    """The `contact` mapping read by templates/liggghts/_contacts.j2, from a wrapper.contact.HookeParams."""
+    from .. import contact as C
+    lines = []
+    for p in params.pairs:
+        i, j = p.i, p.j
+        lines.append(f"{p.a}-{p.b}: e={p.impact.e} mu_f={p.impact.mu_f} beta0={p.impact.beta0} "
+                     f"meff={params.meff[i, j]:.6g} kg kn={params.kn[i, j]:.6g} N/m tc={params.tc[i, j]:.6g} s "
+                     f"gamman={params.gamman[i, j]:.6g} gammat={params.gammat[i, j]:.6g} 1/s "
+                     f"max overlap={params.max_overlap[i, j]:.3g} m")
+    k = params.knobs
+    rule = (f"a contact time of {k['contact_time']} s" if k.get("contact_time") else
+            f"overlap <= {k['overlap_fraction']} r_min at v_ref = {params.v_ref:.4g} m/s")
+    return {"types": list(C.TYPE_KEYS), "kn_rule": rule, "pair_lines": lines, "notes": list(params.notes),
+            "tc_min": params.tc_min, "steps_per_contact": k["steps_per_contact"], "dt": params.dt,
+            "n": params.n_types, "kn": params.matrix_string("kn"), "kt": params.matrix_string("kt"),
+            "gamman": params.matrix_string("gamman"), "gammat": params.matrix_string("gammat"),
+            "mu": params.matrix_string("mu")}
+
+
+def _check_state(case, scene, state):
+    x = np.asarray(state.x, float)
+    n = len(x)
+    if n == 0:
+        raise GransegError("initial state has no grains; fix: build it with wrapper.initial.make_initial_state")
+    for name in ("v", "omega"):
+        a = np.asarray(getattr(state, name), float)
+        if a.shape != (n, 3):
+            raise GransegError(f"initial state field '{name}' has shape {a.shape}, expected ({n}, 3)")
+    sp = np.asarray(state.species)
+    if sp.shape != (n,) or not np.isin(sp, (0, 1)).all():
+        raise GransegError("initial state 'species' must be 0 (A) or 1 (B) for every grain")
+    if not np.isfinite(x).all():
+        raise GransegError("initial state has non-finite positions; fix: regenerate it")
+    half = 0.5 * scene.Z
+    rad = np.asarray(state.radius, float)
+    if np.any(np.abs(x[:, 2]) + rad > half * (1 + 1e-9)):
+        raise GransegError("initial state has grains crossing the side walls z = +-Z/2; fix: regenerate it "
+                           "for this track scene")
+    # grain centres must lie between the chain loop and the stationary loop (distance from the sprocket spine)
+    from ..geometry.track import spine_distance
+    rho, _ = spine_distance(x[:, :2], scene.L)
+    if np.any(rho < scene.Rc) or np.any(rho > scene.Rc + scene.Y):
+        raise GransegError("initial state has grains outside the track channel (between the chain loop at Rc and "
+                           "the stationary loop at Rc + Y); fix: generate it for the track scene "
+                           "(make_initial_state(case, track_scene(case)))")
+    return x, rad, sp
+
+
+def _outer_boundary(scene, gmesh, n_arc, max_edge=4e-3):
+    """Outer stationary boundary (V, F): the rods' half tubes (`mesh.rods_mesh`) plus the base loop of radius
+    Rc + Y through their axes (tiles no longer than max_edge [m] along the loop), normals towards the grains."""
+    sxy, stg, snm, _ = scene.stationary_frames()
+    rods = gmesh.rods_mesh(sxy, stg, snm, scene.d, scene.Z, n_arc=n_arc)
+    R = scene.Rc + scene.Y
+    seg = [scene.L, math.pi * R, scene.L, math.pi * R]
+    s, s0 = [], 0.0
+    for length in seg:
+        n = max(1, int(math.ceil(length / max_edge - 1e-9)))
+        s.append(s0 + np.arange(n) * length / n)
+        s0 += length
+    base = loop_frame(np.concatenate(s), scene.L, R)[0]
+    wall = gmesh.extrude(base, -0.5 * scene.Z, 0.5 * scene.Z, 1, closed=True, flip=True)   # grains inside the loop
+    return gmesh.merge(rods, wall)
+
+
+def _processors(p):
+    """`processors` grid as 'Px Py Pz' (from a list/tuple or a string), or '' for LIGGGHTS' own choice."""
+    if not p:
+        return ""
+    return " ".join(str(int(v)) for v in (p.split() if isinstance(p, str) else p))
+
+
+def _write_data(path, box, grains, chain_atoms):
+    """LAMMPS data file for atom_style sphere: Atoms `id type diameter density x y z`, Velocities
+    `id vx vy vz wx wy wz`. grains/chain_atoms: dicts of arrays (id, type, diameter, density, x (n,3), v, omega)."""
+    n = sum(len(g["id"]) for g in (grains, chain_atoms))
+    with open(path, "w") as f:
+        f.write("granseg track: grains and frozen chain spheres (SI units)\n\n")
+        f.write(f"{n} atoms\n{N_TYPES} atom types\n\n")
+        for lo, hi, ax in zip(box[0::2], box[1::2], "xyz"):
+            f.write(f"{lo:.10g} {hi:.10g} {ax}lo {ax}hi\n")
+        f.write("\nAtoms\n\n")
+        for g in (grains, chain_atoms):
+            if len(g["id"]) == 0:
+                continue
+            arr = np.column_stack([g["id"], g["type"], g["diameter"], g["density"], g["x"]])
+            np.savetxt(f, arr, fmt=["%d", "%d", "%.10g", "%.10g", "%.12g", "%.12g", "%.12g"])
+        f.write("\nVelocities\n\n")
+        for g in (grains, chain_atoms):
+            if len(g["id"]) == 0:
+                continue
+            arr = np.column_stack([g["id"], g["v"], g["omega"]])
+            np.savetxt(f, arr, fmt=["%d"] + ["%.10g"] * 6)
+
+
+def render_track_deck(case, scene, state, params, knobs, out_dir):
+    """Render the full-track LIGGGHTS deck and its inputs into `out_dir`; return the deck path.
+
+    case: wrapper.cases.Case; scene: wrapper.geometry.TrackScene; state: wrapper.initial.State in track coordinates
+    (x, v, omega (N, 3) [m, m/s, rad/s], species (N,), radius (N,) [m]); params: wrapper.contact.HookeParams (None:
+    computed from the case and the contact knobs); knobs: track knobs (DEFAULT_KNOBS) plus ``duration_s`` (simulated
+    time [s], rounded up to whole pitch times; default t_dagger Y / U) and ``start_cycle`` (pitch cycles already
+    done, for continuing a run; default 0). Writes track.in, track.data, meshes/*.stl; the deck's dumps go to
+    ``knobs['dump_dir']`` (default: a ``dump`` folder beside an ``input`` folder, else inside out_dir).
+    Grain i of the state is LIGGGHTS atom i + 1. The derived numbers are returned by `track_deck_info(out_dir)`.
+    """
+    import jinja2
+    from .. import contact as C
+    from ..geometry import mesh as gmesh
+    from templates import template_dir
+
+    knobs = dict(knobs or {})
+    k = resolve_track_knobs(knobs)
+    if getattr(scene, "kind", None) != "track":
+        raise GransegError(f"render_track_deck needs a track scene, got {getattr(scene, 'kind', scene)!r}; "
+                           "fix: pass wrapper.geometry.track_scene(case)")
+    loop = chain_loop(case, scene)
+    if params is None:
+        params = C.hooke_parameters(case, knobs)
+    steps_per_pitch, dt = pitch_steps(loop.tau, params.dt)
+    duration = knobs.get("duration_s")
+    duration = case.t_dagger * case.time_scale if duration is None else float(duration)
+    if not duration > 0:
+        raise GransegError(f"track run duration must be positive, got {duration} s; fix: --duration TDAGGER > 0")
+    start_cycle = int(knobs.get("start_cycle") or 0)
+    n_cycles = max(1, int(math.ceil(duration / loop.tau - 1e-9)))
+
+    out_dir = Path(out_dir).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    mesh_dir = out_dir / "meshes"
+    mesh_dir.mkdir(exist_ok=True)
+    dump_dir = knobs.get("dump_dir")
+    dump_dir = Path(dump_dir) if dump_dir else (out_dir.parent / "dump" if out_dir.name == "input"
+                                               else out_dir / "dump")
+    dump_dir = dump_dir.resolve()
+    dump_dir.mkdir(parents=True, exist_ok=True)
+    if k["vtk"]:
+        vtk_dir = (out_dir.parent / "vtk" if out_dir.name == "input" else out_dir / "vtk").resolve()
+        vtk_dir.mkdir(parents=True, exist_ok=True)
+    else:
+        vtk_dir = None
+
+    # ---- grains
+    x, rad, sp = _check_state(case, scene, state)
+    n_grains = len(x)
+    dens = np.array([case.species[0].density, case.species[1].density])[sp]
+    grains = {"id": np.arange(1, n_grains + 1), "type": np.where(sp == 0, T_A, T_B), "diameter": 2 * rad,
+              "density": dens, "x": x, "v": np.asarray(state.v, float), "omega": np.asarray(state.omega, float)}
+
+    # ---- chain spheres (design "spheres"): rod k, sphere j is atom chain_id0 + k m + j
+    d, Z = scene.d, scene.Z
+    chain_id0 = n_grains + 1
+    if k["chain"] == "spheres":
+        m = int(math.ceil(Z / (k["sphere_spacing"] * d) - 1e-9)) + 1
+        dz = Z / (m - 1)
+        zs = -0.5 * Z + dz * np.arange(m)
+        xy = loop.positions(start_cycle * loop.tau)
+        cx = np.repeat(xy, m, axis=0)
+        cz = np.tile(zs, loop.n_rods)
+        nc = loop.n_rods * m
+        chain_atoms = {"id": chain_id0 + np.arange(nc), "type": np.full(nc, T_CHAIN), "diameter": np.full(nc, d),
+                       "density": np.full(nc, CHAIN_DENSITY), "x": np.column_stack([cx, cz]),
+                       "v": np.zeros((nc, 3)), "omega": np.zeros((nc, 3))}
+        ridge = sphere_column_ridge(d, dz)
+    else:
+        m, dz, nc, ridge = 0, 0.0, 0, 0.0
+        chain_atoms = {"id": np.zeros(0)}
+    margin = 2.0 * d
+    Ro = scene.Rc + scene.Y
+    box = (-Ro - margin, scene.L + Ro + margin, -Ro - margin, Ro + margin, -0.5 * Z - margin, 0.5 * Z + margin)
+    data_file = out_dir / "track.data"
+    _write_data(data_file, box, grains, chain_atoms)
+
+    # ---- meshes (wrapper.geometry.mesh; normals face the grains)
+    n_arc = k["mesh_n_arc"]
+    pieces = gmesh.track_meshes(scene, n_arc=n_arc, t=start_cycle * loop.tau)
+    static_meshes, wall_meshes, sections, names = [], [], [], []
+
+    def write(name, vf):
+        f = mesh_dir / f"{name}.stl"
+        gmesh.write_stl(f, *vf)
+        names.append(f.name)
+        return str(f)
+
+    def add_static(name, ttype, vf):
+        static_meshes.append({"id": f"m_{name}", "file": write(name, vf), "type": ttype})
+        wall_meshes.append(f"m_{name}")
+
+    # stationary rods with the spacing schedule (separate half tubes) and the outer base loop through their axes:
+    # the one-band "stationary" piece has 19 um base strips between the curve rods, which LIGGGHTS rejects as
+    # degenerate triangles (smallest angle < 0.057 deg) even with curvature_tolerant
+    add_static("stationary", T_BUMPS, _outer_boundary(scene, gmesh, n_arc))
+    if base_reachable(d, loop.pitch - d, min(sp_.radius for sp_ in case.species)):
+        # only when a grain fits between chain rods: a static base mesh under the frozen chain spheres costs ~15x
+        # the grains' own work (LIGGGHTS' mesh neighbour list also visits the spheres lying on it)
+        add_static("inner_wall", T_FAR, pieces["inner_wall"])
+    chain_mesh = None
+    if k["chain"] == "static":
+        chain_mesh = write("chain", pieces["chain_rods"])
+        wall_meshes.append("chainmesh")
+    elif k["chain"] == "sections":
+        # section j holds the rods of the slots it drives (slot i = rod at s = (i + 1/2) p at a pitch start)
+        slot_sec = loop.slot_sections()
+        xy, tg, nm, _ = scene.chain_rods(0.0)
+        for j in range(4):
+            sel = slot_sec == j
+            vf = gmesh.rods_mesh(xy[sel], tg[sel], nm[sel], d, Z, n_arc=n_arc)
+            sections.append({"id": f"m_chain{j}", "file": write(f"chain_section{j}", vf)})
+            wall_meshes.append(f"m_chain{j}")
+
+    # ---- output cadence (whole steps)
+    out_iv = k["output_interval"] or k["output_dtdagger"] * case.time_scale
+    dump_every = max(1, int(round(out_iv / dt)))
+    vtk_every = dump_every * k["vtk_every_frames"]
+    chain_iv = k["chain_dump_interval"] or out_iv
+    chain_dump_every = max(1, int(round(chain_iv / dt)))
+    g = np.array(k["residual_accel"], float)
+    gmag = float(np.linalg.norm(g))
+
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir() / "liggghts")),
+                             undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
+    ctx = dict(
+        title=f"full race track, chain '{k['chain']}'", template="track.j2", case_name=case.name,
+        case_digest=case.digest(),
+        header_lines=[scene.notes] if getattr(scene, "notes", "") else [],
+        contact=_contact_context(params), chain=k["chain"], cl=loop, R_nominal=float(scene.R_inner),
+        bounds=[float(b) for b in loop.bounds], steps_per_pitch=steps_per_pitch, dt=dt, n_cycles=n_cycles,
+        start_cycle=start_cycle, n_grains=n_grains, n_chain_atoms=nc, spheres_per_rod=m, sphere_dz=dz, ridge=ridge,
+        chain_id0=chain_id0, mid_sphere=m // 2, processors=_processors(knobs.get("processors")), data_file=str(data_file),
+        skin=k["skin"] * float(max(s.radius for s in case.species)), T_CHAIN=T_CHAIN, T_CAMERA=T_CAMERA,
+        T_FAR=T_FAR, T_BUMPS=T_BUMPS, Z=Z, residual_accel_mag=gmag,
+        residual_accel_dir=(g / gmag if gmag > 0 else g), static_meshes=static_meshes, wall_meshes=wall_meshes,
+        chain_mesh=chain_mesh, sections=sections, section_ids=[s["id"] for s in sections],
+        slot_lo=[int(v) for v in loop.slot_ranges()[:, 0]], slot_len=[int(v) for v in loop.slot_ranges()[:, 1]],
+        rot_period=2.0 * math.pi * loop.Rc / loop.U, thermo_every=int(k["thermo_every"]), lost=k["lost"],
+        dump_every=dump_every, chain_dump_every=chain_dump_every, dump_dir=str(dump_dir), vtk=bool(k["vtk"]), vtk_every=vtk_every,
+        vtk_dir=str(vtk_dir) if vtk_dir else "", restart_file=str(dump_dir / "track.restart"),
+    )
+    deck = out_dir / "track.in"
+    deck.write_text(env.get_template("track.j2").render(**ctx))
+    info = TrackDeckInfo(deck=deck, dump_dir=dump_dir, loop=loop, chain=k["chain"], dt=dt,
+                         steps_per_pitch=steps_per_pitch, n_cycles=n_cycles, start_cycle=start_cycle,
+                         n_grains=n_grains, n_chain_atoms=nc, spheres_per_rod=m, chain_id0=chain_id0,
+                         dump_every=dump_every, chain_dump_every=chain_dump_every, R_nominal=float(scene.R_inner),
+                         ridge=ridge, meshes=names)
+    import json
+    (out_dir / "track_deck.json").write_text(json.dumps(info.to_dict(), indent=1))
+    return deck
+
+
+def track_deck_info(out_dir):
+    """The numbers `render_track_deck` derived for the deck in out_dir (dict, from track_deck.json)."""
+    import json
+    return json.loads((Path(out_dir) / "track_deck.json").read_text())
+
+
+# ---------------------------------------------------------------- reading the chain back (tests, benchmarks)
+def read_dump(path):
+    """One LAMMPS `dump custom` snapshot: (timestep, {column: (n,) array}), rows sorted by id."""
+    with open(path) as f:
+        lines = f.read().splitlines()
+    step = int(lines[lines.index("ITEM: TIMESTEP") + 1])
+    i = next(j for j, ln in enumerate(lines) if ln.startswith("ITEM: ATOMS"))
+    cols = lines[i].split()[2:]
+    n = int(lines[lines.index("ITEM: NUMBER OF ATOMS") + 1])
+    data = np.loadtxt(lines[i + 1:i + 1 + n], ndmin=2) if n else np.zeros((0, len(cols)))
+    out = {c: data[:, k] for k, c in enumerate(cols)}
+    if "id" in out:
+        order = np.argsort(out["id"])
+        out = {c: v[order] for c, v in out.items()}
+    return step, out
+
+
+def chain_snapshots(out_dir):
+    """Chain positions dumped by a rendered deck: list of (t [s], data) sorted by time. For the "spheres" design
+    data is the rod axis xy (n_rods, 2) [m] of every rod k (its mid-depth sphere); for "sections" it is the dumped
+    section triangles (m, 3, 3) [m]."""
+    info = track_deck_info(out_dir)
+    ddir = Path(info["dump_dir"])
+    out = []
+    if info["chain"] == "spheres":
+        for f in ddir.glob("chain_*.dump"):
+            step, d = read_dump(f)
+            k = (d["id"].astype(int) - info["chain_id0"]) // info["spheres_per_rod"]
+            xy = np.full((info["n_rods"], 2), np.nan)
+            xy[k] = np.column_stack([d["x"], d["y"]])
+            out.append((step * info["dt"], xy))
+    elif info["chain"] == "sections":
+        for f in ddir.glob("chain_*.stl"):
+            step = int(f.stem.split("_")[-1])
+            out.append((step * info["dt"], read_stl_triangles(f)))
+    return sorted(out, key=lambda a: a[0])
+
+
+def read_stl_triangles(path):
+    """Triangles (m, 3, 3) [m] of an ASCII or binary STL file (LIGGGHTS `dump mesh/stl` writes ASCII)."""
+    raw = Path(path).read_bytes()
+    if raw[:5] == b"solid" and b"facet" in raw[:1000]:
+        v = [ln.split()[1:4] for ln in raw.decode().splitlines() if ln.strip().startswith("vertex")]
+        return np.array(v, float).reshape(-1, 3, 3)
+    n = int(np.frombuffer(raw[80:84], dtype="<u4")[0])
+    rec = np.frombuffer(raw[84:84 + 50 * n], dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]))
+    return rec["v"].astype(float)
+
+
+def mesh_deviation(scene, triangles, t, n_arc=8):
+    """Distance [m] of each dumped chain triangle (m, 3, 3) from the exact chain at time t [s]: the distance of its
+    centroid to the nearest centroid of the exact rod triangulation (`mesh.rods_mesh` at the exact rod positions,
+    same n_arc). Returns (m,) [m]; rigidly carried rods give ~0, junction rods up to ~(p/2)^2 / (2 Rc)."""
+    from scipy.spatial import cKDTree
+    from ..geometry import mesh as gmesh
+    xy, tg, nm, _ = scene.chain_rods(t)
+    V, F = gmesh.rods_mesh(xy, tg, nm, scene.d, scene.Z, n_arc=n_arc)
+    exact = V[F].mean(axis=1)
+    dist, _ = cKDTree(exact).query(np.asarray(triangles).mean(axis=1))
+    return dist
+
+
+def rod_deviation(loop, xy, t):
+    """Distance [m] of dumped rod axes xy (n, 2) [m] from the exact chain positions at time t [s], (n,)."""
+    return np.linalg.norm(np.asarray(xy) - loop.positions(t), axis=1)
