@@ -539,8 +539,9 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
     dt = params.dt
     interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
     dump_every = max(1, int(round(interval / dt)))
-    # end on a frame: the last step is the first whole multiple of dump_every at or after the duration
-    end_step = int(math.ceil(duration_s / dt / dump_every - 1e-9)) * dump_every
+    # end on a frame: the first whole multiple of dump_every at or after the duration (less 0.1 % of a frame
+    # interval, so that rounding dump_every does not add a whole extra frame)
+    end_step = max(1, int(math.ceil(duration_s / dt / dump_every - 1e-3))) * dump_every
     if end_step <= start_step:
         raise GransegError(f"duration {duration_s:g} s does not go beyond the restart at t = {start_step * dt:g} s; "
                            "fix: give a longer --duration")

@@ -1,0 +1,180 @@
+"""LIGGGHTS adapter: rendered decks carry the computed numbers; a short real window run drives the bed; runs can be
+continued from a restart; failures give clear errors."""
+import dataclasses
+import os
+import re
+
+import numpy as np
+import pytest
+
+from wrapper.cases import load_case
+from wrapper.contact import hooke_parameters
+from wrapper.engines import get_engine
+from wrapper.engines.liggghts import (diagnose_output, mpi_command, processors_grid, read_dump, run_liggghts)
+from wrapper.errors import EngineError, EngineNotFound, GransegError
+
+
+@pytest.fixture(scope="module")
+def case():
+    return load_case("test-II")
+
+
+def _matrix_line(text, name):
+    m = re.search(rf"^fix \S+ all property/global {name} peratomtypepair (\d+) (.*)$", text, re.M)
+    assert m, f"no {name} matrix in the deck"
+    return int(m.group(1)), np.array([float(v) for v in m.group(2).split()])
+
+
+def test_deck_contains_the_case_numbers(case, tmp_path):
+    from wrapper.cli.deck import render_deck
+    rd, deck = render_deck(case, "liggghts", "window", tmp_path / "d", t_dagger=1.0,
+                           knobs={"overlap_fraction": 0.01, "np": 2})
+    text = deck.read_text()
+    p = hooke_parameters(case, {"overlap_fraction": 0.01})
+    for name, attr in (("kn", "kn"), ("kt", "kt"), ("gamman", "gamman"), ("gammat", "gammat"),
+                       ("coefficientFriction", "mu")):
+        n, vals = _matrix_line(text, name)
+        assert n == 6
+        assert np.allclose(vals.reshape(6, 6), getattr(p, attr), rtol=1e-8, atol=0), name
+    assert re.search(rf"^timestep {p.dt:.10g}$", text, re.M)
+    assert "create_box" not in text and "read_data" in text          # positions from the data file
+    data = (rd.input_dir / "window.data").read_text()
+    assert "6 atom types" in data
+    scene_lx = rd.scene["Lx"]
+    assert f"0 {scene_lx:.12g} xlo xhi" in data
+    assert "boundary p f f" in text and "move/mesh mesh chain linear 0.9 0 0" in text
+    assert "processors 1 1 2" in text
+    assert not re.search(r"^fix \S+ all gravity", text, re.M)          # zero gravity by default
+    # every pair's derived numbers are recorded in comments
+    for pe in p.pairs:
+        assert f"{pe.a}-{pe.b}: e={pe.impact.e:g}" in text
+    rec = rd.record["liggghts"]
+    assert rec["dt"] == p.dt and rec["contact"]["kn"][0][0] == pytest.approx(p.kn[0, 0])
+
+
+def test_residual_acceleration_knob(case, tmp_path):
+    from wrapper.cli.deck import render_deck
+    _, deck = render_deck(case, "liggghts", "window", tmp_path / "g", t_dagger=0.5,
+                          knobs={"residual_accel": "0 0.1 0"})
+    assert re.search(r"^fix residual all gravity 0.1 vector 0 1 0$", deck.read_text(), re.M)
+    with pytest.raises(GransegError, match="residual_accel"):
+        render_deck(case, "liggghts", "window", tmp_path / "g2", knobs={"residual_accel": "up"})
+
+
+def test_processor_grid_and_mpi_command(monkeypatch):
+    assert processors_grid(1, (1, 1, 1)) == (1, 1, 1)
+    assert processors_grid(2, (0.0384, 0.035, 0.043)) == (1, 1, 2)
+    assert np.prod(processors_grid(6, (0.04, 0.03, 0.04))) == 6
+    monkeypatch.delenv("GRANSEG_LIGGGHTS_COMMAND", raising=False)
+    assert mpi_command(1) == ["liggghts"]
+    cmd = mpi_command(2)
+    assert cmd[:4] == ["mpirun", "--allow-run-as-root", "-np", "2"] and cmd[-1] == "liggghts"
+    monkeypatch.setenv("GRANSEG_LIGGGHTS_COMMAND", "srun liggghts")
+    assert mpi_command(4) == ["srun", "liggghts"]
+
+
+def test_missing_binary_names_the_package(monkeypatch):
+    monkeypatch.setenv("GRANSEG_LIGGGHTS_COMMAND", "liggghts-not-installed-here")
+    with pytest.raises(EngineNotFound, match="apt-get install liggghts"):
+        get_engine("liggghts").check_available()
+
+
+def test_error_diagnosis_finds_offending_line():
+    deck = "units si\nfix oops all nonsense 1 2\n"
+    screen = "LIGGGHTS (Version ...)\nunits si\nfix oops all nonsense 1 2\nERROR: Invalid fix style (x.cpp:1)\n"
+    err, line, unstable = diagnose_output(screen, deck)
+    assert err.startswith("ERROR: Invalid fix style") and line == "fix oops all nonsense 1 2" and not unstable
+    err, _, unstable = diagnose_output("ERROR: Lost atoms: original 10 current 9 (thermo.cpp:1)\n", "")
+    assert unstable
+
+
+@pytest.mark.liggghts
+def test_liggghts_error_is_reported_with_line(tmp_path):
+    deck = tmp_path / "bad.in"
+    deck.write_text("units si\natom_style sphere\nfix oops all nonsense 1 2\n")
+    with pytest.raises(EngineError) as ei:
+        run_liggghts(deck, tmp_path, tmp_path / "screen.txt", tmp_path / "log.lammps")
+    msg = str(ei.value)
+    assert "ERROR" in msg and "offending deck line: fix oops all nonsense 1 2" in msg
+
+
+@pytest.mark.liggghts
+def test_silent_abort_is_detected(tmp_path):
+    deck = tmp_path / "short.in"
+    deck.write_text("units si\n")          # ends without the completion marker, like a silent abort
+    with pytest.raises(EngineError, match="stopped without finishing"):
+        run_liggghts(deck, tmp_path, tmp_path / "screen.txt", tmp_path / "log.lammps")
+
+
+def test_killed_run_is_reported(tmp_path, monkeypatch):
+    # the launcher kills itself with SIGKILL, as the OOM killer or a scheduler would
+    monkeypatch.setenv("GRANSEG_LIGGGHTS_COMMAND", "sh -c 'kill -9 $$' --")
+    deck = tmp_path / "k.in"
+    deck.write_text("units si\n")
+    with pytest.raises(EngineError, match="killed by signal 9"):
+        run_liggghts(deck, tmp_path, tmp_path / "screen.txt", tmp_path / "log.lammps")
+
+
+@pytest.fixture(scope="module")
+def window_run(case, tmp_path_factory):
+    """A real LIGGGHTS window run of t-dagger 0.1 started from rest (grains at zero velocity)."""
+    from wrapper.geometry import window_scene
+    from wrapper.initial import make_initial_state
+    from wrapper.runner import run
+    state = make_initial_state(case, window_scene(case), seed=10007)
+    state = dataclasses.replace(state, v=np.zeros_like(state.v), omega=np.zeros_like(state.omega))
+    out = tmp_path_factory.mktemp("win") / "run"
+    rd = run(case, "liggghts", "window", t_dagger=0.1, out=out, seed=10007, state=state, progress=False,
+             knobs={"output_dtdagger": 0.05, "vtk_every_frames": 1})
+    return rd
+
+
+@pytest.mark.liggghts
+def test_window_run_moves_the_bed(case, window_run):
+    rd = window_run
+    assert rd.status == "complete" and rd.n_frames == 3
+    t = rd.times
+    assert t[0] == 0 and np.all(np.diff(t) > 0)
+    assert t[-1] == pytest.approx(0.1 * case.time_scale, rel=1e-3)
+    f0, f1 = rd.frame(0), rd.frame(-1)
+    assert f1.n == f0.n and np.array_equal(f0.id, f1.id)
+    assert np.all(f0.v == 0)
+    Y = case.cell.Y
+    top = f1.x[:, 1] > 0.75 * Y
+    bottom = f1.x[:, 1] < 0.25 * Y
+    # the chain drags the grains it touches along +x; the bed's mean velocity rises toward the chain
+    assert f1.v[top, 0].mean() > 0.05 * case.U
+    assert f1.v[top, 0].mean() > f1.v[bottom, 0].mean() + 0.03 * case.U
+    assert f1.v[:, 0].mean() > 0
+    # grains stay inside the gap and between the side walls
+    assert np.all(f1.x[:, 1] > 0) and np.all(f1.x[:, 1] < Y) and np.all(np.abs(f1.x[:, 2]) < 0.5 * case.cell.Z)
+    st = rd.record["stats"]
+    assert st["particle_steps_per_s"] > 1e5
+    assert (rd.vtk_dir / "particles_000000.vtu").exists()
+    assert list(rd.vtk_dir.glob("liggghts_meshes_*.vtk"))
+
+
+@pytest.mark.liggghts
+def test_window_run_continues_from_restart(case, window_run):
+    rd = window_run
+    n0, t_last = rd.n_frames, rd.times[-1]
+    eng = get_engine("liggghts")
+    eng.extend(rd, 0.15, progress=False)
+    assert rd.status == "complete"
+    t = rd.times
+    assert rd.n_frames == n0 + 1 and np.all(np.diff(t) > 0) and t[-1] > t_last
+    # continuation starts where the run stopped: positions move by at most v dt over one frame interval
+    a, b = rd.frame(n0 - 1), rd.frame(n0)
+    dx = np.abs(b.x - a.x)
+    dx[:, 0] = np.minimum(dx[:, 0], rd.scene["Lx"] - dx[:, 0])
+    assert dx.max() < 2.0 * case.U * (b.t - a.t) + 1e-6
+    with pytest.raises(GransegError, match="longer --duration"):
+        eng.extend(rd, 0.1, progress=False)
+
+
+@pytest.mark.liggghts
+def test_dump_parsing(window_run):
+    dumps = sorted((window_run.path / "dump").glob("dump_*.txt"))
+    step, cols = read_dump(dumps[-1])
+    assert step > 0 and set("x y z vx vy vz omegax radius".split()) <= set(cols)
+    assert np.all(np.diff(cols["id"]) > 0)

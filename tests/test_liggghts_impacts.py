@@ -1,0 +1,47 @@
+"""Real LIGGGHTS single impacts with the generated hooke/stiffness parameters reproduce Table 1 (Walton's e, beta0)
+for every sphere-sphere and sphere-wall/bump pair of both tests."""
+import numpy as np
+import pytest
+
+from wrapper.cases import load_case
+from wrapper.engines.liggghts import run_impacts
+
+pytestmark = pytest.mark.liggghts
+
+# sticking-regime incidences, as fractions of each pair's Walton crossover psi_c
+STICKING = (0.1, 0.25, 0.4)
+
+
+@pytest.fixture(scope="module", params=["test-I", "test-II"])
+def impacts(request, tmp_path_factory):
+    case = load_case(request.param)
+    res, params = run_impacts(case, psi1_values=(0.02,) + STICKING, workdir=tmp_path_factory.mktemp("impacts"))
+    return case, res, params
+
+
+def test_every_pair_is_tested(impacts):
+    case, res, params = impacts
+    pairs = {(r["a"], r["b"]) for r in res}
+    assert pairs == {(p.a, p.b) for p in params.pairs}
+    assert len(pairs) == 11
+
+
+def test_normal_restitution_within_1_percent(impacts):
+    _, res, _ = impacts
+    for r in res:
+        if r["psi1"] < 0.06:      # nearly head-on impacts (0.02 psi_c): the contact normal barely turns
+            assert r["e"] == pytest.approx(r["e_target"], rel=0.01), (r["a"], r["b"], r["e"])
+
+
+def test_sticking_tangential_restitution_within_003(impacts):
+    case, res, params = impacts
+    for p in params.pairs:
+        sel = [r for r in res if (r["a"], r["b"]) == (p.a, p.b)][1:]   # the STICKING incidences (first is 0.02 psi_c)
+        betas = np.array([r["beta"] for r in sel])
+        target = p.impact.beta0
+        if params.zeta_t[p.i, p.j] >= params.knobs["zeta_t_max"]:
+            # beta0 = 0 needs unbounded damping; the capped damping gets within 0.03
+            assert np.all(np.abs(betas - target) < 0.03), (p.a, p.b, betas)
+        else:
+            assert abs(betas.mean() - target) < 0.03, (p.a, p.b, betas)
+            assert np.all(np.abs(betas - target) < 0.04), (p.a, p.b, betas)
