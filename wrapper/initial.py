@@ -29,6 +29,7 @@ from .errors import CaseError, GransegError
 DEFAULT_FLUCT = 0.1       # std of each velocity fluctuation component, in units of U
 DEFAULT_GAP = 0.01        # clearance between spheres and from walls, in units of the smaller radius
 MAX_SWEEPS = 20000
+PATIENCE = 400          # sweeps without progress before the packing is declared jammed
 
 
 @dataclass(eq=False)
@@ -270,16 +271,27 @@ def _sweep(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, disp):
 
 
 @njit(cache=True)
-def _relax(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, tol, max_sweeps):
-    """Repeat Jacobi sweeps until the largest overlap is below tol [m]. Moves x in place; returns
-    (sweeps done, largest overlap of the last sweep)."""
+def _relax(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, tol, max_sweeps, patience):
+    """Repeat Jacobi sweeps until the largest overlap is below tol [m]. Moves x in place.
+
+    Stops early when the largest overlap has not dropped below 0.9 of its best value for `patience` sweeps (the
+    packing is jammed: the target is not reachable). Returns (sweeps done, largest overlap of the last sweep)."""
     n = x.shape[0]
     disp = np.zeros((n, 3))
     worst = 0.0
+    best = 1e300
+    since = 0
     for it in range(max_sweeps):
         worst = _sweep(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, disp)
         if worst < tol:
             return it, worst
+        if worst < 0.9 * best:
+            best = worst
+            since = 0
+        else:
+            since += 1
+            if since > patience:
+                return it, worst
         for i in range(n):
             x[i, 0] += disp[i, 0]
             x[i, 1] += disp[i, 1]
@@ -357,13 +369,14 @@ def target_counts(case, scene, nu=None):
 
 
 def make_initial_state(case, scene, seed=12345, nu=None, fluct=DEFAULT_FLUCT, gap=DEFAULT_GAP,
-                       max_sweeps=MAX_SWEEPS):
+                       max_sweeps=MAX_SWEEPS, patience=PATIENCE):
     """Non-overlapping binary mixture in `scene` (WindowScene or TrackScene) with a sheared velocity field.
 
     nu: (nu_A, nu_B) nominal volume fractions (see module doc); default case.species[i].nu_window for a window,
     case.species[i].nu for the track. seed: integer, the state is a pure function of (case, scene, seed, nu, ...).
     fluct: std of every velocity fluctuation component / U (Maxwellian, same for both species).
-    gap: clearance between spheres and from walls / smaller radius.
+    gap: clearance between spheres and from walls / smaller radius. max_sweeps, patience: relaxation limits (stop
+    after patience sweeps without progress).
     Velocity: the mean flow runs along the chain, linear from 0 at the stationary rod axes to U at the chain rod
     axes (window: u_x = U y / Y; track: along the loop tangent, U (R_outer - rho) / Y); zero spin.
     Raises CaseError (field 'nu') if the spheres cannot be placed without overlap.
@@ -404,7 +417,7 @@ def make_initial_state(case, scene, seed=12345, nu=None, fluct=DEFAULT_FLUCT, ga
     walls_eff[2] -= 0.5 * g
     tol = 0.1 * g if g > 0 else 1e-9 * min(rA, rB)
     sweeps, worst = _relax(x, r_eff, mode, Lx, walls_eff, rods, rod_r + 0.5 * g, lo, h, nx, ny, nz, tol,
-                           int(max_sweeps))
+                           int(max_sweeps), int(patience))
     if worst >= tol:
         nu_tot = sum(nu)
         raise CaseError("nu", f"could not place {nA} + {nB} spheres without overlap at nu = {nu_tot:.3f} "
