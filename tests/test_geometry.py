@@ -302,3 +302,20 @@ def test_adapter_pieces_match_the_scene(track):
         assert np.all(sign * np.sum(triangle_normals(V, F)[:, :2] * e, axis=1) > 0.99)
     with pytest.raises(GransegError, match="facing"):
         loop_wall_mesh(track, track.Rc, facing="up")
+
+
+def test_committed_reference_meshes_match_the_generator():
+    """meshes/ holds the generator's window output for every built-in case; regenerate with `granseg mesh CASE
+    --scene window --out meshes` when the geometry changes."""
+    from pathlib import Path
+    from wrapper.cases import list_cases
+    root = Path(__file__).resolve().parents[1] / "meshes"
+    for name, _ in list_cases():
+        scene = window_scene(load_case(name))
+        for piece, (V, F) in scene_meshes(scene).items():
+            path = root / f"{name}_window_{piece}.stl"
+            assert path.is_file(), f"{path} missing: run granseg mesh {name} --scene window --out meshes"
+            V2, F2 = read_stl(path)
+            a = np.sort(np.round(V[F].reshape(len(F), -1), 6), axis=0)
+            b = np.sort(np.round(V2[F2].reshape(len(F2), -1), 6), axis=0)
+            assert a.shape == b.shape and np.allclose(a, b, atol=2e-6), f"{path} is stale: regenerate it"
