@@ -1,0 +1,9 @@
+"""Reference DEM: a numba hard-sphere simulator of the shear cell's periodic window.
+
+Hopkins & Louge (1991) time stepping with Walton's (1988) three-parameter impact operator; standalone (numpy and
+numba only, never imports ``wrapper``). See docs/reference_dem.md.
+"""
+from .simulate import Box, Result, Window, kinetic_energy, simulate
+from .walls import WALL_KEYS
+
+__all__ = ["Box", "Window", "Result", "simulate", "kinetic_energy", "WALL_KEYS"]

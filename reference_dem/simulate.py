@@ -1,0 +1,471 @@
+"""Hopkins & Louge (1991) time-stepped hard spheres: the stepping kernel and a small Python API.
+
+Each step (paper, section 3):
+1. dt from the overlap tolerance and the fastest possible approach speed: dt = tol r_small / g_max with
+   g_max = max(2 v_max, v_max + |U|) (sphere-sphere, sphere-chain), so that no pair can close by more than
+   tol r_small in one step and no impact is missed;
+2. ballistic flight of every sphere (plus an optional residual gravity), periodic wrap;
+3. every pair of the Verlet list that overlaps and approaches collides with Walton's operator
+   (collision.py); then every sphere against the walls and rods (walls.py). Pairs and walls are visited in a
+   fixed order, so a run is deterministic.
+The Verlet list (grid.py) is rebuilt only when the largest displacement since the build exceeds skin/2.
+
+Failure detection (status codes, each message names the knob to change):
+overlap past overlap_fail_factor x tol, a centre leaving the gap (escape), a speed above speed_limit
+(energy growing without a source), a collision rate above collapse_rate per sphere per step (inelastic
+collapse), non-finite values, and (fully periodic box, no gravity) kinetic energy rising.
+
+Arrays: x, v, omega (N, 3) float64 [m, m/s, rad/s]; radius, mass (N,) [m, kg]; species (N,) int (0 = A, 1 = B).
+Impact tables: pair (S, S, 3) and wall (S, 4, 3) of (e, mu_f, beta_0); wall keys in walls.WALL_KEYS.
+"""
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from .collision import collide_pair
+from .grid import build_pairs, min_image
+from .walls import window_walls
+
+# stats vector layout (float64)
+S_STEPS, S_PP, S_WALL, S_OVL_SUM, S_OVL_MAX, S_REBUILDS, S_SLIDING = range(7)
+N_STATS = 7
+
+OK, FAIL_OVERLAP, FAIL_ESCAPE, FAIL_SPEED, FAIL_COLLAPSE, FAIL_NONFINITE, FAIL_ENERGY = range(7)
+STATUS_NAMES = {OK: "ok", FAIL_OVERLAP: "overlap", FAIL_ESCAPE: "escape", FAIL_SPEED: "speed",
+                FAIL_COLLAPSE: "collapse", FAIL_NONFINITE: "nonfinite", FAIL_ENERGY: "energy"}
+
+_COLLAPSE_BLOCK = 2000  # steps over which the collision rate is averaged for the collapse test
+
+
+@njit(cache=True)
+def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
+            x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, tol, r_small, skin, disp, pairs, npairs, vmax,
+            overlap_fail, collapse_rate, speed_limit, max_steps, stats):
+    """Advance the system in place from time t to t_stop [s] (or until a failure or max_steps steps).
+
+    lo, L (3,) [m] and periodic (3,) int64 describe the domain (grid.py); for the window (is_window = 1) also
+    Y, Z [m], rod_r [m], pitches p_s, p_c [m], phases x0_s, x0_c [m] (chain axis at x0_c + U t), U [m/s].
+    disp (N, 3) [m] is the displacement since the last list build; pairs/npairs the Verlet list; vmax [m/s]
+    an upper bound of the current speeds; overlap_fail [-] the largest allowed overlap / smaller radius;
+    collapse_rate [collisions per sphere per step]; speed_limit [m/s]. stats (N_STATS,) is accumulated.
+    Returns (t, vmax, pairs, npairs, status, culprit index, culprit value).
+    """
+    N = x.shape[0]
+    px = periodic[0] != 0
+    py = periodic[1] != 0
+    pz = periodic[2] != 0
+    hi0 = lo[0] + L[0]
+    hi1 = lo[1] + L[1]
+    hi2 = lo[2] + L[2]
+    Uabs = abs(U)
+    gx = gravity[0]
+    gy = gravity[1]
+    gz = gravity[2]
+    half_skin2 = 0.25 * skin * skin
+    lim2 = speed_limit * speed_limit
+    steps = 0
+    block_coll = 0.0
+    block_steps = 0
+    while t < t_stop and steps < max_steps:
+        gmax = 2.0 * vmax
+        if is_window and vmax + Uabs > gmax:
+            gmax = vmax + Uabs
+        dt = t_stop - t
+        if gmax > 0.0 and tol * r_small / gmax < dt:
+            dt = tol * r_small / gmax
+        # ballistic flight; track the largest speed (for the next dt) and displacement (for the list)
+        v2max = 0.0
+        d2max = 0.0
+        hdt2 = 0.5 * dt * dt
+        for i in range(N):
+            x[i, 0] += v[i, 0] * dt + gx * hdt2
+            x[i, 1] += v[i, 1] * dt + gy * hdt2
+            x[i, 2] += v[i, 2] * dt + gz * hdt2
+            disp[i, 0] += v[i, 0] * dt + gx * hdt2
+            disp[i, 1] += v[i, 1] * dt + gy * hdt2
+            disp[i, 2] += v[i, 2] * dt + gz * hdt2
+            v[i, 0] += gx * dt
+            v[i, 1] += gy * dt
+            v[i, 2] += gz * dt
+            if px:
+                if x[i, 0] >= hi0:
+                    x[i, 0] -= L[0]
+                elif x[i, 0] < lo[0]:
+                    x[i, 0] += L[0]
+            if py:
+                if x[i, 1] >= hi1:
+                    x[i, 1] -= L[1]
+                elif x[i, 1] < lo[1]:
+                    x[i, 1] += L[1]
+            if pz:
+                if x[i, 2] >= hi2:
+                    x[i, 2] -= L[2]
+                elif x[i, 2] < lo[2]:
+                    x[i, 2] += L[2]
+            s2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+            if not (s2 <= lim2):  # also catches NaN
+                if s2 != s2:
+                    return t, vmax, pairs, npairs, FAIL_NONFINITE, i, s2
+                return t, vmax, pairs, npairs, FAIL_SPEED, i, math.sqrt(s2)
+            if s2 > v2max:
+                v2max = s2
+            d2 = disp[i, 0] * disp[i, 0] + disp[i, 1] * disp[i, 1] + disp[i, 2] * disp[i, 2]
+            if d2 > d2max:
+                d2max = d2
+        t += dt
+        steps += 1
+        vmax = math.sqrt(v2max)
+        if d2max > half_skin2:
+            pairs, npairs = build_pairs(x, radius, lo, L, periodic, skin, pairs)
+            disp[:, :] = 0.0
+            stats[S_REBUILDS] += 1.0
+        ncoll = 0
+        # sphere-sphere impacts: overlapping and approaching pairs of the list
+        for k in range(npairs):
+            i = pairs[k, 0]
+            j = pairs[k, 1]
+            d0 = x[i, 0] - x[j, 0]
+            d1 = x[i, 1] - x[j, 1]
+            d2 = x[i, 2] - x[j, 2]
+            if px:
+                d0 = min_image(d0, L[0], True)
+            if py:
+                d1 = min_image(d1, L[1], True)
+            if pz:
+                d2 = min_image(d2, L[2], True)
+            rs = radius[i] + radius[j]
+            dd = d0 * d0 + d1 * d1 + d2 * d2
+            if dd >= rs * rs:
+                continue
+            dist = math.sqrt(dd)
+            n0 = d0 / dist
+            n1 = d1 / dist
+            n2 = d2 / dist
+            if (v[i, 0] - v[j, 0]) * n0 + (v[i, 1] - v[j, 1]) * n1 + (v[i, 2] - v[j, 2]) * n2 >= 0.0:
+                continue
+            si = species[i]
+            sj = species[j]
+            sl = collide_pair(i, j, n0, n1, n2, dist, v, w, radius, mass, inertia,
+                              pair_tab[si, sj, 0], pair_tab[si, sj, 1], pair_tab[si, sj, 2])
+            rmin = radius[i] if radius[i] < radius[j] else radius[j]
+            ov = (rs - dist) / rmin
+            stats[S_PP] += 1.0
+            stats[S_SLIDING] += sl
+            stats[S_OVL_SUM] += ov
+            if ov > stats[S_OVL_MAX]:
+                stats[S_OVL_MAX] = ov
+            if ov > overlap_fail:
+                return t, vmax, pairs, npairs, FAIL_OVERLAP, i, ov
+            ncoll += 1
+            # the new speeds enter the bound for the next step's dt
+            for q in (i, j):
+                s2 = v[q, 0] * v[q, 0] + v[q, 1] * v[q, 1] + v[q, 2] * v[q, 2]
+                if s2 > vmax * vmax:
+                    vmax = math.sqrt(s2)
+        if is_window:
+            x0c = (x0_c + U * t) % p_c
+            for i in range(N):
+                before = stats[S_WALL]
+                if window_walls(i, x, v, w, radius, mass, inertia, species, Y, Z, rod_r, p_s, x0_s, p_c, x0c,
+                                U, wall_tab, stats) < 0:
+                    return t, vmax, pairs, npairs, FAIL_ESCAPE, i, x[i, 1]
+                if stats[S_WALL] > before:
+                    ncoll += 1
+                    s2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+                    if s2 > vmax * vmax:
+                        vmax = math.sqrt(s2)
+            if stats[S_OVL_MAX] > overlap_fail:
+                return t, vmax, pairs, npairs, FAIL_OVERLAP, -1, stats[S_OVL_MAX]
+        stats[S_STEPS] += 1.0
+        block_coll += ncoll
+        block_steps += 1
+        if block_steps == _COLLAPSE_BLOCK:
+            rate = block_coll / (N * block_steps)
+            if rate > collapse_rate:
+                return t, vmax, pairs, npairs, FAIL_COLLAPSE, -1, rate
+            block_coll = 0.0
+            block_steps = 0
+    return t, vmax, pairs, npairs, OK, -1, 0.0
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Python API
+
+
+@dataclass(frozen=True)
+class Window:
+    """The periodic window of the shear cell (contracts.md): x in [0, Lx) periodic, y in [0, Y], |z| <= Z/2.
+
+    All lengths [m], U [m/s]. Rods of diameter d: stationary at y = 0, x = stationary_x0 + k stationary_pitch;
+    chain at y = Y, x = chain_x0 + k chain_pitch + U t. Lx must be a whole multiple of both pitches.
+    """
+    Lx: float
+    Y: float
+    Z: float
+    d: float
+    U: float
+    chain_pitch: float
+    stationary_pitch: float
+    chain_x0: float = None
+    stationary_x0: float = None
+
+    def __post_init__(self):
+        for name in ("Lx", "Y", "Z", "d", "chain_pitch", "stationary_pitch"):
+            val = getattr(self, name)
+            if not (np.isfinite(val) and val > 0):
+                raise ValueError(f"Window.{name} = {val!r}: must be a positive length in metres")
+        for name in ("chain_pitch", "stationary_pitch"):
+            n = self.Lx / getattr(self, name)
+            if abs(n - round(n)) > 1e-6:
+                raise ValueError(f"Window.Lx = {self.Lx} is not a whole multiple of Window.{name} = "
+                                 f"{getattr(self, name)}: choose Lx = n * pitch")
+            if getattr(self, name) < self.d * (1 - 1e-9):
+                raise ValueError(f"Window.{name} = {getattr(self, name)} is below the rod diameter d = {self.d}: "
+                                 "rods would overlap")
+        if self.chain_x0 is None:
+            object.__setattr__(self, "chain_x0", 0.5 * self.chain_pitch)
+        if self.stationary_x0 is None:
+            object.__setattr__(self, "stationary_x0", 0.5 * self.stationary_pitch)
+
+    kind = "window"
+
+    @property
+    def lo(self):
+        return np.array([0.0, 0.0, -0.5 * self.Z])
+
+    @property
+    def L(self):
+        return np.array([self.Lx, self.Y, self.Z])
+
+    @property
+    def periodic(self):
+        return np.array([1, 0, 0], np.int64)
+
+
+@dataclass(frozen=True)
+class Box:
+    """A fully periodic box [0, Lx) x [0, Ly) x [0, Lz) [m], no walls (homogeneous tests)."""
+    Lx: float
+    Ly: float
+    Lz: float
+    kind = "box"
+    U = 0.0
+
+    def __post_init__(self):
+        for name in ("Lx", "Ly", "Lz"):
+            val = getattr(self, name)
+            if not (np.isfinite(val) and val > 0):
+                raise ValueError(f"Box.{name} = {val!r}: must be a positive length in metres")
+
+    @property
+    def lo(self):
+        return np.zeros(3)
+
+    @property
+    def L(self):
+        return np.array([self.Lx, self.Ly, self.Lz])
+
+    @property
+    def periodic(self):
+        return np.array([1, 1, 1], np.int64)
+
+
+@dataclass
+class Result:
+    """Outcome of simulate(): final state (copies), status ('ok' or a failure name), message, stats dict."""
+    t: float
+    x: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    status: str
+    message: str
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def ok(self):
+        return self.status == "ok"
+
+
+def kinetic_energy(v, omega, mass, radius):
+    """Total translational + rotational kinetic energy [J] of solid spheres; v, omega (N, 3), mass, radius (N,)."""
+    inertia = 0.4 * mass * radius ** 2
+    return 0.5 * float(np.sum(mass * np.sum(v * v, axis=1)) + np.sum(inertia * np.sum(omega * omega, axis=1)))
+
+
+def _failure_message(status, culprit, value, knobs):
+    tol = knobs["overlap_tolerance"]
+    if status == FAIL_OVERLAP:
+        return (f"overlap reached {value:.3g} of the smaller radius, past overlap_fail_factor x tolerance "
+                f"= {knobs['overlap_fail_factor'] * tol:.3g} (sphere {culprit})", "overlap_tolerance",
+                "lower it so the time step shrinks, or raise overlap_fail_factor if the packing is jammed")
+    if status == FAIL_ESCAPE:
+        return (f"sphere {culprit} left the domain (centre at y = {value:.6g} m or beyond a side wall or inside "
+                "a rod)", "overlap_tolerance", "lower it; an impact was missed")
+    if status == FAIL_SPEED:
+        return (f"sphere {culprit} reached {value:.3g} m/s, above speed_limit = {knobs['speed_limit']:.3g} m/s: "
+                "kinetic energy grew without a source", "overlap_tolerance",
+                "lower it; if the speed is physical raise speed_limit")
+    if status == FAIL_COLLAPSE:
+        return (f"inelastic collapse: {value:.3g} collisions per sphere per step over {_COLLAPSE_BLOCK} steps "
+                f"(limit collapse_rate = {knobs['collapse_rate']:.3g})", "collapse_rate",
+                "the packing is clustering into persistent contacts; raise e or lower the volume fraction, "
+                "or raise collapse_rate to continue")
+    if status == FAIL_NONFINITE:
+        return (f"non-finite velocity of sphere {culprit}", "overlap_tolerance", "lower it; check the input state")
+    if status == FAIL_ENERGY:
+        return (f"kinetic energy rose by a relative {value:.3g} in a box without gravity or walls",
+                "overlap_tolerance", "lower it; e and beta_0 must be <= 1")
+    return ("unknown failure", "overlap_tolerance", "")
+
+
+def _check_table(name, tab, shape):
+    tab = np.ascontiguousarray(tab, dtype=np.float64)
+    if tab.shape != shape:
+        raise ValueError(f"{name} has shape {tab.shape}, expected {shape} (species x partner x (e, mu_f, beta_0))")
+    e, mu, b0 = tab[..., 0], tab[..., 1], tab[..., 2]
+    if np.any(~np.isfinite(tab)) or np.any(e < 0) or np.any(e > 1) or np.any(mu < 0) or np.any(np.abs(b0) > 1):
+        raise ValueError(f"{name}: need 0 <= e <= 1, mu_f >= 0, -1 <= beta_0 <= 1; got {tab.tolist()}")
+    return tab
+
+
+def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_impact=None, t_end=0.0,
+             output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=0.005, skin=0.3,
+             gravity=(0.0, 0.0, 0.0), overlap_fail_factor=10.0, collapse_rate=0.3, speed_limit=None,
+             max_chunk=None, max_steps=None):
+    """Run the hard-sphere simulation from t0 to t_end [s].
+
+    x, v, omega (N, 3) [m, m/s, rad/s] (copied, not modified); radius, mass (N,) [m, kg]; species (N,) int in
+    [0, S). geometry: Window or Box. pair_impact (S, S, 3), wall_impact (S, 4, 3) (window only) of
+    (e, mu_f, beta_0). overlap_tolerance: largest overlap per step as a fraction of the smallest radius (sets dt).
+    skin: Verlet skin as a fraction of the smallest radius. gravity (3,) [m/s^2], residual, off by default.
+    overlap_fail_factor: fail when an overlap exceeds this multiple of the tolerance. collapse_rate: fail above
+    this many collisions per sphere per step. speed_limit [m/s]: fail above it (default 20 max(U, v_rms0)).
+    output_times [s]: callback(t, x, v, omega, stats) is called at each one (exactly at that time); a truthy
+    return stops the run. progress(t, stats) is called after every chunk (at most max_chunk [s] of simulated
+    time). Returns a Result; a failure is reported in Result.status/message (never raised) with the state at
+    the moment of failure.
+    """
+    x = np.array(x, dtype=np.float64, order="C", copy=True)
+    v = np.array(v, dtype=np.float64, order="C", copy=True)
+    w = np.array(omega, dtype=np.float64, order="C", copy=True)
+    radius = np.ascontiguousarray(radius, dtype=np.float64)
+    mass = np.ascontiguousarray(mass, dtype=np.float64)
+    species = np.ascontiguousarray(species, dtype=np.int64)
+    N = x.shape[0]
+    for name, arr, shape in (("x", x, (N, 3)), ("v", v, (N, 3)), ("omega", w, (N, 3)), ("radius", radius, (N,)),
+                             ("mass", mass, (N,)), ("species", species, (N,))):
+        if arr.shape != shape:
+            raise ValueError(f"{name} has shape {arr.shape}, expected {shape}")
+    if N == 0:
+        raise ValueError("no spheres: x is empty")
+    if np.any(radius <= 0) or np.any(mass <= 0):
+        raise ValueError("radius and mass must be positive for every sphere")
+    S = int(species.max()) + 1
+    if species.min() < 0:
+        raise ValueError("species indices must be >= 0")
+    pair_tab = _check_table("pair_impact", pair_impact, (max(S, np.shape(pair_impact)[0]),) * 2 + (3,))
+    S = pair_tab.shape[0]
+    if not np.allclose(pair_tab, pair_tab.transpose(1, 0, 2)):
+        raise ValueError("pair_impact must be symmetric: pair_impact[a, b] == pair_impact[b, a]")
+    is_window = geometry.kind == "window"
+    if is_window:
+        if wall_impact is None:
+            raise ValueError("wall_impact (S, 4, 3) is required for a Window")
+        wall_tab = _check_table("wall_impact", wall_impact, (S, 4, 3))
+        Y, Z, rod_r = geometry.Y, geometry.Z, 0.5 * geometry.d
+        p_s, x0_s, p_c, x0_c, U = (geometry.stationary_pitch, geometry.stationary_x0, geometry.chain_pitch,
+                                   geometry.chain_x0, geometry.U)
+    else:
+        wall_tab = np.zeros((S, 4, 3))
+        Y = Z = rod_r = 0.0
+        p_s = p_c = 1.0
+        x0_s = x0_c = U = 0.0
+    if not (0 < overlap_tolerance < 0.5):
+        raise ValueError(f"overlap_tolerance = {overlap_tolerance}: must be in (0, 0.5), a fraction of the "
+                         "smallest radius (e.g. 0.005)")
+    if not (skin > 0):
+        raise ValueError(f"skin = {skin}: must be > 0 (fraction of the smallest radius, e.g. 0.3)")
+    lo, L, periodic = geometry.lo, geometry.L, geometry.periodic
+    r_small = float(radius.min())
+    skin_m = skin * r_small
+    for a in range(3):
+        if periodic[a] and L[a] <= 2 * (2 * radius.max() + skin_m):
+            raise ValueError(f"periodic length along axis {'xyz'[a]} = {L[a]} m is below 2 (2 r_max + skin): "
+                             "minimum-image pairs would be ambiguous; use a longer window/box")
+    # wrap periodic coordinates; check the state starts inside the domain
+    for a in range(3):
+        if periodic[a]:
+            x[:, a] = lo[a] + np.mod(x[:, a] - lo[a], L[a])
+        elif np.any(x[:, a] <= lo[a]) or np.any(x[:, a] >= lo[a] + L[a]):
+            raise ValueError(f"initial positions: some centre lies outside the domain along {'xyz'[a]}")
+    gravity = np.ascontiguousarray(gravity, dtype=np.float64).reshape(3)
+    speeds = np.sqrt(np.sum(v * v, axis=1))
+    if speed_limit is None:
+        vrms = float(np.sqrt(np.mean(speeds ** 2)))
+        speed_limit = 20.0 * max(abs(U), vrms, 1e-12) + 5.0 * float(np.linalg.norm(gravity)) * max(t_end - t0, 0)
+    knobs = dict(overlap_tolerance=overlap_tolerance, overlap_fail_factor=overlap_fail_factor,
+                 collapse_rate=collapse_rate, speed_limit=speed_limit)
+    inertia = 0.4 * mass * radius ** 2
+    disp = np.zeros((N, 3))
+    pairs, npairs = build_pairs(x, radius, lo, L, periodic, skin_m, np.empty((8 * N, 2), np.int32))
+    stats = np.zeros(N_STATS)
+    stats[S_REBUILDS] = 1.0
+    vmax = float(speeds.max())
+    check_energy = geometry.kind == "box" and not np.any(gravity)
+    e0 = kinetic_energy(v, w, mass, radius)
+    outs = sorted(float(o) for o in output_times if t0 <= o <= t_end)
+    t = float(t0)
+    status, culprit, value = OK, -1, 0.0
+    wall0 = time.perf_counter()
+    max_steps = int(max_steps) if max_steps is not None else 2 ** 62
+    stopped = False
+
+    def stats_dict():
+        st = stats
+        ncol = st[S_PP] + st[S_WALL]
+        wall = time.perf_counter() - wall0
+        return dict(steps=int(st[S_STEPS]), collisions=int(ncol), collisions_pp=int(st[S_PP]),
+                    collisions_wall=int(st[S_WALL]), sliding_pp=int(st[S_SLIDING]),
+                    mean_overlap=float(st[S_OVL_SUM] / ncol) if ncol else 0.0, max_overlap=float(st[S_OVL_MAX]),
+                    list_rebuilds=int(st[S_REBUILDS]), wall_time_s=wall,
+                    particle_steps_per_s=float(st[S_STEPS] * N / wall) if wall > 0 else 0.0,
+                    collisions_per_s=float(ncol / wall) if wall > 0 else 0.0, n_spheres=N, t=t,
+                    dt_mean=float((t - t0) / st[S_STEPS]) if st[S_STEPS] else 0.0)
+
+    targets = outs + [t_end]
+    for t_target in targets:
+        while t < t_target and status == OK and not stopped:
+            t_stop = t_target if max_chunk is None else min(t_target, t + max_chunk)
+            steps_left = max_steps - int(stats[S_STEPS])
+            if steps_left <= 0:
+                stopped = True
+                break
+            t, vmax, pairs, npairs, status, culprit, value = advance(
+                x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
+                x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, overlap_tolerance, r_small, skin_m, disp, pairs,
+                npairs, vmax, overlap_fail_factor * overlap_tolerance, collapse_rate, speed_limit, steps_left,
+                stats)
+            if status == OK and check_energy:
+                e1 = kinetic_energy(v, w, mass, radius)
+                if e1 > e0 * (1 + 1e-9) + 1e-300:
+                    status, value = FAIL_ENERGY, e1 / e0 - 1
+            if progress is not None:
+                progress(t, stats_dict())
+        if status != OK or stopped:
+            break
+        if callback is not None and t_target in outs:
+            if callback(t, x, v, w, stats_dict()):
+                break
+    st = stats_dict()
+    st["kinetic_energy_J"] = kinetic_energy(v, w, mass, radius)
+    st["kinetic_energy_initial_J"] = e0
+    if status == OK:
+        return Result(t, x, v, w, "ok", "", st)
+    what, knob, advice = _failure_message(status, culprit, value, knobs)
+    st["failure"] = STATUS_NAMES[status]
+    st["failure_knob"] = knob
+    st["failure_advice"] = advice
+    return Result(t, x, v, w, STATUS_NAMES[status], what, st)
