@@ -51,7 +51,8 @@ def _impacts(case, fractions):
         for t in TARGETS:
             imp = case.impact(s, t)
             for f in fractions:
-                out.append(dict(sphere=s, target=t, psi1=f * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)))
+                out.append(dict(sphere=s, target=t, psi1=f * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0),
+                                box=True))
     return out
 
 
@@ -106,6 +107,23 @@ def test_short_window_run_shears_the_bed(tmp_path):
     assert (f1.x[:, 0] >= 0).all() and (f1.x[:, 0] < scene.Lx).all()
     assert (np.abs(f1.x[:, 2]) < 0.5 * case.cell.Z).all()
     assert rd.record["stats"]["yade_max_overlap_m"] < 0.05 * f1.radius.min()
+
+
+@pytest.mark.yade
+def test_panel_junction_disturbs_only_a_thin_band(tmp_path):
+    """Where two wall panels meet a sphere also touches the neighbour's edge (a second contact). That happens only
+    within sqrt(2 r delta_max) of the junction; beyond it the impact is exact."""
+    case = load_case("test-II")
+    pairs, _, _ = yade_contact_table(case)
+    p = next(q for q in pairs if q.a == "A" and q.b == "camera_side")
+    r = case.species[0].radius
+    band = math.sqrt(2.0 * r * p.max_overlap)
+    imp = case.impact("A", "camera_side")
+    psi = 0.3 * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)
+    res = run_impacts(case, [dict(sphere="A", target="camera_side", psi1=psi, box=True, edge_offset=o)
+                             for o in (0.0, 1.5 * band)], tmp_path)
+    assert res[0]["max_contacts"] == 2 and res[0]["e"] < imp.e - 0.02
+    assert res[1]["max_contacts"] == 1 and res[1]["e"] == pytest.approx(imp.e, rel=0.01)
 
 
 def test_track_scene_is_refused_clearly():

@@ -346,7 +346,9 @@ def run_impacts(case, impacts, workdir, knobs=None, vn=None):
 
     impacts: list of dicts with keys sphere ("A"/"B"), target ("A"/"B" for a free sphere at rest, or a wall key:
     "bumps"/"chain" -> rod (GridConnection cylinder) of diameter case.cell.d, "camera_side"/"far_side" -> flat facet), psi1 [-]
-    (|g_t|/|g_n| before impact), optional phi [rad] (azimuth of the normal in the xy plane, default pi/2). vn: normal approach speed [m/s] (default 2U).
+    (|g_t|/|g_n| before impact), optional phi [rad] (azimuth of the normal in the xy plane, default pi/2) and, for
+    a flat wall, box (True: thin Box panels, as in the window; False: facets) and edge_offset [m]: hit two
+    coplanar panels this far from their shared edge (default: one panel). vn: normal approach speed [m/s] (default 2U).
     Returns list of dicts: the spec plus e, beta, psi1, max_contacts (largest number of simultaneous contacts).
     """
     workdir = Path(workdir)
@@ -373,7 +375,8 @@ def run_impacts(case, impacts, workdir, knobs=None, vn=None):
             spec.update(target="rod", axis=origin.tolist(), rod_radius=R,
                         contact=(origin + R * n).tolist(), mat=YADE_MATERIALS.index(target))
         elif target in _contact.WALL_KEYS:
-            spec.update(target="plane", contact=origin.tolist(), mat=YADE_MATERIALS.index(target))
+            spec.update(target="plane", contact=origin.tolist(), mat=YADE_MATERIALS.index(target),
+                        edge_offset=im.get("edge_offset"), box=bool(im.get("box", False)))
         else:
             raise GransegError(f"impact target '{target}' unknown; use A, B or one of {list(_contact.WALL_KEYS)}")
         specs.append(spec)
@@ -407,7 +410,7 @@ class YadeEngine(Engine):
         "np": 1,                  # YADE threads (-j N)
         "n_frames": 100,          # output frames over the run (ignored if output_interval is set)
         "output_interval": None,  # time between frames [s]
-        "panel_fraction": 0.3,    # wall panel length / Lx (must stay below 0.5: YADE's periodic collider)
+        "panel_fraction": 0.45,   # wall panel length / Lx (must stay below 0.5: YADE's periodic collider)
         "vtk": True,              # write vtk/particles_NNNNNN.vtu for each frame
         "max_overlap_fraction": 0.2,  # abort if any overlap exceeds this fraction of the smaller radius
     }

@@ -1,0 +1,66 @@
+"""Throughput of the YADE backend on the Test II window: particle-steps per second with 1 and 2 threads.
+
+Runs the real adapter (`granseg run --engine yade --scene window`) for a short duration from the same initial
+state, reads the steps and wall time YADE measured around `O.run` (start-up and output conversion excluded) and
+writes benchmarks/results/yade.json.
+
+    .venv/bin/python benchmarks/bench_yade.py [--case test-II] [--duration 0.1] [--threads 1 2]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+from wrapper.cases import load_case
+from wrapper.engines.yade import YadeEngine, yade_contact_table
+from wrapper.initial import make_initial_state
+from wrapper.runner import build_scene, run
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", default="test-II")
+    ap.add_argument("--duration", type=float, default=0.1, help="t-dagger simulated per measurement")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "yade.json"))
+    args = ap.parse_args(argv)
+    case = load_case(args.case)
+    scene = build_scene(case, "window")
+    state = make_initial_state(case, scene, seed=12345)
+    _, dt, _ = yade_contact_table(case)
+    rows = []
+    for nt in args.threads:
+        load_before = os.getloadavg()[0]
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            rd = run(case, "yade", "window", t_dagger=args.duration, out=Path(tmp) / "run",
+                     knobs={"np": nt, "n_frames": 1, "vtk": False}, state=state, progress=False)
+            total = time.perf_counter() - t0
+            st = rd.record["stats"]
+        row = {"threads": nt, "n_spheres": st["yade_n_spheres"], "steps": st["yade_steps"],
+               "dt_s": dt, "wall_run_s": st["yade_wall_s"], "wall_total_s": total,
+               "particle_steps_per_s": st["yade_particle_steps_per_s"],
+               "simulated_s_per_wall_s": st["yade_t_end"] / st["yade_wall_s"],
+               # the machine is shared: a load above the core count makes OpenMP threads wait for each other
+               "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0],
+               "cores": os.cpu_count(), "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "(yade default)")}
+        rows.append(row)
+        print(f"{args.case} window, {nt} thread(s): {row['n_spheres']} spheres, {row['steps']} steps of "
+              f"{dt:.3g} s in {row['wall_run_s']:.2f} s -> {row['particle_steps_per_s']:.3g} particle-steps/s "
+              f"({row['simulated_s_per_wall_s']:.3g} simulated s per wall s; load {load_before:.1f} on "
+              f"{os.cpu_count()} cores)")
+    res = {"benchmark": "yade window throughput", "case": args.case, "t_dagger": args.duration,
+           "engine_version": YadeEngine().version(), "host": platform.node(), "cpu": platform.processor(),
+           "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "rows": rows}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(res, indent=1))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
