@@ -5,7 +5,7 @@ Every engine starts from the same `State` (saved as the run's input/initial.npz)
 Method (random placement plus relaxation): all N spheres are dropped at uniformly random centres inside the region
 their centres may occupy, then overlaps are removed by repeated Jacobi sweeps that push every overlapping pair apart
 by half the overlap each and push spheres out of the walls (base planes or race-track loops, side walls, rod
-cylinders) by the full overlap. Spheres carry a margin of half the clearance `gap`, so the final state has every
+cylinders) by the full overlap (numba, Verlet lists over cell lists, periodic in x for the window). Spheres carry a margin of half the clearance `gap`, so the final state has every
 sphere at least about `gap` from its neighbours and from every wall. This reaches 40 % solid fraction in a fraction
 of a second where random sequential insertion (and LIGGGHTS' insert/pack) stalls near 30 %.
 
@@ -29,6 +29,7 @@ from .errors import CaseError, GransegError
 DEFAULT_FLUCT = 0.1       # std of each velocity fluctuation component, in units of U
 DEFAULT_GAP = 0.01        # clearance between spheres and from walls, in units of the smaller radius
 MAX_SWEEPS = 20000
+SKIN = 0.3              # Verlet skin, in units of the smaller radius
 PATIENCE = 400          # sweeps without progress before the packing is declared jammed
 
 
@@ -145,66 +146,132 @@ def _x_offsets(nx, periodic_x):
 
 
 @njit(cache=True)
-def _sweep(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, disp):
-    """One Jacobi sweep: fill disp (N, 3) with the displacements that remove overlaps, return the largest overlap.
-
-    mode 0 (window): periodic x of length Lx; walls y >= geo[0], y <= geo[1] (base planes), |z| <= geo[2].
-    mode 1 (track): distance rho from the spine segment (0,0)-(geo[3],0) within [geo[0], geo[1]], |z| <= geo[2].
-    Rods: cylinders of radius rod_r along z with axes rods (M, 2). r: (N,) effective radii [m]."""
+def _neighbours(x, r, mode, Lx, rods, rod_r, lo, h, nx, ny, nz, skin):
+    """Verlet lists: sphere pairs (i < j) closer than r_i + r_j + skin and sphere-rod pairs closer (in x-y) than
+    r_i + rod_r + skin [m]. Two passes over the cell lists (count, then fill). Returns (pi, pj, ri, rk)."""
     n = x.shape[0]
     periodic = mode == 0
     start, order, cid = _build_grid(x, lo, h, nx, ny, nz, periodic, Lx)
     rstart, rorder = _build_rod_grid(rods, lo, h, nx, ny, periodic, Lx)
     offs = _x_offsets(nx, periodic)
-    worst = 0.0
-    for i in range(n):
-        disp[i, 0] = 0.0
-        disp[i, 1] = 0.0
-        disp[i, 2] = 0.0
-    for i in range(n):
-        c = cid[i]
-        cz = c % nz
-        cy = (c // nz) % ny
-        cx = c // (nz * ny)
-        for ox in offs:
-            jx = cx + ox
-            if periodic:
-                jx = jx % nx
-            elif jx < 0 or jx >= nx:
-                continue
-            for jy in range(cy - 1, cy + 2):
-                if jy < 0 or jy >= ny:
+    counts = np.zeros(2, np.int64)
+    pi = np.empty(0, np.int64)
+    pj = np.empty(0, np.int64)
+    ri = np.empty(0, np.int64)
+    rk = np.empty(0, np.int64)
+    for fill in range(2):
+        if fill == 1:
+            pi = np.empty(counts[0], np.int64)
+            pj = np.empty(counts[0], np.int64)
+            ri = np.empty(counts[1], np.int64)
+            rk = np.empty(counts[1], np.int64)
+        npair = 0
+        nrod = 0
+        for i in range(n):
+            c = cid[i]
+            cz = c % nz
+            cy = (c // nz) % ny
+            cx = c // (nz * ny)
+            for ox in offs:
+                jx = cx + ox
+                if periodic:
+                    jx = jx % nx
+                elif jx < 0 or jx >= nx:
                     continue
-                for jz in range(cz - 1, cz + 2):
-                    if jz < 0 or jz >= nz:
+                for jy in range(cy - 1, cy + 2):
+                    if jy < 0 or jy >= ny:
                         continue
-                    cc = (jx * ny + jy) * nz + jz
-                    for q in range(start[cc], start[cc + 1]):
-                        j = order[q]
-                        if j <= i:
+                    for jz in range(cz - 1, cz + 2):
+                        if jz < 0 or jz >= nz:
                             continue
-                        dx = x[j, 0] - x[i, 0]
+                        cc = (jx * ny + jy) * nz + jz
+                        for q in range(start[cc], start[cc + 1]):
+                            j = order[q]
+                            if j <= i:
+                                continue
+                            dx = x[j, 0] - x[i, 0]
+                            if periodic:
+                                dx -= Lx * round(dx / Lx)
+                            dy = x[j, 1] - x[i, 1]
+                            dz = x[j, 2] - x[i, 2]
+                            cut = r[i] + r[j] + skin
+                            if dx * dx + dy * dy + dz * dz < cut * cut:
+                                if fill == 1:
+                                    pi[npair] = i
+                                    pj[npair] = j
+                                npair += 1
+                    cc = jx * ny + jy
+                    for q in range(rstart[cc], rstart[cc + 1]):
+                        k = rorder[q]
+                        dx = x[i, 0] - rods[k, 0]
                         if periodic:
                             dx -= Lx * round(dx / Lx)
-                        dy = x[j, 1] - x[i, 1]
-                        dz = x[j, 2] - x[i, 2]
-                        dd = dx * dx + dy * dy + dz * dz
-                        rs = r[i] + r[j]
-                        if dd < rs * rs:
-                            dist = math.sqrt(dd)
-                            o = rs - dist
-                            if o > worst:
-                                worst = o
-                            if dist > 1e-300:
-                                f = 0.5 * o / dist
-                                disp[i, 0] -= f * dx
-                                disp[i, 1] -= f * dy
-                                disp[i, 2] -= f * dz
-                                disp[j, 0] += f * dx
-                                disp[j, 1] += f * dy
-                                disp[j, 2] += f * dz
-                            else:
-                                disp[j, 0] += 0.5 * o
+                        dy = x[i, 1] - rods[k, 1]
+                        cut = r[i] + rod_r + skin
+                        if dx * dx + dy * dy < cut * cut:
+                            if fill == 1:
+                                ri[nrod] = i
+                                rk[nrod] = k
+                            nrod += 1
+        counts[0] = npair
+        counts[1] = nrod
+    return pi, pj, ri, rk
+
+
+@njit(cache=True)
+def _sweep(x, r, mode, Lx, geo, rods, rod_r, pi, pj, ri, rk, disp):
+    """One Jacobi sweep over the Verlet lists: fill disp (N, 3) with the displacements that remove overlaps (half
+    the overlap to each sphere of a pair, the full overlap against a wall or rod); return the largest overlap [m].
+
+    mode 0 (window): periodic x of length Lx; walls y >= geo[0], y <= geo[1] (base planes), |z| <= geo[2].
+    mode 1 (track): distance rho from the spine segment (0,0)-(geo[3],0) within [geo[0], geo[1]], |z| <= geo[2].
+    Rods: cylinders of radius rod_r along z with axes rods (M, 2); behind the base the sphere is already excluded,
+    so the full cylinder acts like the exposed half. r: (N,) effective radii [m]."""
+    n = x.shape[0]
+    periodic = mode == 0
+    worst = 0.0
+    disp[:, :] = 0.0
+    for p in range(pi.shape[0]):
+        i = pi[p]
+        j = pj[p]
+        dx = x[j, 0] - x[i, 0]
+        if periodic:
+            dx -= Lx * round(dx / Lx)
+        dy = x[j, 1] - x[i, 1]
+        dz = x[j, 2] - x[i, 2]
+        dd = dx * dx + dy * dy + dz * dz
+        rs = r[i] + r[j]
+        if dd < rs * rs:
+            dist = math.sqrt(dd)
+            o = rs - dist
+            if o > worst:
+                worst = o
+            if dist > 1e-300:
+                f = 0.5 * o / dist
+                disp[i, 0] -= f * dx
+                disp[i, 1] -= f * dy
+                disp[i, 2] -= f * dz
+                disp[j, 0] += f * dx
+                disp[j, 1] += f * dy
+                disp[j, 2] += f * dz
+            else:
+                disp[j, 0] += 0.5 * o
+    for p in range(ri.shape[0]):
+        i = ri[p]
+        k = rk[p]
+        dx = x[i, 0] - rods[k, 0]
+        if periodic:
+            dx -= Lx * round(dx / Lx)
+        dy = x[i, 1] - rods[k, 1]
+        rs = r[i] + rod_r
+        dd = dx * dx + dy * dy
+        if dd < rs * rs and dd > 1e-300:
+            dist = math.sqrt(dd)
+            o = rs - dist
+            disp[i, 0] += o * dx / dist
+            disp[i, 1] += o * dy / dist
+            worst = max(worst, o)
+    for i in range(n):
         # side walls
         o = x[i, 2] + r[i] - geo[2]
         if o > 0:
@@ -242,63 +309,55 @@ def _sweep(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, disp):
                 disp[i, 0] -= o * ex
                 disp[i, 1] -= o * ey
                 worst = max(worst, o)
-        # rods (full cylinders: behind the base the sphere is already excluded, so the exposed half is what acts)
-        for ox in offs:
-            jx = cx + ox
-            if periodic:
-                jx = jx % nx
-            elif jx < 0 or jx >= nx:
-                continue
-            for jy in range(cy - 1, cy + 2):
-                if jy < 0 or jy >= ny:
-                    continue
-                cc = jx * ny + jy
-                for q in range(rstart[cc], rstart[cc + 1]):
-                    k = rorder[q]
-                    dx = x[i, 0] - rods[k, 0]
-                    if periodic:
-                        dx -= Lx * round(dx / Lx)
-                    dy = x[i, 1] - rods[k, 1]
-                    rs = r[i] + rod_r
-                    dd = dx * dx + dy * dy
-                    if dd < rs * rs and dd > 1e-300:
-                        dist = math.sqrt(dd)
-                        o = rs - dist
-                        disp[i, 0] += o * dx / dist
-                        disp[i, 1] += o * dy / dist
-                        worst = max(worst, o)
     return worst
 
 
 @njit(cache=True)
-def _relax(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, tol, max_sweeps, patience):
+def _relax(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, tol, max_sweeps, patience, skin):
     """Repeat Jacobi sweeps until the largest overlap is below tol [m]. Moves x in place.
 
-    Stops early when the largest overlap has not dropped below 0.9 of its best value for `patience` sweeps (the
-    packing is jammed: the target is not reachable). Returns (sweeps done, largest overlap of the last sweep)."""
+    Verlet lists with a skin [m] are rebuilt when the sum of the two largest displacements since the last build
+    could exceed it. Stops early when the largest overlap has not dropped below 0.9 of its best value for
+    `patience` sweeps (the packing is jammed: the target is not reachable).
+    Returns (sweeps done, largest overlap of the last sweep, list builds)."""
     n = x.shape[0]
     disp = np.zeros((n, 3))
+    moved = np.zeros(n)
     worst = 0.0
     best = 1e300
     since = 0
+    builds = 1
+    pi, pj, ri, rk = _neighbours(x, r, mode, Lx, rods, rod_r, lo, h, nx, ny, nz, skin)
     for it in range(max_sweeps):
-        worst = _sweep(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, disp)
+        worst = _sweep(x, r, mode, Lx, geo, rods, rod_r, pi, pj, ri, rk, disp)
         if worst < tol:
-            return it, worst
+            return it, worst, builds
         if worst < 0.9 * best:
             best = worst
             since = 0
         else:
             since += 1
             if since > patience:
-                return it, worst
+                return it, worst, builds
+        m1 = 0.0
+        m2 = 0.0
         for i in range(n):
             x[i, 0] += disp[i, 0]
             x[i, 1] += disp[i, 1]
             x[i, 2] += disp[i, 2]
             if mode == 0:
                 x[i, 0] -= Lx * math.floor(x[i, 0] / Lx)
-    return max_sweeps, worst
+            moved[i] += math.sqrt(disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2)
+            if moved[i] > m1:
+                m2 = m1
+                m1 = moved[i]
+            elif moved[i] > m2:
+                m2 = moved[i]
+        if m1 + m2 > skin:
+            pi, pj, ri, rk = _neighbours(x, r, mode, Lx, rods, rod_r, lo, h, nx, ny, nz, skin)
+            moved[:] = 0.0
+            builds += 1
+    return max_sweeps, worst, builds
 
 
 # ------------------------------------------------------------------ geometry of the region
@@ -399,7 +458,8 @@ def make_initial_state(case, scene, seed=12345, nu=None, fluct=DEFAULT_FLUCT, ga
     # effective radii carry half the clearance; walls and rods are then at >= gap from the true surface
     r_eff = radius + 0.5 * g
     x = _random_centres(rng, scene, r_eff)
-    h = max(2.0 * r_eff.max(), r_eff.max() + rod_r + 0.5 * g) * 1.0001
+    skin = SKIN * min(rA, rB)
+    h = (max(2.0 * r_eff.max(), r_eff.max() + rod_r + 0.5 * g) + skin) * 1.0001
     if mode == 0:
         nx = max(1, int(Lx // h))
     else:
@@ -416,8 +476,8 @@ def make_initial_state(case, scene, seed=12345, nu=None, fluct=DEFAULT_FLUCT, ga
         walls_eff[1] -= 0.5 * g
     walls_eff[2] -= 0.5 * g
     tol = 0.1 * g if g > 0 else 1e-9 * min(rA, rB)
-    sweeps, worst = _relax(x, r_eff, mode, Lx, walls_eff, rods, rod_r + 0.5 * g, lo, h, nx, ny, nz, tol,
-                           int(max_sweeps), int(patience))
+    sweeps, worst, builds = _relax(x, r_eff, mode, Lx, walls_eff, rods, rod_r + 0.5 * g, lo, h, nx, ny, nz, tol,
+                                   int(max_sweeps), int(patience), skin)
     if worst >= tol:
         nu_tot = sum(nu)
         raise CaseError("nu", f"could not place {nA} + {nB} spheres without overlap at nu = {nu_tot:.3f} "
@@ -445,7 +505,7 @@ def make_initial_state(case, scene, seed=12345, nu=None, fluct=DEFAULT_FLUCT, ga
         "nu_total": float(sum(achieved)),
         "nu_free_volume": [float(a * scene.volume / vfree) for a in achieved],
         "volume_m3": float(scene.volume), "free_volume_m3": float(vfree),
-        "gap_m": float(g), "sweeps": int(sweeps), "max_residual_overlap_m": float(worst),
+        "gap_m": float(g), "sweeps": int(sweeps), "list_builds": int(builds), "max_residual_overlap_m": float(worst),
         "fluct_over_U": float(fluct), "seconds": time.perf_counter() - t_start,
     }
     return State(x=x, v=v, omega=omega, species=species, radius=radius, id=np.arange(1, N + 1, dtype=np.int64),
