@@ -96,6 +96,7 @@ def test_short_window_run_shears_the_bed(tmp_path):
              progress=False)
     assert rd.status == "complete" and rd.n_frames == 3
     assert len(list(rd.vtk_dir.glob("particles_*.vtu"))) == 3
+    assert len(list(rd.vtk_dir.glob("boundaries_*.vtu"))) == 3
     f0, f1 = rd.frame(0), rd.frame(-1)
     assert f1.t == pytest.approx(0.2 * case.time_scale, rel=1e-3)
     np.testing.assert_array_equal(f1.id, st.id)

@@ -529,12 +529,15 @@ class YadeEngine(Engine):
         species = np.load(run.input_dir / "species.npy")
         radius = np.load(run.input_dir / "spheres.npy")[:, 9]
         vtk = bool(run.record.get("knobs", {}).get("vtk", True))
+        scene = self._scene_of(run) if vtk else None
         for i, f in enumerate(files):
             a = np.load(f)
             t = json.loads(f.with_suffix(".json").read_text())["t"]
             idx = run.write_frame(t, a[:, 0:3], a[:, 3:6], a[:, 6:9], species, radius, ids, index=i)
             if vtk:
                 run.write_vtk_particles(idx, run.frame(idx))
+                if scene is not None:
+                    _write_vtk_mesh(run.vtk_dir / f"boundaries_{idx:06d}.vtu", scene, t)
         stats_path = out_dir / "stats.json"
         stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
         run.record["stats"].update({f"yade_{k}": v for k, v in stats.items()})
@@ -542,3 +545,32 @@ class YadeEngine(Engine):
         # the frames now live in frames/; the raw YADE output is a duplicate
         for f in out_dir.glob("frame_*"):
             f.unlink()
+
+    @staticmethod
+    def _scene_of(run):
+        """The WindowScene of a run (rebuilt from its case and stored period count), or None if unavailable."""
+        try:
+            from ..geometry import window_scene
+            return window_scene(run.case, n_periods=run.scene.get("n_periods"))
+        except (ImportError, GransegError, KeyError):
+            return None
+
+
+def _write_vtk_mesh(path, scene, t):
+    """Boundaries of the window at time t [s] (chain advanced by U t) as one triangle .vtu, with a 'part' id
+    per cell (0 chain, 1 stationary rods, 2 camera side, 3 far side), for viewing next to the particles."""
+    import meshio
+    from ..geometry.mesh import window_meshes
+    parts = window_meshes(scene, t=t)
+    Vs, Fs, tags, off = [], [], [], 0
+    for k, name in enumerate(("chain", "stationary", "side_camera", "side_far")):
+        V, F = parts[name]
+        Vs.append(V)
+        Fs.append(F + off)
+        tags.append(np.full(len(F), k, np.int32))
+        off += len(V)
+    mesh = meshio.Mesh(np.concatenate(Vs), [("triangle", np.concatenate(Fs))],
+                       cell_data={"part": [np.concatenate(tags)]})
+    tmp = path.with_name(f".{path.name}.tmp.vtu")
+    meshio.write(tmp, mesh, binary=True)
+    os.replace(tmp, path)
