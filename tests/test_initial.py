@@ -103,6 +103,8 @@ def test_custom_fractions_and_errors(case, window):
         make_initial_state(case, window, nu=(-0.1, 0.2))
     with pytest.raises(CaseError, match="nu"):
         make_initial_state(case, window, nu=(0.0, 0.0))
+    with pytest.raises(CaseError, match="nu"):
+        make_initial_state(case, window, nu=0.3)
     # 63 % of the nominal volume is far above random close packing of the space the rods leave: rejected clearly
     with pytest.raises(CaseError, match="could not place"):
         make_initial_state(case, window, nu=(0.30, 0.33), max_sweeps=200)

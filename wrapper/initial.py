@@ -418,7 +418,10 @@ def target_counts(case, scene, nu=None):
     sp = case.species
     if nu is None:
         nu = tuple(s.nu_window for s in sp) if scene.kind == "window" else tuple(s.nu for s in sp)
-    nu = tuple(float(v) for v in nu)
+    try:
+        nu = tuple(float(v) for v in nu)
+    except (TypeError, ValueError):
+        raise CaseError("nu", f"needs two volume fractions (A, B), got {nu!r}", "pass nu=(0.10, 0.30)") from None
     if len(nu) != 2 or any(not math.isfinite(v) or v < 0 for v in nu):
         raise CaseError("nu", f"needs two volume fractions >= 0 (A, B), got {nu}", "pass nu=(0.10, 0.30)")
     if sum(nu) <= 0:
@@ -466,15 +469,8 @@ def make_initial_state(case, scene, seed=12345, nu=None, fluct=DEFAULT_FLUCT, ga
         nx = max(1, int(math.ceil((hi[0] - lo[0]) / h)))
     ny = max(1, int(math.ceil((hi[1] - lo[1]) / h)))
     nz = max(1, int(math.ceil((hi[2] - lo[2]) / h)))
-    walls_eff = geo.copy()
-    # walls act on the full clearance: shift them inward by g/2 on top of the g/2 in r_eff
-    if mode == 0:
-        walls_eff[0] += 0.5 * g
-        walls_eff[1] -= 0.5 * g
-    else:
-        walls_eff[0] += 0.5 * g
-        walls_eff[1] -= 0.5 * g
-    walls_eff[2] -= 0.5 * g
+    # walls keep the full clearance: shift them inward by g/2 on top of the g/2 already in r_eff
+    walls_eff = geo + np.array([0.5 * g, -0.5 * g, -0.5 * g, 0.0])
     tol = 0.1 * g if g > 0 else 1e-9 * min(rA, rB)
     sweeps, worst, builds = _relax(x, r_eff, mode, Lx, walls_eff, rods, rod_r + 0.5 * g, lo, h, nx, ny, nz, tol,
                                    int(max_sweeps), int(patience), skin)
