@@ -16,7 +16,7 @@ Chain designs (knob ``chain``):
   density so a grain-rod contact acts as a wall contact, and not time-integrated. Each section group is driven by
   ``fix move linear`` / ``fix move rotate``; every tau the groups are rebuilt from atom ids and the cycle number and
   every rod is snapped to its exact path position with ``set``. Atom identities never change, so every contact
-  history survives. Side effect: ridges along z of height (d/2)(1 - sqrt(1 - (spacing/d)^2)) between spheres.
+  history survives. Side effect: ridges along z (`sphere_column_ridge`; 25 um and 0.125 rad at spacing d/4 for r = 1.6 mm).
 * ``"sections"``: four STL section meshes (exact hemi-cylinder rods) under ``fix move/mesh linear`` / ``rotate``;
   every tau the movers, the wall fix and the section meshes are unfixed and re-created at their start positions
   (``run N post no``; ``pre no post no`` segfaults in FixMoveMesh). Each renewal loses every particle-mesh tangential
@@ -152,8 +152,10 @@ class ChainLoop:
 
     def driven_positions(self, t):
         """Rod positions produced by the section movers at time t [s] (rigid motion of each rod with the section it
-        was assigned at the last renewal), (n, 2) [m]: the design's path, exact except for junction rods."""
-        c = math.floor(t / self.tau + 1e-9)
+        was assigned at the last renewal), (n, 2) [m]: the design's path, exact except for junction rods. At a whole
+        number of pitches t = c tau (c >= 1) it returns the state just before that renewal, which is what a dump
+        written at the last step of a pitch run shows; the renewal then snaps every rod to `positions(t)`."""
+        c = max(0, math.ceil(t / self.tau - 1e-9) - 1)
         dt = t - c * self.tau
         s_start = np.mod(self.s0() + c * self.pitch, self.perimeter)
         sec = self.section_of(s_start + 0.5 * self.pitch)
@@ -188,19 +190,36 @@ def chain_loop(case, scene=None):
     return ChainLoop(L=L, Rc=Rc, pitch=p, n_rods=n, U=float(scene.U))
 
 
-def pitch_steps(tau, dt_max):
-    """Whole number of steps per pitch time: returns (N, dt) with N = ceil(tau / dt_max), dt = tau / N [s]."""
+def pitch_steps(tau, dt_max, multiple=20):
+    """Whole number of steps per pitch time: returns (N, dt) with N the smallest multiple of `multiple` with
+    N >= tau / dt_max, and dt = tau / N [s]. N a multiple of 20 puts halves, quarters, fifths and tenths of a pitch
+    on whole steps (exact output times); it lowers dt by less than 20 / N (0.16 % at the default dt)."""
     if not dt_max > 0:
         raise GransegError(f"time step must be positive, got {dt_max}; fix: check the contact knobs "
                            "(steps_per_contact, overlap_fraction)")
-    n = int(math.ceil(tau / dt_max - 1e-9))
+    n = int(multiple * math.ceil(tau / dt_max / multiple - 1e-9))
     return n, tau / n
 
 
-def sphere_column_ridge(d, spacing):
-    """Ridge height [m] between neighbouring spheres of diameter d [m] spaced `spacing` [m] on a rod axis:
-    depth of the saddle below the cylinder of radius d/2, (d/2)(1 - sqrt(1 - (spacing/d)^2))."""
-    return 0.5 * d * (1.0 - math.sqrt(max(0.0, 1.0 - (spacing / d) ** 2)))
+def _every(interval, dt, steps_per_pitch):
+    """Output period in steps for a requested interval [s]: a whole fraction of the pitch when the interval is
+    within 1 % of one (so outputs fall on the renewals), else the nearest whole number of steps."""
+    k = steps_per_pitch * dt / interval
+    kr = max(1, int(round(k)))
+    if abs(k - kr) < 0.01 * kr and steps_per_pitch % kr == 0:
+        return steps_per_pitch // kr
+    return max(1, int(round(interval / dt)))
+
+
+def sphere_column_ridge(d, spacing, r):
+    """Ridges of a rod modelled as a column of spheres of diameter d [m] spaced `spacing` [m] on its axis, as felt
+    by a grain of radius r [m]: the grain centre touching the column moves on spheres of radius d/2 + r, so over the
+    saddle between two spheres it dips by h = (d/2 + r) - sqrt((d/2 + r)^2 - (spacing/2)^2) [m] below the cylinder
+    of radius d/2 + r, and the contact normal tilts out of the rod's cross-section plane by up to
+    asin((spacing/2) / (d/2 + r)) [rad]. Returns (h, tilt)."""
+    a = 0.5 * d + r
+    half = 0.5 * spacing
+    return a - math.sqrt(max(0.0, a * a - half * half)), math.asin(min(1.0, half / a))
 
 
 def base_reachable(d, s, r):
@@ -452,7 +471,7 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
         chain_atoms = {"id": chain_id0 + np.arange(nc), "type": np.full(nc, T_CHAIN), "diameter": np.full(nc, d),
                        "density": np.full(nc, CHAIN_DENSITY), "x": np.column_stack([cx, cz]),
                        "v": np.zeros((nc, 3)), "omega": np.zeros((nc, 3))}
-        ridge = sphere_column_ridge(d, dz)
+        ridge = sphere_column_ridge(d, dz, min(sp_.radius for sp_ in case.species))[0]
     else:
         m, dz, nc, ridge = 0, 0.0, 0, 0.0
         chain_atoms = {"id": np.zeros(0)}
@@ -501,10 +520,10 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
 
     # ---- output cadence (whole steps)
     out_iv = k["output_interval"] or k["output_dtdagger"] * case.time_scale
-    dump_every = max(1, int(round(out_iv / dt)))
+    dump_every = _every(out_iv, dt, steps_per_pitch)
     vtk_every = dump_every * k["vtk_every_frames"]
     chain_iv = k["chain_dump_interval"] or out_iv
-    chain_dump_every = max(1, int(round(chain_iv / dt)))
+    chain_dump_every = _every(chain_iv, dt, steps_per_pitch)
     g = np.array(k["residual_accel"], float)
     gmag = float(np.linalg.norm(g))
 
