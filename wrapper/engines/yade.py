@@ -432,7 +432,8 @@ class YadeEngine(Engine):
 
     # ---- protocol ----
     def write_input(self, run, case, scene, state, duration_s, knobs):
-        """Render input/window.py and write input/spheres.npy, ids.npy, species.npy and contacts.json.
+        """Render input/window.py and write input/spheres.npy, ids.npy, species.npy and contacts.json; returns the
+        script path. Paths inside the script are relative to the run directory (run it from there).
 
         state: the initial State (x, v, omega (N, 3); species, radius, id (N,)), in window coordinates.
         """
@@ -479,15 +480,16 @@ class YadeEngine(Engine):
             "window.py.j2", case_name=case.name, yade_version=self.version() or "2023.02a",
             script_name="window.py", cell_factor=cell_factor, Lx=scene.Lx, Ly=Ly, Lz=Lz, Y=scene.Y, Z=scene.Z,
             d=scene.d, U=scene.U, y_off=0.5 * (Ly - scene.Y), z_off=0.5 * Lz, dt=dt, n_steps=n_steps,
-            frame_every=frame_every, out_dir=str(out_dir), max_overlap=float(k["max_overlap_fraction"]) * r_min,
+            frame_every=frame_every, out_dir="yade_out", max_overlap=float(k["max_overlap_fraction"]) * r_min,
             stationary_x=[float(v) for v in scene.stationary_x], chain_x0=[float(v) for v in scene.chain_x0],
-            n_panels=int(math.ceil(1.0 / frac)), spheres_file=str(inp / "spheres.npy"), **ctx)
+            n_panels=int(math.ceil(1.0 / frac)), spheres_file="input/spheres.npy", **ctx)
         (inp / "window.py").write_text(script)
         (inp / "contacts.json").write_text(json.dumps(
             {"dt": dt, "notes": notes, "pairs": [asdict(p) for p in pairs],
              "psi_cal_fraction": PSI_CAL_FRACTION}, indent=1))
         run.update(yade={"dt": dt, "n_steps": n_steps, "frame_every": frame_every, "threads": threads,
                          "notes": notes, "script": "input/window.py"})
+        return inp / "window.py"
 
     def execute(self, run, progress=True):
         """Run input/window.py under YADE with a tqdm progress bar fed by the script's GRANSEG-PROGRESS lines."""
