@@ -413,7 +413,7 @@ class _Scene:
         W, H = self.window_size
         # Vertical fractions kept free for the title (top) and the legend or scalar bar (bottom).
         top, bottom = _TITLE_PX / H, _LEGEND_PX / H
-        usable = 1.0 - top - bottom
+        usable = 0.97 - top - bottom
         half_h = max(h / 2 / usable, w / 2 * H / W / 0.96)
         # Shift the focal point so the scene sits in the band between title and legend.
         shift = (top - bottom) / 2 * 2 * half_h
@@ -423,6 +423,16 @@ class _Scene:
         cam.position = (cx, cy + shift, z1 + 4 * max(w, h, z1 - z0))
         cam.up = (0.0, 1.0, 0.0)
         cam.parallel_scale = half_h
+
+    def _scalar_bar_args(self):
+        """Horizontal speed bar centred in the bottom band; VTK puts the title beside the bar (left), the labels
+        below it."""
+        W, H = self.window_size
+        band = _LEGEND_PX / H
+        w = min(0.6, 360 / W)
+        return dict(title="speed / U", color="black", vertical=False, position_x=0.5 - w / 2,
+                    position_y=0.08 * band, width=w, height=0.8 * band, fmt="%.1f", n_labels=4,
+                    title_font_size=14, label_font_size=12, unconstrained_font_size=True)
 
     def _boundaries(self, t):
         if self.kind == "window":
@@ -465,10 +475,7 @@ class _Scene:
                 # Fixed range [0, 1.2] U so that colours mean the same speed in every frame of a movie.
                 pl.add_mesh(g, name="spheres", scalars="speed", cmap=SPEED_CMAP, clim=(0.0, 1.2), render=False,
                             smooth_shading=True, specular=0.0, show_scalar_bar=not self._legend_done,
-                            scalar_bar_args=dict(title="speed / U", color="black", vertical=False,
-                                                 position_x=0.30, position_y=0.1 * _LEGEND_PX / self.window_size[1],
-                                                 width=0.40, height=0.85 * _LEGEND_PX / self.window_size[1],
-                                                 fmt="%.1f", n_labels=4))
+                            scalar_bar_args=self._scalar_bar_args())
                 self._legend_done = True
             else:
                 pl.remove_actor("spheres", render=False)
@@ -478,12 +485,11 @@ class _Scene:
         pl.add_text(title, position="upper_edge", font_size=14, color="black", name="title", render=False)
         where = {"window": "periodic window, chain at the top",
                  "track": "race track, chain = inner loop, observation window boxed"}.get(self.kind, "no scene geometry")
-        W = self.window_size[0]
-        sep = "  ·  " if W >= 1100 else "\n"          # narrow pictures: two lines instead of one cut off
-        sub = (f"{where}  ·  frame {index} of {n_frames}  ·  t = {frame.t:.4g} s  ·  {frame.n} spheres{sep}"
-               "seen through the glass wall z = +Z/2, +x to the right")
-        pl.add_text(sub, position=(10, self.window_size[1] - _TITLE_PX + (10 if W >= 1100 else -2)), font_size=8, color=(0.25, 0.25, 0.25),
-                    name="subtitle", render=False)
+        parts = [where, f"frame {index} of {n_frames}", f"t = {frame.t:.4g} s", f"{frame.n} spheres",
+                 "seen through the glass wall z = +Z/2, +x to the right"]
+        lines = _wrap(parts, max_chars=int(self.window_size[0] / 7.5))
+        pl.add_text("\n".join(lines[:2]), position=(10, self.window_size[1] - _TITLE_PX + 20 - 13 * min(len(lines), 2)),
+                    font_size=8, color=(0.25, 0.25, 0.25), name="subtitle", render=False)
         pl.renderer.reset_camera_clipping_range()
         # screenshot() renders only the first time; every later frame needs its own render pass.
         pl.render()
@@ -491,6 +497,19 @@ class _Scene:
 
     def close(self):
         self.pl.close()
+
+
+def _wrap(parts, max_chars):
+    """Join text parts with " · " into lines of at most max_chars characters (a part is never split)."""
+    lines, cur = [], ""
+    for p in parts:
+        cand = f"{cur}  ·  {p}" if cur else p
+        if cur and len(cand) > max_chars:
+            lines.append(cur)
+            cur = p
+        else:
+            cur = cand
+    return lines + [cur] if cur else lines
 
 
 def _load_frame(run, i):
