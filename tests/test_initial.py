@@ -108,3 +108,14 @@ def test_custom_fractions_and_errors(case, window):
     # 63 % of the nominal volume is far above random close packing of the space the rods leave: rejected clearly
     with pytest.raises(CaseError, match="could not place"):
         make_initial_state(case, window, nu=(0.30, 0.33), max_sweeps=200)
+
+
+@pytest.mark.parametrize("n_periods", [1, 2])
+def test_short_periodic_windows(case, n_periods):
+    """One or two common periods (9.6 / 19.2 mm): the periodic cell list has only 2-4 columns."""
+    w = window_scene(case, n_periods=n_periods)
+    s = make_initial_state(case, w, seed=5, fluct=0.0)
+    assert min(clearances(s, w).values()) > 0
+    assert np.allclose(s.v[:, 0], case.U * s.x[:, 1] / w.Y) and np.all(s.v[:, 1:] == 0)   # exact shear
+    for k, sp in enumerate(case.species):
+        assert np.sum(s.species == k) == round(sp.nu_window * w.volume / sp.volume)
