@@ -9,6 +9,7 @@ engine, knobs and the averaging window, and says when a run was partial.
 Inputs are the tidy tables and meta dicts of wrapper.analysis.run (AnalysisResult.table / .meta).
 """
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -41,9 +42,12 @@ def species_marker(meta, label):
 
 def run_label(meta, short=False):
     """'case, engine (knobs)' plus the averaging window; short drops the window."""
-    knobs = meta.get("knobs") or {}
+    knobs = meta["knobs_set"] if "knobs_set" in meta else (meta.get("knobs") or {})
     ks = ", ".join(f"{k}={v}" for k, v in sorted(knobs.items()))
-    lab = f"{meta.get('case', '?')}, {meta.get('engine', '?')} {meta.get('scene', '')}" + (f" ({ks})" if ks else "")
+    if len(ks) > 90:
+        ks = ks[:87] + "..."
+    ks = ks or "defaults"
+    lab = f"{meta.get('case', '?')}, {meta.get('engine', '?')} {meta.get('scene', '')} ({ks})"
     if short:
         return lab
     lab += f"; t$^\\dagger$ {meta.get('t_from_dagger', float('nan')):.4g}-{meta.get('t_to_dagger', float('nan')):.4g}"
@@ -59,6 +63,10 @@ def _eb(ax, d, col, **kw):
 
 
 def _finish(fig, path):
+    for ax in fig.axes:          # long run labels: wrap titles rather than clip them
+        t = ax.get_title()
+        if len(t) > 100:
+            ax.set_title(textwrap.fill(t, 100), fontsize=ax.title.get_fontsize())
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)

@@ -120,12 +120,28 @@ def _base_meta(run, notes, times, t_min):
     return {
         "run": str(run.path), "case": case.name, "engine": run.record.get("engine"),
         "engine_version": run.record.get("engine_version"), "knobs": run.record.get("knobs", {}),
+        "knobs_set": _knobs_set(run.record),
         "scene": run.scene.get("kind", "window"), "status": run.status, "partial": run.status != "complete",
         "notes": list(notes), "n_frames_run": int(run.n_frames), "n_frames_used": int(len(times)),
         "t_from_dagger": t_min / case.time_scale, "t_to_dagger": float(times.max()) / case.time_scale,
         "U": case.U, "Y": case.cell.Y, "m_AB": case.m_AB, "r_AB": case.r_AB,
         "species": [{"name": s.name, "material": s.material, "radius": s.radius} for s in case.species],
     }
+
+
+def _knobs_set(record):
+    """The knobs the user changed (`--set K=V` / `--np` of the recorded command), for legends; the full resolved
+    set stays in "knobs"."""
+    cmd = record.get("command") or []
+    out = {}
+    if isinstance(cmd, (list, tuple)):
+        for flag, val in zip(cmd[:-1], cmd[1:]):
+            if flag == "--set" and "=" in str(val):
+                k, v = str(val).split("=", 1)
+                out[k] = v
+            elif flag == "--np":
+                out["np"] = val
+    return out
 
 
 def _frames_at(run, times):
