@@ -1,5 +1,8 @@
 """Throughput of the YADE backend on the Test II window: particle-steps per second with 1 and 2 threads.
 
+With --impacts, instead measure single impacts (every sphere-body pair of both cases, psi_1 from 0.1 to 3 times
+Walton's sticking/sliding crossover) and write benchmarks/results/yade_impacts.json: the calibration chart data.
+
 Runs the real adapter (`granseg run --engine yade --scene window`) for a short duration from the same initial
 state, reads the steps and wall time YADE measured around `O.run` (start-up and output conversion excluded) and
 writes benchmarks/results/yade.json.
@@ -27,8 +30,13 @@ def main(argv=None):
     ap.add_argument("--case", default="test-II")
     ap.add_argument("--duration", type=float, default=0.1, help="t-dagger simulated per measurement")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "yade.json"))
+    ap.add_argument("--out", default=None, help="result file (default benchmarks/results/yade[_impacts].json)")
+    ap.add_argument("--impacts", action="store_true", help="measure single impacts instead of throughput")
     args = ap.parse_args(argv)
+    results = Path(__file__).parent / "results"
+    if args.impacts:
+        return impacts(args.out or results / "yade_impacts.json")
+    args.out = args.out or results / "yade.json"
     case = load_case(args.case)
     scene = build_scene(case, "window")
     state = make_initial_state(case, scene, seed=12345)
@@ -60,6 +68,43 @@ def main(argv=None):
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=1))
     print(f"wrote {args.out}")
+
+
+def impacts(out):
+    """Single impacts of every pair of both paper cases; prints e and beta against Walton's targets."""
+    from wrapper import contact
+    from wrapper.engines.yade import run_impacts
+    fractions = (0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.5, 3.0)
+    rows = []
+    for name in ("test-I", "test-II"):
+        case = load_case(name)
+        specs = []
+        for s in ("A", "B"):
+            for t in contact.TYPE_KEYS:
+                imp = case.impact(s, t)
+                for f in fractions:
+                    specs.append(dict(sphere=s, target=t, box=True,
+                                      psi1=f * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)))
+        with tempfile.TemporaryDirectory() as tmp:
+            res = run_impacts(case, specs, tmp)
+        for spec, r in zip(specs, res):
+            imp = case.impact(spec["sphere"], spec["target"])
+            beta_w = float(contact.walton_beta(r["psi1"], imp.e, imp.mu_f, imp.beta0))
+            rows.append({"case": name, "sphere": spec["sphere"], "target": spec["target"], "psi1": r["psi1"],
+                         "psi1_over_crossover": r["psi1"] / contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0),
+                         "e": r["e"], "e_target": imp.e, "beta": r["beta"], "beta_walton": beta_w,
+                         "contacts": r["max_contacts"]})
+    stick = [r for r in rows if r["psi1_over_crossover"] <= 0.31]
+    worst_e = max(abs(r["e"] / r["e_target"] - 1) for r in rows)
+    worst_b = max(abs(r["beta"] - r["beta_walton"]) for r in stick)
+    worst_all = max(abs(r["beta"] - r["beta_walton"]) for r in rows)
+    print(f"{len(rows)} impacts: worst relative e error {worst_e:.4f}; worst beta error {worst_b:.4f} for "
+          f"psi1 <= 0.3 crossover, {worst_all:.4f} over all psi1 (largest near the crossover)")
+    res = {"benchmark": "yade single impacts", "engine_version": YadeEngine().version(),
+           "worst_rel_e_error": worst_e, "worst_beta_error_sticking": worst_b, "worst_beta_error_all": worst_all,
+           "rows": rows}
+    Path(out).write_text(json.dumps(res, indent=1))
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":
