@@ -187,7 +187,7 @@ def plot_compare(runs, path, theory=None, theory_label="kinetic theory"):
 
     runs: list of (profiles table, meta); theory: DataFrame with y_over_Y, u_over_U, sqrtT_over_U, phi_A, phi_B
     (wrapper.theory.TheoryResult.profiles) or None. Runs are symbols with error bars, theory lines."""
-    fig, axs = plt.subplots(1, 3, figsize=(15, 5))
+    fig, axs = plt.subplots(1, 3, figsize=(15, 6.5))
     for k, (table, meta) in enumerate(runs):
         c = COLORS[k % len(COLORS)]
         lab = run_label(meta, short=True)
@@ -212,6 +212,7 @@ def plot_compare(runs, path, theory=None, theory_label="kinetic theory"):
         ax.set_xlabel(r"$y/Y$ [-] (0: stationary rods, 1: moving chain)")
         ax.set_xlim(0, 1)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        # legends below the panels: run labels are long and the profiles fill the panels
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), frameon=False)
     fig.tight_layout()
     return _finish(fig, path)

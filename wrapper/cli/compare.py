@@ -84,7 +84,8 @@ def _compare(args):
             d.insert(1, "label", run_label(res.meta, short=True))
             rows.append(d)
     out = Path(args.out)
-    fig = plot_compare([(r.table, r.meta) for r in results], out, theory=theory)
+    tl = "kinetic theory" + (f" ({', '.join(args.theory_option)})" if args.theory_option else "")
+    fig = plot_compare([(r.table, r.meta) for r in results], out, theory=theory, theory_label=tl)
     print(f"wrote {fig}")
     if rows:
         table = pd.concat(rows, ignore_index=True)
