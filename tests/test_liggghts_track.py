@@ -191,3 +191,21 @@ def test_section_meshes_move_along_the_loop(case, scene, loop, small_state, tmp_
         assert (err > 2e-6).sum() <= 4 * tri_per_rod
         assert err.max() < 80e-6
     _check_no_grain_lost(info, small_state.n)
+
+
+@pytest.mark.liggghts
+def test_track_run_through_the_runner(case, scene, loop, small_state, tmp_path):
+    """`granseg run --engine liggghts --scene track` path: adapter -> render_track_deck -> frames in the run dir."""
+    from wrapper.runner import run
+    t_dagger = 2 * loop.tau * case.U / case.cell.Y
+    rd = run(case, "liggghts", "track", t_dagger=t_dagger, out=tmp_path / "run", state=small_state, progress=False,
+             knobs={"steps_per_contact": 5, "vtk": False, "output_interval": loop.tau})
+    assert rd.record["status"] == "complete"
+    assert rd.n_frames == 3 and np.allclose(rd.times, [0.0, loop.tau, 2 * loop.tau], rtol=1e-9)
+    f = rd.frame(rd.n_frames - 1)
+    assert len(f.x) == small_state.n and set(np.unique(f.species)) <= {0, 1}
+    # grains stay in the channel between the chain loop and the stationary loop
+    from wrapper.geometry.track import spine_distance
+    rho, _ = spine_distance(f.x[:, :2], scene.L)
+    assert rho.min() > loop.Rc and rho.max() < loop.Rc + scene.Y
+    assert rd.record["liggghts"]["track"]["chain"] == "spheres"
