@@ -167,7 +167,14 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
                     vmax = math.sqrt(s2)
         if is_window:
             x0c = (x0_c + U * t) % p_c
+            zw = 0.5 * Z
             for i in range(N):
+                # cheap pre-filter: most spheres are far from every boundary
+                ri = radius[i]
+                yi = x[i, 1]
+                zi = x[i, 2]
+                if yi > ri + rod_r and Y - yi > ri + rod_r and zw - zi > ri and zi + zw > ri:
+                    continue
                 before = stats[S_WALL]
                 if window_walls(i, x, v, w, radius, mass, inertia, species, Y, Z, rod_r, p_s, x0_s, p_c, x0c,
                                 U, wall_tab, stats) < 0:
@@ -435,7 +442,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
                     collisions_per_s=float(ncol / wall) if wall > 0 else 0.0, n_spheres=N, t=t,
                     dt_mean=float((t - t0) / st[S_STEPS]) if st[S_STEPS] else 0.0)
 
-    targets = outs + [t_end]
+    targets = outs if (outs and outs[-1] == t_end) else outs + [t_end]
     for t_target in targets:
         while t < t_target and status == OK and not stopped:
             t_stop = t_target if max_chunk is None else min(t_target, t + max_chunk)
