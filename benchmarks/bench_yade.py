@@ -56,7 +56,7 @@ def main(argv=None):
                "simulated_s_per_wall_s": st["yade_t_end"] / st["yade_wall_s"],
                # the machine is shared: a load above the core count makes OpenMP threads wait for each other
                "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0],
-               "cores": os.cpu_count(), "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "(yade default)")}
+               "cores": os.cpu_count(), "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "PASSIVE (adapter default)")}
         rows.append(row)
         print(f"{args.case} window, {nt} thread(s): {row['n_spheres']} spheres, {row['steps']} steps of "
               f"{dt:.3g} s in {row['wall_run_s']:.2f} s -> {row['particle_steps_per_s']:.3g} particle-steps/s "

@@ -281,6 +281,9 @@ def run_yade_script(script, cwd, threads=1, log_path=None, on_line=None, timeout
     cmd = eng.command() + ["-n", "-j", str(int(threads)), "-x", str(script)]
     env = dict(os.environ)
     env.setdefault("OMP_NUM_THREADS", str(int(threads)))
+    # Spinning OpenMP workers collapse when the machine is busier than its cores (measured, Test II window, 2
+    # threads at a load of 7 on 2 cores: 27.5 s spinning vs 5.0 s passive); a user may export another policy.
+    env.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     log = open(log_path, "w") if log_path else None
     out = []
     try:
