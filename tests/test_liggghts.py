@@ -68,7 +68,7 @@ def test_processor_grid_and_mpi_command(monkeypatch):
     monkeypatch.delenv("GRANSEG_LIGGGHTS_COMMAND", raising=False)
     assert mpi_command(1) == ["liggghts"]
     cmd = mpi_command(2)
-    assert cmd[:4] == ["mpirun", "--allow-run-as-root", "-np", "2"] and cmd[-1] == "liggghts"
+    assert cmd[:2] == ["mpirun", "--allow-run-as-root"] and cmd[-3:] == ["-np", "2", "liggghts"]
     monkeypatch.setenv("GRANSEG_LIGGGHTS_COMMAND", "srun liggghts")
     assert mpi_command(4) == ["srun", "liggghts"]
 

@@ -96,12 +96,13 @@ def check_binary(cmd=None):
 
 
 def mpi_command(np_ranks, cmd=None):
-    """Command list for `np_ranks` MPI ranks (root-safe; oversubscribe beyond the core count)."""
+    """Command list for `np_ranks` MPI ranks (root-safe, unbound; oversubscribe beyond the core count)."""
     cmd = list(cmd or base_command())
     if np_ranks is None or int(np_ranks) <= 1 or Path(cmd[0]).name in MPI_LAUNCHERS:
         return cmd
     n = int(np_ranks)
-    pre = ["mpirun", "--allow-run-as-root", "-np", str(n)]
+    # --bind-to none: on a shared machine, ranks pinned to busy cores stall each other's busy-polling
+    pre = ["mpirun", "--allow-run-as-root", "--bind-to", "none", "-np", str(n)]
     if n > (os.cpu_count() or 1):
         pre.append("--oversubscribe")
     return pre + cmd
@@ -160,10 +161,11 @@ def diagnose_output(screen_text, deck_text=""):
     return err, offending, unstable
 
 
-def run_liggghts(deck, workdir, screen, log, np_ranks=None, timeout=None, on_line=None):
+def run_liggghts(deck, workdir, screen, log, np_ranks=None, timeout=None, on_line=None, done_marker=DONE_MARKER):
     """Run LIGGGHTS on `deck` in `workdir`; return the elapsed wall time [s].
 
-    on_line(line) is called for each new screen line while it runs (progress). Raises EngineError with the error
+    on_line(line) is called for each new screen line while it runs (progress); done_marker: text the deck prints
+    last (its absence means a silent abort). Raises EngineError with the error
     line, the offending deck line and the log tail; InstabilityError for lost atoms; EngineError for a silent abort
     (the deck's last line prints DONE_MARKER; LIGGGHTS 3.8 writes no "Total wall time") or a killed process.
     """
@@ -225,11 +227,19 @@ def run_liggghts(deck, workdir, screen, log, np_ranks=None, timeout=None, on_lin
     if rc < 0:
         raise EngineError(f"LIGGGHTS was killed by signal {-rc} (out of memory, a time limit or the user); "
                           f"finished frames stay readable. Log tail ({screen}):\n{_tail(screen)}")
-    if rc != 0 or DONE_MARKER not in text:
-        raise EngineError(f"LIGGGHTS stopped without finishing (exit status {rc}, no '{DONE_MARKER}' line; "
+    if rc != 0 or done_marker not in text:
+        raise EngineError(f"LIGGGHTS stopped without finishing (exit status {rc}, no '{done_marker}' line; "
                           "silent aborts happen e.g. with a random seed that is not a prime > 10000, or "
                           f"-screen none with STL input). Log tail ({screen}):\n{_tail(screen)}\n{extra[-2000:]}")
     return elapsed
+
+
+_LOOP_RE = re.compile(r"^Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", re.M)
+
+
+def loop_times(screen_text):
+    """The `Loop time` lines of a LIGGGHTS screen: list of (seconds, procs, steps, atoms)."""
+    return [(float(a), int(b), int(c), int(d)) for a, b, c, d in _LOOP_RE.findall(screen_text)]
 
 
 def liggghts_version():
@@ -435,6 +445,7 @@ WINDOW_KNOBS = {
     "skin": 0.5,                # neighbour skin in units of the larger radius [-]
     "timeout": None,            # wall-clock limit of one LIGGGHTS run [s]
     "mesh_n_arc": 8,            # facets per rod half circle (wrapper.geometry.mesh)
+    "window_chain": "moving",   # "moving" (move/mesh) or "static" (cost baseline for benchmarks; bed not driven)
 }
 
 
@@ -481,6 +492,9 @@ def resolve_window_knobs(knobs=None):
     if isinstance(k["vtk"], str):
         k["vtk"] = k["vtk"].lower() in ("1", "true", "yes", "on")
     k["residual_accel"] = _vector3(k["residual_accel"], "residual_accel")
+    if k["window_chain"] not in ("moving", "static"):
+        raise GransegError(f"knob 'window_chain' = {k['window_chain']!r}; fix: use 'moving' (default) or 'static' "
+                           "(benchmark baseline only)")
     return k
 
 
@@ -579,7 +593,7 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
         skin=knobs["skin"] * rmax, chain_stl=str(chain_stl), stationary_stl=str(stat_stl),
         T_CHAIN=type_index("chain"), T_BUMPS=type_index("bumps"), T_CAMERA=type_index("camera_side"),
         T_FAR=type_index("far_side"), accel_mag=gmag, accel_dir=tuple(g / gmag) if gmag > 0 else (0.0, 0.0, 0.0),
-        thermo_every=thermo_every, dump_dir=str(dump_dir), vtk_dir=str(vtk_dir), restart_dir=str(restart_dir))
+        thermo_every=thermo_every, chain_moving=knobs["window_chain"] == "moving", dump_dir=str(dump_dir), vtk_dir=str(vtk_dir), restart_dir=str(restart_dir))
     deck = out_dir / ("window.in" if restart_file is None else f"window_continue_{start_step}.in")
     deck.write_text(render_template("window.j2", **ctx))
     info = dict(deck=str(deck), scene="window", dt=dt, start_step=start_step, end_step=end_step,
@@ -591,34 +605,42 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
 
 # ---------------------------------------------------------------- the adapter
 class _Progress:
-    """tqdm bar over simulated t-dagger, fed with LIGGGHTS thermo lines (`step atoms ke vx_mean cpu`)."""
+    """tqdm bar over simulated t-dagger fed with LIGGGHTS screen lines; reads the thermo header (`Step Atoms ...`)
+    to find the columns, so any thermo_style with step (and optionally atoms, c_vxm) works."""
 
     def __init__(self, enabled, dt, time_scale, t0, t1, U):
         self.dt, self.ts, self.U = dt, time_scale, U
         self.bar = None
+        self.cols = None
         self.last = t0 / time_scale
+        self.total = (t1 - t0) / time_scale
         if enabled:
             from tqdm import tqdm
-            self.total = t1 / time_scale - t0 / time_scale
             self.bar = tqdm(total=self.total, unit="t+", desc="liggghts", mininterval=1.0,
-                            bar_format="{l_bar}{bar}| t+ {n:.2f}/{total:.2f} [{elapsed}<{remaining}] {postfix}")
-        self.t0 = t0 / time_scale
-        self.n_atoms = None
+                            bar_format="{l_bar}{bar}| t+ {n:.3f}/{total:.3f} [{elapsed}<{remaining}] {postfix}")
 
     def __call__(self, line):
         parts = line.split()
-        if len(parts) < 4 or not parts[0].isdigit():
+        if not parts:
+            return
+        if parts[0] == "Step":
+            self.cols = {name: k for k, name in enumerate(parts)}
+            return
+        if self.cols is None or len(parts) != len(self.cols) or not parts[0].isdigit():
             return
         try:
-            step, atoms, vxm = int(parts[0]), int(parts[1]), float(parts[3])
+            vals = [float(p) for p in parts]
         except ValueError:
             return
-        self.n_atoms = atoms
-        td = step * self.dt / self.ts
+        td = vals[0] * self.dt / self.ts
         if self.bar is not None:
-            inc = min(max(0.0, td - self.last), self.total - self.bar.n)
-            self.bar.update(inc)
-            self.bar.set_postfix_str(f"<vx>/U = {vxm / self.U:.3f}, {atoms} grains")
+            self.bar.update(min(max(0.0, td - self.last), self.total - self.bar.n))
+            post = []
+            if "c_vxm" in self.cols:
+                post.append(f"<vx>/U = {vals[self.cols['c_vxm']] / self.U:.3f}")
+            if "Atoms" in self.cols:
+                post.append(f"{int(vals[self.cols['Atoms']])} atoms")
+            self.bar.set_postfix_str(", ".join(post))
         self.last = td
 
     def close(self):
@@ -666,7 +688,8 @@ class LiggghtsEngine(Engine):
             info = dict(deck=str(deck), scene="track", dt=ti["dt"], start_step=0, dump_every=ti["dump_every"],
                         dump_dir=str(dump_dir), vtk_dir=str(run.vtk_dir), n_grains=ti["n_grains"], np=wk["np"],
                         end_step=ti["steps_per_pitch"] * ti["n_cycles"], t_start=0.0,
-                        t_end=ti["dt"] * ti["steps_per_pitch"] * ti["n_cycles"], track=ti)
+                        t_end=ti["dt"] * ti["steps_per_pitch"] * ti["n_cycles"], track=ti,
+                        done_marker="granseg: track run complete")
         else:
             deck, info = render_window_deck(case, scene, state, params, wk, run.input_dir, duration_s, dump_dir,
                                             run.vtk_dir, run.path / "restart")
@@ -684,14 +707,18 @@ class LiggghtsEngine(Engine):
         bar = _Progress(progress, info["dt"], case.time_scale, info["t_start"], info["t_end"], case.U)
         try:
             elapsed = run_liggghts(info["deck"], run.input_dir, run.log_path, run.path / "liggghts.log",
-                                   np_ranks=info.get("np"), timeout=info.get("timeout"), on_line=bar)
+                                   np_ranks=info.get("np"), timeout=info.get("timeout"), on_line=bar,
+                                   done_marker=info.get("done_marker", DONE_MARKER))
         finally:
             bar.close()
         steps = info["end_step"] - info["start_step"]
+        loops = loop_times(Path(run.log_path).read_text(errors="replace"))
+        loop_s = sum(lp[0] for lp in loops)
         stats = run.record.get("stats", {})
+        # throughput of the time-stepping loop alone (start-up, STL reading and meshing excluded)
         stats.update(liggghts_wall_s=stats.get("liggghts_wall_s", 0.0) + elapsed, dt=info["dt"],
-                     steps=stats.get("steps", 0) + steps,
-                     particle_steps_per_s=info["n_grains"] * steps / elapsed if elapsed > 0 else None)
+                     steps=stats.get("steps", 0) + steps, loop_time_s=loop_s, ranks=info.get("np") or 1,
+                     particle_steps_per_s=info["n_grains"] * steps / loop_s if loop_s > 0 else None)
         run.update(stats=stats)
 
     def read_results(self, run):
