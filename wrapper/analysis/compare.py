@@ -44,7 +44,8 @@ def compare_profiles(profiles_a, profiles_b, quantities=None):
 
 def summarize_comparison(cmp):
     """Per species and quantity of a compare_profiles table: rms_diff, rms_z, max_abs_z, n_points (finite z),
-    and agree = rms_z < 2 (two samples of one steady flow give rms_z near 1)."""
+    and agree = rms_z < 2 (two samples of one steady flow give rms_z near 1). Quantities with no finite z are
+    left out."""
     out = []
     for (sp, q), d in cmp.groupby(["species", "quantity"], sort=False):
         z = d.z.values[np.isfinite(d.z.values)]
@@ -54,9 +55,9 @@ def summarize_comparison(cmp):
                     "rms_z": float(np.sqrt(np.mean(z ** 2))) if z.size else np.nan,
                     "max_abs_z": float(np.max(np.abs(z))) if z.size else np.nan,
                     "n_points": int(z.size)})
-    res = pd.DataFrame(out)
-    if len(res):
-        res["agree"] = res.rms_z < 2.0
+    res = pd.DataFrame(out, columns=["species", "quantity", "rms_diff", "rms_z", "max_abs_z", "n_points"])
+    res = res[res.n_points > 0].reset_index(drop=True)     # e.g. the mixture's f (= 1) and phi (undefined)
+    res["agree"] = res.rms_z < 2.0
     return res
 
 
