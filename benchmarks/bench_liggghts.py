@@ -1,9 +1,11 @@
-"""LIGGGHTS throughput of the periodic window: particle-steps per second of the time-stepping loop, serial and on
-2 MPI ranks, with the chain moving (move/mesh) and, as a cost baseline, static.
+"""LIGGGHTS benchmarks: (1) throughput of the periodic window -- particle-steps per second of the time-stepping
+loop, serial and on 2 MPI ranks, with the chain moving (move/mesh) and, as a cost baseline, static; (2) the
+calibration chart -- real single impacts psi2(psi1) for every pair against Walton's model.
 
-    .venv/bin/python benchmarks/bench_liggghts.py [--cases test-I test-II] [--tdagger 0.05] [--ranks 1 2]
+    .venv/bin/python benchmarks/bench_liggghts.py [--what window impacts] [--cases test-I test-II]
+                                                  [--tdagger 0.05] [--ranks 1 2]
 
-Prints a table and writes benchmarks/results/liggghts_window.json. Particle-steps/s = grains x steps / loop time
+Prints tables and writes benchmarks/results/liggghts_window.json and liggghts_impacts.json. Particle-steps/s = grains x steps / loop time
 (LIGGGHTS' own "Loop time", so start-up and STL processing are excluded); wall time includes them. The machine's
 1-minute load average before each run is recorded: on a shared 2-core machine the 2-rank figures are only
 meaningful at a load well below 2.
@@ -27,6 +29,44 @@ from wrapper.runner import run                # noqa: E402
 from wrapper.engines.liggghts import liggghts_version   # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "liggghts_window.json"
+RESULTS_IMPACTS = Path(__file__).resolve().parent / "results" / "liggghts_impacts.json"
+#: incidences of the calibration chart, as fractions of each pair's Walton crossover psi_c
+CHART_FRACTIONS = (0.05, 0.1, 0.25, 0.4, 0.6, 0.8, 0.9, 1.0, 1.1, 1.25, 1.5, 2.0, 3.0, 4.0)
+
+
+def bench_impacts(cases, out):
+    """Real LIGGGHTS impacts over CHART_FRACTIONS x psi_c for every pair; deviation from Walton by regime."""
+    from wrapper.contact import psi1_crossover
+    from wrapper.engines.liggghts import run_impacts
+    rec = dict(benchmark="LIGGGHTS single impacts against Walton's model", liggghts=liggghts_version(),
+               fractions=list(CHART_FRACTIONS), cases={})
+    with tempfile.TemporaryDirectory(prefix="bench_impacts_") as tmp:
+        for name in cases:
+            case = load_case(name)
+            res, params = run_impacts(case, psi1_values=CHART_FRACTIONS, workdir=Path(tmp) / name)
+            pairs = {}
+            for r in res:
+                key = f"{r['a']}-{r['b']}"
+                pc = psi1_crossover(r["e_target"], r["mu_f"], r["beta0_target"])
+                pairs.setdefault(key, dict(e=r["e_target"], mu_f=r["mu_f"], beta0=r["beta0_target"], psi_c=pc,
+                                           psi1=[], psi2=[], psi2_walton=[], e_measured=[]))
+                d = pairs[key]
+                d["psi1"].append(r["psi1"]); d["psi2"].append(r["psi2"])
+                d["psi2_walton"].append(r["psi2_walton"]); d["e_measured"].append(r["e"])
+            for key, d in pairs.items():
+                err = [abs(a - b) for a, b in zip(d["psi2"], d["psi2_walton"])]
+                reg = {"sticking (<= 0.4 psi_c)": [x for f, x in zip(CHART_FRACTIONS, err) if f <= 0.4],
+                       "crossover (0.6-1.5 psi_c)": [x for f, x in zip(CHART_FRACTIONS, err) if 0.6 <= f <= 1.5],
+                       "sliding (>= 2 psi_c)": [x for f, x in zip(CHART_FRACTIONS, err) if f >= 2.0]}
+                d["max_abs_psi2_error"] = {k: max(v) for k, v in reg.items()}
+                print(f"{name:8s} {key:14s} e={d['e']:.2f} mu={d['mu_f']:.2f} beta0={d['beta0']:.2f}  max|psi2 - "
+                      "Walton|: " + ", ".join(f"{k} {v:.3f}" for k, v in d["max_abs_psi2_error"].items()))
+            for p in params.pairs:
+                pairs[f"{p.a}-{p.b}"]["mu_engine"] = float(params.mu[p.i, p.j])
+            rec["cases"][name] = pairs
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).write_text(json.dumps(rec, indent=1))
+    print(f"written {out}")
 
 
 def bench_one(case, ranks, chain, t_dagger, workdir):
@@ -50,11 +90,19 @@ def bench_one(case, ranks, chain, t_dagger, workdir):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--what", nargs="+", default=["window", "impacts"], choices=["window", "impacts"])
     ap.add_argument("--cases", nargs="+", default=["test-I", "test-II"])
     ap.add_argument("--tdagger", type=float, default=0.05, help="simulated t-dagger per run")
     ap.add_argument("--ranks", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--out", default=str(RESULTS))
     args = ap.parse_args(argv)
+    if "impacts" in args.what:
+        bench_impacts(args.cases, RESULTS_IMPACTS)
+    if "window" in args.what:
+        bench_window(args)
+
+
+def bench_window(args):
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_liggghts_") as tmp:
         for name in args.cases:
