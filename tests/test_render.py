@@ -231,3 +231,23 @@ def test_track_run_renders(case, tmp_path):
     rows = np.arange(img.shape[0])[:, None]
     assert (rows * a).sum() / a.sum() > (rows * b).sum() / b.sum()     # outer wall of the lower straight is lower
     assert colour_mask(img, R.WINDOW_BOX_COLOR, cos_min=0.99).sum() > 20  # the observation window is marked
+
+
+def test_periodic_spheres_show_on_both_sides():
+    Lx, r = 0.01, 1e-3
+    x = np.array([[Lx - 0.5 * r, 0.01, 0.0], [0.005, 0.01, 0.0], [0.3 * r + Lx, 0.02, 0.0]])   # last: unwrapped
+    xo, ro, sp = R.periodic_spheres(x, np.full(3, r), Lx, np.array([0, 1, 1], np.int8))
+    assert len(xo) == 5 and np.all(ro == r)
+    assert np.allclose(np.sort(xo[:, 0]), np.sort([Lx - 0.5 * r, -0.5 * r, 0.005, 0.3 * r, Lx + 0.3 * r]))
+    assert sorted(sp.tolist()) == [0, 0, 1, 1, 1]
+
+
+def test_headless_backend_choice(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.delenv("VTK_DEFAULT_OPENGL_WINDOW", raising=False)
+    assert R.configure_offscreen() in ("vtkEGLRenderWindow", "vtkOSOpenGLRenderWindow")
+    monkeypatch.delenv("VTK_DEFAULT_OPENGL_WINDOW")
+    monkeypatch.setattr(R.ctypes.util, "find_library", lambda name: None)
+    with pytest.raises(GransegError, match="libegl1 libegl-mesa0 libgl1-mesa-dri"):
+        R.configure_offscreen()

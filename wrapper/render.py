@@ -46,8 +46,7 @@ WINDOW_BOX_COLOR = (0.85, 0.10, 0.55)   # observation window x1..x2 drawn on the
 BACKGROUND = (1.0, 1.0, 1.0)
 SPEED_CMAP = "viridis"
 
-# Facets per sphere glyph and per rod half-turn: enough to look round at the default picture size (a few mm per
-# 100 px), few enough that the ~8000 spheres of the full track stay a few million triangles.
+# Facets per sphere glyph (default; pictures choose it from the sphere size on screen) and per rod half-turn.
 SPHERE_RESOLUTION = 16
 ROD_RESOLUTION = 12
 
@@ -163,6 +162,23 @@ def sphere_glyphs(x, radius, resolution=SPHERE_RESOLUTION, **point_arrays):
     # A unit-radius template scaled by each sphere's radius gives the true radii.
     geom = pv.Sphere(radius=1.0, theta_resolution=resolution, phi_resolution=resolution)
     return cloud.glyph(scale="radius", factor=1.0, geom=geom, orient=False)
+
+
+def periodic_spheres(x, radius, Lx, *arrays):
+    """Spheres of a periodic window as the camera sees them: centres x (N, 3) [m] wrapped into [0, Lx), plus an image
+    shifted by -+Lx of every sphere (radius (N,) [m]) that crosses x = Lx or x = 0, so that after clipping the glyphs
+    to [0, Lx] a sphere cut by the periodic boundary shows on both sides. `arrays` ((N, ...) each) follow along.
+    Returns (x, radius, *arrays) with the images appended."""
+    x = np.array(x, dtype=float).reshape(-1, 3)
+    x[:, 0] = np.mod(x[:, 0], Lx)
+    radius = np.asarray(radius, float).reshape(-1)
+    hi = np.flatnonzero(x[:, 0] + radius > Lx)
+    lo = np.flatnonzero(x[:, 0] - radius < 0.0)
+    idx = np.concatenate([np.arange(len(x)), hi, lo])
+    xo = x[idx]
+    xo[len(x): len(x) + len(hi), 0] -= Lx
+    xo[len(x) + len(hi):, 0] += Lx
+    return (xo, radius[idx], *(np.asarray(a)[idx] for a in arrays))
 
 
 def hemicylinders(axes, tangents, normals, d, Z, resolution=ROD_RESOLUTION):
@@ -395,6 +411,11 @@ class _Scene:
             self.pl.enable_anti_aliasing("ssaa")
         self._legend_done = False
         self._track = None
+        # Facets per sphere from its size on screen (about one facet per 5 px of diameter, 8..24): round in a
+        # close-up of the window, cheap for the ~10^4 spheres of the whole track.
+        px_per_m = self.window_size[0] / max(self.bounds[1] - self.bounds[0], 1e-12)
+        r_max = max((float(np.max(f.radius)) for f in frames_for_bounds if f.n), default=1e-3)
+        self.sphere_resolution = int(np.clip(round(2 * r_max * px_per_m / 5), 8, 24))
         self._set_camera()
 
     @staticmethod
@@ -450,14 +471,20 @@ class _Scene:
             if mesh.n_points:
                 pl.add_mesh(mesh, name=f"boundary:{name}", render=False, **style)
         U = float(self.case.U)
+        x, radius, species, v = frame.x, frame.radius, frame.species, frame.v
+        Lx = float(self.run.scene["Lx"]) if self.kind == "window" else None
+        if Lx is not None:
+            x, radius, species, v = periodic_spheres(x, radius, Lx, species, v)
         if self.color == "species":
             for k in (0, 1):
-                sel = frame.species == k
+                sel = species == k
                 name = f"species{k}"
                 if not np.any(sel):
                     pl.remove_actor(name, render=False)
                     continue
-                g = sphere_glyphs(frame.x[sel], frame.radius[sel])
+                g = sphere_glyphs(x[sel], radius[sel], resolution=self.sphere_resolution)
+                if Lx is not None:
+                    g = _clip_x(g, 0.0, Lx)
                 pl.add_mesh(g, name=name, color=SPECIES_COLORS[k], smooth_shading=True, specular=0.0, render=False)
             if not self._legend_done:
                 W, H = self.window_size
@@ -469,8 +496,10 @@ class _Scene:
                 leg.SetPosition2(w, h)
                 self._legend_done = True
         else:
-            speed = np.linalg.norm(frame.v, axis=1) / U if frame.n else np.zeros(0)
-            g = sphere_glyphs(frame.x, frame.radius, speed=speed)
+            speed = np.linalg.norm(v, axis=1) / U if len(v) else np.zeros(0)
+            g = sphere_glyphs(x, radius, resolution=self.sphere_resolution, speed=speed)
+            if Lx is not None:
+                g = _clip_x(g, 0.0, Lx)
             if g.n_points:
                 # Fixed range [0, 1.2] U so that colours mean the same speed in every frame of a movie.
                 pl.add_mesh(g, name="spheres", scalars="speed", cmap=SPEED_CMAP, clim=(0.0, 1.2), render=False,
