@@ -30,8 +30,9 @@ from .grid import build_pairs, min_image
 from .walls import window_walls
 
 # stats vector layout (float64)
-S_STEPS, S_PP, S_WALL, S_OVL_SUM, S_OVL_MAX, S_REBUILDS, S_SLIDING = range(7)
-N_STATS = 7
+# S_BLK_*: collisions and steps of the current collapse-test block (carried across calls of advance)
+S_STEPS, S_PP, S_WALL, S_OVL_SUM, S_OVL_MAX, S_REBUILDS, S_SLIDING, S_BLK_COLL, S_BLK_STEPS = range(9)
+N_STATS = 9
 
 OK, FAIL_OVERLAP, FAIL_ESCAPE, FAIL_SPEED, FAIL_COLLAPSE, FAIL_NONFINITE, FAIL_ENERGY = range(7)
 STATUS_NAMES = {OK: "ok", FAIL_OVERLAP: "overlap", FAIL_ESCAPE: "escape", FAIL_SPEED: "speed",
@@ -67,8 +68,6 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     half_skin2 = 0.25 * skin * skin
     lim2 = speed_limit * speed_limit
     steps = 0
-    block_coll = 0.0
-    block_steps = 0
     while t < t_stop and steps < max_steps:
         gmax = 2.0 * vmax
         if is_window and vmax + Uabs > gmax:
@@ -187,14 +186,14 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             if stats[S_OVL_MAX] > overlap_fail:
                 return t, vmax, pairs, npairs, FAIL_OVERLAP, -1, stats[S_OVL_MAX]
         stats[S_STEPS] += 1.0
-        block_coll += ncoll
-        block_steps += 1
-        if block_steps == _COLLAPSE_BLOCK:
-            rate = block_coll / (N * block_steps)
+        stats[S_BLK_COLL] += ncoll
+        stats[S_BLK_STEPS] += 1.0
+        if stats[S_BLK_STEPS] >= _COLLAPSE_BLOCK:
+            rate = stats[S_BLK_COLL] / (N * stats[S_BLK_STEPS])
             if rate > collapse_rate:
                 return t, vmax, pairs, npairs, FAIL_COLLAPSE, -1, rate
-            block_coll = 0.0
-            block_steps = 0
+            stats[S_BLK_COLL] = 0.0
+            stats[S_BLK_STEPS] = 0.0
     return t, vmax, pairs, npairs, OK, -1, 0.0
 
 
