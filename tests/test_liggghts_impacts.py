@@ -45,3 +45,17 @@ def test_sticking_tangential_restitution_within_003(impacts):
         else:
             assert abs(betas.mean() - target) < 0.03, (p.a, p.b, betas)
             assert np.all(np.abs(betas - target) < 0.04), (p.a, p.b, betas)
+
+
+@pytest.mark.parametrize("name", ["test-I", "test-II"])
+def test_stl_rods_as_in_the_window(name, tmp_path):
+    """The window's rods are STL hemi-cylinders (8 facets per half circle; a head-on impact hits the edge between
+    the two apex facets): e and the sticking beta0 hold there too (no double-counted edge contact)."""
+    case = load_case(name)
+    pairs = [(a, b) for a in ("A", "B") for b in ("bumps", "chain")]
+    res, _ = run_impacts(case, psi1_values=(0.02,) + STICKING, workdir=tmp_path, pairs=pairs, mesh_rods=True)
+    for a, b in pairs:
+        sel = [r for r in res if (r["a"], r["b"]) == (a, b)]
+        assert sel[0]["e"] == pytest.approx(sel[0]["e_target"], rel=0.01)
+        betas = np.array([r["beta"] for r in sel[1:]])
+        assert abs(betas.mean() - sel[0]["beta0_target"]) < 0.03, (a, b, betas)

@@ -339,14 +339,24 @@ def impact_layout(case, params, pairs, psi1_values, speed, wall_key=None, relati
                                   density=s1.density, v=tuple(g)))
             impacts.append(dict(a=a, b=b, psi1=float(psi1), id1=id1, id2=id2))
             z += spacing
+    if not any(a["type"] == 1 for a in atoms):
+        # LIGGGHTS needs an atom of type 1 in granular runs: a resting sphere A far from every impact
+        sa = sp["A"]
+        atoms.append(dict(id=len(atoms) + 1, type=1, x=(0.0, 0.0, z + 0.5 * spacing), radius=sa.radius,
+                          density=sa.density, v=(0.0, 0.0, 0.0)))
+        z += spacing
     box = [-spacing, spacing, -r_rod - spacing, 2 * rmax + spacing + speed * tc_max * 5,
            -spacing, z + spacing]
     steps = int(math.ceil(2.5 * tc_max / params.dt))
     return atoms, impacts, box, spacing, steps
 
 
-def render_impact_deck(case, params, pairs, psi1_values, speed, out_dir, wall_key=None, relative=False):
-    """Write an impact deck (templates/liggghts/impact.j2) into out_dir; returns (deck path, impacts, dump path)."""
+def render_impact_deck(case, params, pairs, psi1_values, speed, out_dir, wall_key=None, relative=False,
+                       mesh_rods=False, n_arc=8):
+    """Write an impact deck (templates/liggghts/impact.j2) into out_dir; returns (deck path, impacts, dump path).
+
+    mesh_rods: a rod wall is an STL hemi-cylinder with n_arc facets per half circle (as in the window decks; a
+    head-on impact then hits the edge between the two apex facets) instead of LIGGGHTS' exact `zcylinder`."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     atoms, impacts, box, spacing, steps = impact_layout(case, params, pairs, psi1_values, speed, wall_key, relative)
@@ -355,9 +365,18 @@ def render_impact_deck(case, params, pairs, psi1_values, speed, out_dir, wall_ke
         t = type_index(wall_key)
         if wall_key in ("bumps", "chain"):
             wall = dict(type=t, key=wall_key, shape=f"rod of diameter d = {case.cell.d:g} m, axis along z at x=y=0",
-                        args=f"zcylinder {0.5 * case.cell.d:.10g} 0 0")
+                        args=f"zcylinder {0.5 * case.cell.d:.10g} 0 0", mesh_file="")
+            if mesh_rods:
+                from ..geometry import mesh as gmesh
+                zlen = box[5] - box[4]
+                V, F = gmesh.rods_mesh(np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]]),
+                                       case.cell.d, zlen, n_arc=n_arc)
+                V = V + np.array([0.0, 0.0, 0.5 * (box[4] + box[5])])
+                gmesh.write_stl(out_dir / "rod.stl", V, F)
+                wall["mesh_file"] = str((out_dir / "rod.stl").resolve())
+                wall["shape"] += f", {n_arc} facets per half circle"
         else:
-            wall = dict(type=t, key=wall_key, shape="flat plane y = 0", args="yplane 0")
+            wall = dict(type=t, key=wall_key, shape="flat plane y = 0", args="yplane 0", mesh_file="")
     dump = "impact_dump.txt"
     text = render_template(
         "impact.j2", **_header(case, f"single impacts {', '.join(f'{a}-{b}' for a, b in pairs)}",
@@ -408,12 +427,13 @@ def measure_impacts(case, impacts, dump_path):
 
 
 def run_impacts(case, psi1_values=(0.1, 0.25, 0.4), knobs=None, workdir="impacts", speed=None, pairs=None,
-                relative=True):
+                relative=True, mesh_rods=False):
     """Run real LIGGGHTS single impacts for every sphere-sphere and sphere-wall pair of `case`.
 
     psi1_values: tangential/normal incidence ratios to test [-], as fractions of each pair's Walton crossover
     psi_c if `relative` (default: the sticking regime); speed: normal impact speed [m/s] (default the reference
-    speed of the stiffness criterion). One LIGGGHTS run for the sphere-sphere pairs and one per wall type.
+    speed of the stiffness criterion); mesh_rods: rods as STL (see `render_impact_deck`). One LIGGGHTS run for
+    the sphere-sphere pairs and one per wall type.
     Returns (results list of dicts as `measure_impacts`, HookeParams).
     """
     params = hooke_parameters(case, knobs)
@@ -426,7 +446,8 @@ def run_impacts(case, psi1_values=(0.1, 0.25, 0.4), knobs=None, workdir="impacts
     results = []
     for wall_key, grp in groups.items():
         d = Path(workdir) / (wall_key or "spheres")
-        deck, impacts, dump = render_impact_deck(case, params, grp, psi1_values, speed, d, wall_key, relative)
+        deck, impacts, dump = render_impact_deck(case, params, grp, psi1_values, speed, d, wall_key, relative,
+                                                 mesh_rods=mesh_rods)
         run_liggghts(deck, d, d / "screen.txt", d / "log.lammps", timeout=300)
         results += measure_impacts(case, impacts, dump)
     return results, params
@@ -636,8 +657,9 @@ class _Progress:
         if self.bar is not None:
             self.bar.update(min(max(0.0, td - self.last), self.total - self.bar.n))
             post = []
-            if "c_vxm" in self.cols:
-                post.append(f"<vx>/U = {vals[self.cols['c_vxm']] / self.U:.3f}")
+            col = self.cols.get("vxm", self.cols.get("c_vxm"))
+            if col is not None:
+                post.append(f"<vx>/U = {vals[col] / self.U:.3f}")
             if "Atoms" in self.cols:
                 post.append(f"{int(vals[self.cols['Atoms']])} atoms")
             self.bar.set_postfix_str(", ".join(post))
@@ -666,6 +688,17 @@ class LiggghtsEngine(Engine):
 
     def check_available(self):
         check_binary(base_command())
+
+    def resolve_knobs(self, knobs=None):
+        """Defaults updated by `knobs`, with every window, contact and track knob validated now, so bad input fails
+        before the runner creates the run directory."""
+        k = super().resolve_knobs(knobs)
+        resolve_window_knobs(k)
+        from ..contact import resolve_knobs as resolve_contact
+        resolve_contact(_contact_knobs(k))
+        from .liggghts_track import resolve_track_knobs
+        resolve_track_knobs(k)
+        return k
 
     def version(self):
         return liggghts_version()
