@@ -151,7 +151,27 @@ def test_window_run_moves_the_bed(case, window_run):
     st = rd.record["stats"]
     assert st["particle_steps_per_s"] > 1e5
     assert (rd.vtk_dir / "particles_000000.vtu").exists()
-    assert list(rd.vtk_dir.glob("liggghts_meshes_*.vtk"))
+
+
+@pytest.mark.liggghts
+def test_chain_mesh_really_moves(case, window_run):
+    """The chain rods' apexes in LIGGGHTS' mesh dump sit at the scene's rod axes advanced by U t (mod Lx)."""
+    import pyvista as pv
+    rd = window_run
+    files = sorted(rd.vtk_dir.glob("liggghts_meshes_*.vtk"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+    assert len(files) == 3
+    lx, dt = rd.scene["Lx"], rd.record["liggghts"]["dt"]
+    x0 = np.array(rd.scene["chain_x0"])
+    for f in (files[0], files[-1]):
+        t = int(re.findall(r"\d+", f.name)[-1]) * dt
+        p = pv.read(str(f)).points
+        chain = p[p[:, 1] > 0.5 * case.cell.Y]
+        apex = chain[np.abs(chain[:, 1] - chain[:, 1].min()) < 1e-7, 0]
+        got = np.unique(np.round(np.mod(apex, lx), 6))
+        want = np.sort(np.mod(x0 + case.U * t, lx))
+        assert len(got) == len(want)
+        assert np.allclose(np.sort(got), want, atol=1e-6)
+    assert case.U * t > 1e-3     # the chain advanced by more than a millimetre
 
 
 @pytest.mark.liggghts
