@@ -23,7 +23,7 @@ CASE_WALL_KEYS = ("bumps", "chain", "camera_side", "far_side")
 
 DEFAULT_KNOBS = {
     "overlap_tolerance": 0.01,    # largest overlap per step / smaller radius: sets dt = tol r_small / g_max
-    "skin": 0.3,                  # Verlet skin / smaller radius
+    "skin": 1.0,                  # Verlet skin / smaller radius (1.0-1.5 fastest on Test II, see docs)
     "output_dtdagger": 0.5,       # time between frames in t-dagger units (t U / Y)
     "output_interval": 0.0,       # time between frames [s]; 0 = use output_dtdagger
     "vtk": True,                  # write vtk/particles_NNNNNN.vtu
@@ -106,6 +106,42 @@ def output_times(duration_s, interval):
     return np.array(times)
 
 
+def window_arrays(case, scene, state):
+    """Plain arrays for reference_dem from a Case, WindowScene and State.
+
+    Returns (arrays, geometry): arrays has x, v, omega (N, 3) [m, m/s, rad/s], radius, mass (N,) [m, kg],
+    species (N,) int64, id (N,) int64, pair_impact (2, 2, 3), wall_impact (2, 4, 3); geometry has the keyword
+    arguments of reference_dem.Window (lengths [m], U [m/s]). Raises GransegError for a state that does not fit.
+    """
+    x = np.asarray(state.x, float)
+    r = np.asarray(state.radius, float)
+    sp = np.asarray(state.species, np.int64)
+    if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
+        raise GransegError("initial state has no spheres (x must be (N, 3)); fix: build it with "
+                           "wrapper.initial.make_initial_state(case, window_scene(case))")
+    if sp.min() < 0 or sp.max() > 1:
+        raise GransegError("initial state: species must be 0 (A) or 1 (B)")
+    bad = (x[:, 1] <= 0) | (x[:, 1] >= scene.Y) | (np.abs(x[:, 2]) + r > 0.5 * scene.Z + 1e-9)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise GransegError(f"initial state: sphere {i} at {x[i].tolist()} m is outside the window gap "
+                           "(0 < y < Y, |z| + r <= Z/2); fix: make_initial_state(case, window_scene(case))")
+    expect_r = np.array([s.radius for s in case.species])[sp]
+    if not np.allclose(r, expect_r, rtol=1e-9):
+        raise GransegError("initial state: sphere radii do not match the case's species radii; fix: make the "
+                           "state from the same case")
+    dens = np.array([s.density for s in case.species])[sp]
+    mass = dens * 4.0 / 3.0 * math.pi * r ** 3
+    pair, wall = impact_tables(case)
+    x0_c = _regular_phase(scene.chain_x0, scene.chain_pitch, scene.Lx, "chain")
+    x0_s = _regular_phase(scene.stationary_x, scene.stationary_pitch, scene.Lx, "stationary")
+    arrays = dict(x=x, v=np.asarray(state.v, float), omega=np.asarray(state.omega, float), radius=r, mass=mass,
+                  species=sp, id=np.asarray(state.id, np.int64), pair_impact=pair, wall_impact=wall)
+    geom = dict(Lx=scene.Lx, Y=scene.Y, Z=scene.Z, d=scene.d, U=scene.U, chain_pitch=scene.chain_pitch,
+                stationary_pitch=scene.stationary_pitch, chain_x0=x0_c, stationary_x0=x0_s)
+    return arrays, geom
+
+
 class ReferenceEngine(Engine):
     name = "reference"
     scenes = ("window",)
@@ -134,42 +170,17 @@ class ReferenceEngine(Engine):
         if getattr(scene, "kind", None) != "window":
             self.check_scene(getattr(scene, "kind", "?"))
         knobs = check_knobs(self.resolve_knobs(knobs))
-        x = np.asarray(state.x, float)
-        r = np.asarray(state.radius, float)
-        sp = np.asarray(state.species, np.int64)
-        if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
-            raise GransegError("initial state has no spheres (x must be (N, 3)); fix: build it with "
-                               "wrapper.initial.make_initial_state(case, window_scene(case))")
-        if sp.min() < 0 or sp.max() > 1:
-            raise GransegError("initial state: species must be 0 (A) or 1 (B)")
-        bad = (x[:, 1] <= 0) | (x[:, 1] >= scene.Y) | (np.abs(x[:, 2]) + r > 0.5 * scene.Z + 1e-9)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise GransegError(f"initial state: sphere {i} at {x[i].tolist()} m is outside the window gap "
-                               "(0 < y < Y, |z| + r <= Z/2); fix: make_initial_state(case, window_scene(case))")
-        expect_r = np.array([s.radius for s in case.species])[sp]
-        if not np.allclose(r, expect_r, rtol=1e-9):
-            raise GransegError("initial state: sphere radii do not match the case's species radii; fix: make the "
-                               "state from the same case")
-        dens = np.array([s.density for s in case.species])[sp]
-        mass = dens * 4.0 / 3.0 * math.pi * r ** 3
-        pair, wall = impact_tables(case)
-        x0_c = _regular_phase(scene.chain_x0, scene.chain_pitch, scene.Lx, "chain")
-        x0_s = _regular_phase(scene.stationary_x, scene.stationary_pitch, scene.Lx, "stationary")
+        a, geom = window_arrays(case, scene, state)
         interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
         times = output_times(duration_s, interval)
         path = run.input_dir / "reference_input.npz"
-        np.savez(path, x=x, v=np.asarray(state.v, float), omega=np.asarray(state.omega, float), radius=r,
-                 mass=mass, species=sp, id=np.asarray(state.id, np.int64), pair_impact=pair, wall_impact=wall,
-                 output_times=times)
-        info = dict(input=str(path), Lx=scene.Lx, Y=scene.Y, Z=scene.Z, d=scene.d, U=scene.U,
-                    chain_pitch=scene.chain_pitch, stationary_pitch=scene.stationary_pitch, chain_x0=x0_c,
-                    stationary_x0=x0_s, duration_s=duration_s, output_interval_s=interval, n_frames=len(times),
-                    n_spheres=len(x), pair_impact=pair.tolist(), wall_impact=wall.tolist(),
-                    wall_order=list(CASE_WALL_KEYS), knobs=knobs, time_scale=case.time_scale)
+        np.savez(path, output_times=times, **a)
+        info = dict(input=str(path), duration_s=duration_s, output_interval_s=interval, n_frames=len(times),
+                    n_spheres=len(a["x"]), pair_impact=a["pair_impact"].tolist(),
+                    wall_impact=a["wall_impact"].tolist(), wall_order=list(CASE_WALL_KEYS), knobs=knobs,
+                    time_scale=case.time_scale, **geom)
         run.update(reference=info)
         return path
-
     def execute(self, run, progress=True):
         """Run the simulation in-process; frames (and VTK) are written as the run goes."""
         from reference_dem import Window, simulate
