@@ -5,7 +5,8 @@ calibration chart -- real single impacts psi2(psi1) for every pair against Walto
     .venv/bin/python benchmarks/bench_liggghts.py [--what window impacts] [--cases test-I test-II]
                                                   [--tdagger 0.05] [--ranks 1 2]
 
-Prints tables and writes benchmarks/results/liggghts_window.json and liggghts_impacts.json. Particle-steps/s = grains x steps / loop time
+Prints tables and writes benchmarks/results/liggghts_window.json and liggghts_impacts.json.
+Particle-steps/s = grains x steps / loop time
 (LIGGGHTS' own "Loop time", so start-up and STL processing are excluded); wall time includes them. The machine's
 1-minute load average before each run is recorded: on a shared 2-core machine the 2-rank figures are only
 meaningful at a load well below 2.

@@ -1,7 +1,6 @@
 """LIGGGHTS adapter: rendered decks carry the computed numbers; a short real window run drives the bed; runs can be
 continued from a restart; failures give clear errors."""
 import dataclasses
-import os
 import re
 
 import numpy as np
@@ -198,3 +197,22 @@ def test_dump_parsing(window_run):
     step, cols = read_dump(dumps[-1])
     assert step > 0 and set("x y z vx vy vz omegax radius".split()) <= set(cols)
     assert np.all(np.diff(cols["id"]) > 0)
+
+
+@pytest.mark.liggghts
+def test_stopped_run_keeps_frames_and_continues(case, tmp_path):
+    """A run stopped by its time limit (as by a kill) is marked failed, keeps the frames written so far, and can be
+    continued from its last restart file."""
+    from wrapper.rundir import RunDir
+    from wrapper.runner import run
+    out = tmp_path / "stopped"
+    with pytest.raises(EngineError, match="time limit"):
+        run(case, "liggghts", "window", t_dagger=2.0, out=out, seed=10007, progress=False,
+            knobs={"output_dtdagger": 0.01, "restart_every_frames": 2, "vtk": False, "timeout": 6})
+    rd = RunDir.open(out)
+    assert rd.status == "failed" and "time limit" in rd.record["message"]
+    n = rd.n_frames
+    assert n >= 2 and np.all(np.diff(rd.times) > 0)
+    assert rd.frame(-1).n == rd.frame(0).n
+    get_engine("liggghts").extend(rd, rd.times[-1] / case.time_scale + 0.02, progress=False)
+    assert rd.status == "complete" and rd.n_frames > n and np.all(np.diff(rd.times) > 0)

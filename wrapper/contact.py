@@ -33,7 +33,8 @@ from .errors import CaseError, GransegError
 __all__ = [
     "TYPE_KEYS", "N_TYPES", "WALL_KEYS", "PairEntry", "pair_table", "walton_psi2", "walton_beta", "psi1_crossover",
     "damping_ratio", "gamman_from_e", "contact_time", "max_overlap_factor", "kn_for_overlap", "kn_for_contact_time",
-    "sticking_beta", "zeta_t_for_beta", "simulate_hooke_impact", "calibrate_pair", "HookeParams", "hooke_parameters", "DEFAULT_KNOBS", "type_index",
+    "sticking_beta", "zeta_t_for_beta", "simulate_hooke_impact", "calibrate_pair", "HookeParams",
+    "hooke_parameters", "resolve_knobs", "DEFAULT_KNOBS", "type_index",
 ]
 
 TYPE_KEYS = ("A", "B", "bumps", "chain", "camera_side", "far_side")

@@ -5,9 +5,9 @@ Scenes: "window" (periodic observation window, this module) and "track" (full ra
 parameters against Walton's model (`run_impacts`).
 
 Command: $GRANSEG_LIGGGHTS_COMMAND (e.g. "srun liggghts") or `liggghts`; knob `np` > 1 prefixes
-`mpirun --allow-run-as-root -np N` (plus `--oversubscribe` beyond the core count) unless the command already starts
-with an MPI launcher. Everything runs under `stdbuf -oL` with `-screen FILE` (LIGGGHTS errors can be lost when
-stdout is a pipe, and `-screen none` crashes on STL input; engine_facts.md).
+`mpirun --allow-run-as-root --bind-to none -np N` (plus `--oversubscribe` beyond the core count) unless the command
+already starts with an MPI launcher. Everything runs under `stdbuf -oL` with `-screen FILE` (LIGGGHTS errors can
+be lost when stdout is a pipe, and `-screen none` crashes on STL input; engine_facts.md).
 """
 from __future__ import annotations
 
@@ -34,8 +34,8 @@ MPI_LAUNCHERS = ("mpirun", "mpiexec", "srun", "aprun", "orterun")
 def _jinja_env():
     import jinja2
     from templates import template_dir
-    return jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir() / "liggghts")), undefined=jinja2.StrictUndefined,
-                              keep_trailing_newline=True, trim_blocks=False, lstrip_blocks=False)
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir() / "liggghts")),
+                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
 
 
 def render_template(name, **ctx):
@@ -79,14 +79,11 @@ def base_command():
 
 
 def check_binary(cmd=None):
-    """Raise EngineNotFound naming the apt package if the LIGGGHTS executable is not on PATH."""
+    """Raise EngineNotFound naming the apt package if the LIGGGHTS command (and, behind an MPI launcher, the binary
+    given last) is not on PATH."""
     cmd = cmd or base_command()
-    exe = next((c for c in cmd if c not in MPI_LAUNCHERS and not c.startswith("-")
-                and Path(c).name not in MPI_LAUNCHERS), cmd[-1])
-    # with a launcher in front, the binary is the last word that is not an option of the launcher
-    if Path(cmd[0]).name in MPI_LAUNCHERS:
-        exe = cmd[-1]
-    for c in {cmd[0], exe}:
+    words = [cmd[0]] + ([cmd[-1]] if Path(cmd[0]).name in MPI_LAUNCHERS and len(cmd) > 1 else [])
+    for c in words:
         if shutil.which(c) is None:
             via = " (from $GRANSEG_LIGGGHTS_COMMAND)" if os.environ.get("GRANSEG_LIGGGHTS_COMMAND") else ""
             raise EngineNotFound(f"engine 'liggghts': command '{c}'{via} not found on PATH. Fix: "
@@ -255,18 +252,17 @@ def liggghts_version():
 
 
 # ---------------------------------------------------------------- dumps
-def read_dump(path):
-    """Parse one `dump custom` snapshot file: (timestep, dict column -> array (N,)), rows sorted by id."""
-    with open(path) as fh:
-        lines = fh.read().splitlines()
+def _parse_dump_block(lines, where):
+    """One snapshot from the lines of a `dump custom` file: (timestep, dict column -> array (N,)), sorted by id."""
     if len(lines) < 9 or not lines[0].startswith("ITEM: TIMESTEP"):
-        raise EngineError(f"{path} is not a LIGGGHTS dump file (truncated?)")
+        raise EngineError(f"{where} is not a LIGGGHTS dump snapshot (truncated?)")
     step = int(lines[1])
     n = int(lines[3])
     cols = lines[8].split()[2:]
-    data = np.loadtxt(lines[9:9 + n], ndmin=2) if n else np.zeros((0, len(cols)))
-    if data.shape[0] != n:
-        raise EngineError(f"{path}: expected {n} atoms, found {data.shape[0]} rows (truncated dump)")
+    rows = lines[9:9 + n]
+    if len(rows) != n:
+        raise EngineError(f"{where}: expected {n} atoms, found {len(rows)} rows (truncated dump)")
+    data = np.loadtxt(rows, ndmin=2) if n else np.zeros((0, len(cols)))
     out = {c: data[:, k] for k, c in enumerate(cols)}
     if "id" in out:
         order = np.argsort(out["id"])
@@ -274,21 +270,16 @@ def read_dump(path):
     return step, out
 
 
+def read_dump(path):
+    """Parse a one-snapshot `dump custom` file: (timestep, dict column -> array (N,)), rows sorted by id."""
+    return _parse_dump_block(Path(path).read_text().splitlines(), path)
+
+
 def read_dump_series(path):
-    """Parse a multi-snapshot dump file: list of (timestep, columns dict)."""
-    text = Path(path).read_text().split("ITEM: TIMESTEP\n")
-    out = []
-    import tempfile
-    for block in text:
-        if not block.strip():
-            continue
-        with tempfile.NamedTemporaryFile("w", suffix=".txt", delete=False) as fh:
-            fh.write("ITEM: TIMESTEP\n" + block)
-        try:
-            out.append(read_dump(fh.name))
-        finally:
-            os.unlink(fh.name)
-    return out
+    """Parse a multi-snapshot `dump custom` file: list of (timestep, columns dict)."""
+    lines = Path(path).read_text().splitlines()
+    starts = [i for i, ln in enumerate(lines) if ln.startswith("ITEM: TIMESTEP")]
+    return [_parse_dump_block(lines[a:b], path) for a, b in zip(starts, starts[1:] + [len(lines)])]
 
 
 # ---------------------------------------------------------------- single impacts (calibration)
@@ -614,7 +605,8 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
         skin=knobs["skin"] * rmax, chain_stl=str(chain_stl), stationary_stl=str(stat_stl),
         T_CHAIN=type_index("chain"), T_BUMPS=type_index("bumps"), T_CAMERA=type_index("camera_side"),
         T_FAR=type_index("far_side"), accel_mag=gmag, accel_dir=tuple(g / gmag) if gmag > 0 else (0.0, 0.0, 0.0),
-        thermo_every=thermo_every, chain_moving=knobs["window_chain"] == "moving", dump_dir=str(dump_dir), vtk_dir=str(vtk_dir), restart_dir=str(restart_dir))
+        thermo_every=thermo_every, chain_moving=knobs["window_chain"] == "moving", dump_dir=str(dump_dir),
+        vtk_dir=str(vtk_dir), restart_dir=str(restart_dir))
     deck = out_dir / ("window.in" if restart_file is None else f"window_continue_{start_step}.in")
     deck.write_text(render_template("window.j2", **ctx))
     info = dict(deck=str(deck), scene="window", dt=dt, start_step=start_step, end_step=end_step,
@@ -742,6 +734,14 @@ class LiggghtsEngine(Engine):
             elapsed = run_liggghts(info["deck"], run.input_dir, run.log_path, run.path / "liggghts.log",
                                    np_ranks=info.get("np"), timeout=info.get("timeout"), on_line=bar,
                                    done_marker=info.get("done_marker", DONE_MARKER))
+        except BaseException:
+            # failed, killed or interrupted: convert the dumps written so far, so finished frames stay readable
+            bar.close()
+            try:
+                self.read_results(run)
+            except Exception:   # noqa: BLE001 -- the original error is the one to report
+                pass
+            raise
         finally:
             bar.close()
         steps = info["end_step"] - info["start_step"]
@@ -765,7 +765,12 @@ class LiggghtsEngine(Engine):
         n_grains = info["n_grains"]
         converted = list(done_steps)
         for f in files:
-            step, cols = read_dump(f)
+            try:
+                step, cols = read_dump(f)
+            except (EngineError, ValueError):
+                if f == files[-1]:     # the snapshot being written when the run stopped
+                    break
+                raise
             if step in done_steps:
                 continue
             keep = cols["type"] <= 2          # grains only (the track's chain spheres have their own type)
