@@ -8,7 +8,8 @@ Each step (paper, section 3):
 3. every pair of the Verlet list that overlaps and approaches collides with Walton's operator
    (collision.py); then every sphere against the walls and rods (walls.py). Pairs and walls are visited in a
    fixed order, so a run is deterministic.
-The Verlet list (grid.py) is rebuilt only when the largest displacement since the build exceeds skin/2.
+The Verlet list (grid.py) is rebuilt only when the next step could carry a sphere more than skin/2 from
+where it was at the build (dt is then also capped so that a fresh list stays valid through the step).
 
 Failure detection (status codes, each message names the knob to change):
 overlap past overlap_fail_factor x tol, a centre leaving the gap (escape), a speed above speed_limit
@@ -104,14 +105,34 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     gx = gravity[0]
     gy = gravity[1]
     gz = gravity[2]
-    half_skin2 = 0.25 * skin * skin
     lim2 = speed_limit * speed_limit
+    gnorm = math.sqrt(gx * gx + gy * gy + gz * gz)
     steps = 0
+    # largest displacement since the last list build (carried in disp across calls)
+    d2max = 0.0
+    for i in range(N):
+        d2 = disp[i, 0] * disp[i, 0] + disp[i, 1] * disp[i, 1] + disp[i, 2] * disp[i, 2]
+        if d2 > d2max:
+            d2max = d2
+    dmax = math.sqrt(d2max)
     while t < t_stop and steps < max_steps:
         gmax = approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
         dt = t_stop - t
         if gmax > 0.0 and tol * r_small / gmax < dt:
             dt = tol * r_small / gmax
+        # the list must stay valid through the step (every sphere within skin/2 of where it was at the build):
+        # rebuild now if this step could break that, then bound dt by the skin as well
+        if dmax + vmax * dt + gnorm * dt * dt > 0.5 * skin:
+            pairs, npairs = build_pairs(x, radius, lo, L, periodic, skin, pairs)
+            disp[:, :] = 0.0
+            dmax = 0.0
+            stats[S_REBUILDS] += 1.0
+            gmax = approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
+            dt = t_stop - t
+            if gmax > 0.0 and tol * r_small / gmax < dt:
+                dt = tol * r_small / gmax
+            while vmax * dt + gnorm * dt * dt > 0.25 * skin:
+                dt *= 0.5
         # ballistic flight; track the largest speed (for the next dt) and displacement (for the list)
         v2max = 0.0
         d2max = 0.0
@@ -154,10 +175,7 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
         t += dt
         steps += 1
         vmax = math.sqrt(v2max)
-        if d2max > half_skin2:
-            pairs, npairs = build_pairs(x, radius, lo, L, periodic, skin, pairs)
-            disp[:, :] = 0.0
-            stats[S_REBUILDS] += 1.0
+        dmax = math.sqrt(d2max)
         ncoll = 0
         # sphere-sphere impacts: overlapping and approaching pairs of the list
         for k in range(npairs):
