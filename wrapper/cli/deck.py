@@ -1,8 +1,10 @@
-"""`granseg deck CASE --engine liggghts --scene window|track --out DIR`: render an engine's input without running it.
+"""`granseg deck CASE --engine liggghts --scene window|track --out DIR`: render an engine's input without running it;
+`granseg extend RUN_DIR --duration TDAGGER`: continue a run from its last restart file to a longer duration.
 
-Dispatches by engine through the adapter protocol (`engine.write_input`), so every engine that implements it
-(LIGGGHTS, YADE, ...) gets the command for free. DIR becomes a run directory whose record says it was only
-rendered; `input/` holds the deck, data file, meshes and initial.npz.
+`deck` dispatches by engine through the adapter protocol (`engine.write_input`), so every engine that implements
+it (LIGGGHTS, YADE, ...) gets the command for free. DIR becomes a run directory whose record says it was only
+rendered; `input/` holds the deck, data file, meshes and initial.npz. `extend` works for engines whose adapter
+has `extend(run, t_dagger)` (LIGGGHTS window runs).
 """
 from __future__ import annotations
 
@@ -26,6 +28,10 @@ def register(sub):
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="engine setting (repeatable)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     p.set_defaults(func=_deck)
+    e = sub.add_parser("extend", help="continue a run from its last restart file to a longer duration")
+    e.add_argument("run_dir", help="run directory written by `granseg run`")
+    e.add_argument("--duration", type=float, required=True, help="new total simulated t-dagger = t U / Y")
+    e.set_defaults(func=_extend)
 
 
 def render_deck(case, engine, scene_kind, out, t_dagger=None, knobs=None, seed=12345, n_periods=None,
@@ -61,4 +67,16 @@ def _deck(args):
     print(f"{args.engine} {args.scene} input for {case.name} written to {rd.input_dir}")
     if deck:
         print(f"deck: {deck}")
+    return 0
+
+
+def _extend(args):
+    from ..rundir import RunDir
+    rd = RunDir.open(args.run_dir)
+    eng = get_engine(rd.record.get("engine", ""))
+    if not hasattr(eng, "extend"):
+        raise GransegError(f"engine '{eng.name}' cannot continue runs; start a new run with the longer --duration")
+    eng.check_available()
+    eng.extend(rd, args.duration)
+    print(f"{rd.path}: {rd.status}, {rd.n_frames} frames, t-dagger {rd.times[-1] / rd.case.time_scale:.4g}")
     return 0
