@@ -1,0 +1,90 @@
+"""Smoke versions of the issue-9 benchmarks: impact calibration chart and failure detection, on the real engines."""
+import csv
+
+import numpy as np
+import pytest
+
+from wrapper.bench import calibrate as cal
+from wrapper.cases import load_case
+from wrapper.errors import GransegError
+
+
+@pytest.fixture(scope="module")
+def case2():
+    return load_case("test-II")
+
+
+SMOKE = [("A", "far_side", (0.0, 0.25, 0.4, 2.0, 3.0)), ("A", "B", (0.1, 0.25, 0.4))]
+
+
+def _check_smoke(case, engine, tmp_path):
+    rows = []
+    for a, b, fr in SMOKE:
+        rows += cal.impact_sweep(case, engine, fr, tmp_path, pairs=[(a, b)])
+    assert len(rows) == sum(len(fr) for *_, fr in SMOKE)
+    verdicts = cal.evaluate(rows)
+    assert [(v.a, v.b) for v in verdicts] == [("A", "far_side"), ("A", "B")]
+    for v in verdicts:
+        assert v.e_ok and v.beta_ok and v.slide_ok, cal.format_table(verdicts)
+    wall = verdicts[0]
+    assert np.isfinite(wall.slide_err_max) and wall.slide_err_max < cal.SLIDE_TOL
+    # head-on: no tangential rebound; sliding rows sit on Walton's branch psi2 = psi1 - 3.5 mu (1 + e)
+    head = [r for r in rows if r["fraction"] == 0.0][0]
+    assert abs(head["psi2"]) < 1e-6 and abs(head["e"] - head["e_target"]) < 0.01 * head["e_target"]
+    for r in rows:
+        if r["regime"] == "sliding":
+            assert r["psi2"] == pytest.approx(r["psi2_walton"], abs=0.05 * 3.5 * r["mu_f"] * (1 + r["e_target"]))
+    return rows
+
+
+def test_reference_impacts_smoke(case2, tmp_path):
+    _check_smoke(case2, "reference", tmp_path)
+
+
+@pytest.mark.liggghts
+def test_liggghts_impacts_smoke(case2, tmp_path):
+    _check_smoke(case2, "liggghts", tmp_path)
+
+
+@pytest.mark.yade
+def test_yade_impacts_smoke(case2, tmp_path):
+    _check_smoke(case2, "yade", tmp_path)
+
+
+def test_evaluate_flags_each_failure(case2):
+    """Verdicts must fail on an e off by 2 %, a sticking beta off by 0.05 and a sliding impulse off by 10 %."""
+    ip = case2.impact("A", "B")
+    psi_c = cal.psi1_crossover(ip.e, ip.mu_f, ip.beta0)
+    J = 3.5 * ip.mu_f * (1 + ip.e)
+    good = [cal._row(case2, "x", "A", "B", 0.25, 0.25 * psi_c, ip.e, -ip.beta0 * 0.25 * psi_c),
+            cal._row(case2, "x", "A", "B", 3.0, 3.0 * psi_c, ip.e, 3.0 * psi_c - J)]
+    assert cal.evaluate(good)[0].passed
+    bad_e = [dict(good[0], e=ip.e * 1.02, e_rel_err=0.02), good[1]]
+    assert not cal.evaluate(bad_e)[0].e_ok
+    bad_b = [dict(good[0], beta=ip.beta0 + 0.05), good[1]]
+    assert not cal.evaluate(bad_b)[0].beta_ok
+    bad_s = [good[0], dict(good[1], psi2=3.0 * psi_c - 0.9 * J)]
+    v = cal.evaluate(bad_s)[0]
+    assert not v.slide_ok and v.slide_err_max == pytest.approx(0.1)
+    assert "FAIL (sliding)" in cal.format_table([v])
+
+
+def test_calibrate_writes_csv_png_and_rejects_bad_input(case2, tmp_path):
+    rows, verdicts = cal.calibrate([case2], ["reference"], tmp_path, fractions=(0.2, 1.0, 3.0),
+                                   pairs=[("B", "bumps")])
+    assert len(rows) == 3 and len(verdicts) == 1
+    with open(tmp_path / "calibration_impacts.csv") as fh:
+        got = list(csv.DictReader(fh))
+    assert [float(r["fraction"]) for r in got] == [0.2, 1.0, 3.0]
+    assert (tmp_path / "calibration_test-II_psi.png").stat().st_size > 10_000
+    assert (tmp_path / "calibration_test-II_e.png").stat().st_size > 10_000
+    with pytest.raises(GransegError, match="not pairs of case"):
+        cal.impact_sweep(case2, "reference", (0.1,), tmp_path, pairs=[("A", "glass")])
+    with pytest.raises(GransegError, match="unknown engine"):
+        cal.impact_sweep(case2, "lammps", (0.1,), tmp_path)
+
+
+def test_calibrate_cli_errors():
+    from wrapper.cli import main
+    assert main(["calibrate", "--engine", "nope", "--out", "/tmp/unused"]) == 2
+    assert main(["calibrate", "--engine", "reference", "--fractions", "a,b", "--out", "/tmp/unused"]) == 2

@@ -1,0 +1,432 @@
+"""Impact-level calibration chart: every material pair of a case, every engine, incidences head-on to grazing.
+
+Each engine's own single-impact machinery is used (no second copy of any deck or contact tuning):
+
+* liggghts  `wrapper.engines.liggghts.run_impacts` (real LIGGGHTS runs of hooke/stiffness contacts calibrated by
+            `wrapper.contact.hooke_parameters`), incidences given as absolute psi_1;
+* yade      `wrapper.engines.yade.run_impacts` (one real YADE process; flat walls as the window's Box panels,
+            rods as the window's cylinders);
+* reference `reference_dem.simulate` with one or two spheres: sphere-sphere in a periodic Box, sphere-wall and
+            sphere-rod inside the real Test window (`Window`), so detection at the overlap tolerance, the stepping
+            and the wall kernels are all exercised.
+
+Incidence: psi_1 = |g_t| / |n.g| before impact (walton_model.md), the tangent of the angle from the normal.
+The sweep is given as fractions of each pair's Walton crossover psi_c = (7/2) mu_f (1 + e) / (1 + beta0), so
+every pair is sampled in its sticking regime, across the crossover and far into sliding (grazing).
+
+Checks (issue 9): e within 1 % (relative, every incidence); beta = -psi_2/psi_1 within 0.03 of beta0 for
+psi_1 <= STICK_MAX psi_c; in sliding (psi_1 >= SLIDE_MIN psi_c) the tangential impulse psi_1 - psi_2 within 5 %
+of Walton's (7/2) mu_f (1 + e) (the friction actually applied -- psi_2 itself tends to psi_1 at grazing and would
+hide a friction error). The crossover band in between is not pass/fail: its departure
+max |psi_2 - psi_2,Walton| / psi_c is reported, because a spring-dashpot contact slides gradually (partial slip
+within one contact) where Walton's operator switches sharply.
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import math
+from dataclasses import dataclass, asdict
+from pathlib import Path
+
+import numpy as np
+
+from ..contact import pair_table, psi1_crossover, walton_psi2
+from ..errors import GransegError
+
+__all__ = ["DEFAULT_FRACTIONS", "ENGINES", "impact_sweep", "evaluate", "calibrate", "write_csv", "plot_case",
+           "format_table", "PairVerdict"]
+
+#: psi_1 / psi_c of the sweep: head-on (0) through sticking, the crossover, sliding, to grazing (12 psi_c is
+#: 78-86 degrees from the normal for the pairs of Table 1)
+DEFAULT_FRACTIONS = (0.0, 0.1, 0.25, 0.4, 0.6, 0.8, 0.9, 1.0, 1.1, 1.25, 1.5, 2.0, 3.0, 5.0, 12.0)
+STICK_MAX = 0.5         # sticking check at psi_1 <= STICK_MAX psi_c
+SLIDE_MIN = 2.0         # sliding check at SLIDE_MIN psi_c <= psi_1 <= GRAZE_MIN psi_c
+GRAZE_MIN = 5.0         # beyond: grazing, departures reported, not checked
+E_TOL = 0.01            # relative
+BETA_TOL = 0.03         # absolute
+SLIDE_TOL = 0.05        # relative, on the tangential impulse
+ENGINES = ("liggghts", "yade", "reference")
+
+
+def _pairs(case, pairs=None):
+    """(a, b) body keys of every pair the case needs (sphere-sphere and sphere-wall/rod), or the given subset."""
+    allp = [(p.a, p.b) for p in pair_table(case)]
+    if pairs is None:
+        return allp
+    bad = [p for p in pairs if tuple(p) not in allp]
+    if bad:
+        raise GransegError(f"calibrate: pair(s) {bad} are not pairs of case {case.name}; known: {allp}")
+    return [tuple(p) for p in pairs]
+
+
+def _row(case, engine, a, b, frac, psi1, e, psi2):
+    ip = case.impact(a, b)
+    psi_c = psi1_crossover(ip.e, ip.mu_f, ip.beta0)
+    regime = ("sticking" if frac <= STICK_MAX else "crossover" if frac < SLIDE_MIN
+              else "sliding" if frac <= GRAZE_MIN else "grazing")
+    psi2_w = float(walton_psi2(psi1, ip.e, ip.mu_f, ip.beta0))
+    beta = -psi2 / psi1 if psi1 > 0 else float("nan")
+    return dict(case=case.name, engine=engine, a=a, b=b, fraction=float(frac), psi_c=psi_c, psi1=float(psi1),
+                angle_deg=math.degrees(math.atan(psi1)), e=float(e), psi2=float(psi2), beta=float(beta),
+                e_target=ip.e, mu_f=ip.mu_f, beta0_target=ip.beta0, psi2_walton=psi2_w,
+                e_rel_err=float(e) / ip.e - 1.0, psi2_err=float(psi2) - psi2_w, regime=regime)
+
+
+# ---------------------------------------------------------------- engines
+@contextlib.contextmanager
+def _drift_compensated_layout():
+    """Temporarily wrap `wrapper.engines.liggghts.impact_layout` so each sphere starts behind its contact point by
+    its tangential drift until first touch (psi_1 x gap along x).
+
+    The engine's layout puts the bodies on the line of centres at t = 0, so at grazing incidence the sphere moves
+    sideways by psi_1 x gap before it touches and hits off-centre (sphere-sphere, sphere-rod: tilted normal, e off
+    by up to 200 % at psi_1 = 14). The deck and its contact matrices stay the engine's own; only start positions
+    move. (Needed change reported for liggghts.py: a drift offset in impact_layout.)
+    """
+    from ..engines import liggghts as lg
+    orig = lg.impact_layout
+
+    def layout(case, params, pairs, psi1_values, speed, wall_key=None, relative=False):
+        atoms, impacts, box, spacing, steps = orig(case, params, pairs, psi1_values, speed, wall_key, relative)
+        by_id = {a["id"]: a for a in atoms}
+        r_rod = 0.5 * case.cell.d
+        for imp in impacts:
+            a1 = by_id[imp["id1"]]
+            if imp["id2"] is not None:
+                a2 = by_id[imp["id2"]]
+                gap = a1["x"][1] - a2["x"][1] - a1["radius"] - a2["radius"]
+            elif wall_key in ("bumps", "chain"):
+                gap = a1["x"][1] - r_rod - a1["radius"]
+            else:
+                continue           # flat plane: drift along the plane changes nothing
+            x = list(a1["x"])
+            # first touch on the line of centres (n = +y), as in the YADE and reference impacts
+            x[0] -= imp["psi1"] * gap
+            a1["x"] = tuple(x)
+        # the layout's resting type-1 filler atom sits at y = 0, i.e. centred on a flat wall (LIGGGHTS segfaults):
+        # lift it clear of every wall (reported for liggghts.py)
+        used = {imp["id1"] for imp in impacts} | {imp["id2"] for imp in impacts if imp["id2"] is not None}
+        for a in atoms:
+            if a["id"] not in used:
+                a["x"] = (a["x"][0], 0.5 * (box[2] + box[3]) + 0.5 * spacing, a["x"][2])
+        box[0] = min(box[0], min(a["x"][0] for a in atoms) - spacing)
+        return atoms, impacts, box, spacing, steps
+
+    lg.impact_layout = layout
+    try:
+        yield
+    finally:
+        lg.impact_layout = orig
+
+
+def _liggghts(case, pairs, fractions, workdir, knobs):
+    from ..engines.liggghts import run_impacts
+    rows = []
+    # run_impacts takes one psi_1 list per call; absolute psi_1 = fraction * psi_c differs per pair, so one call
+    # per distinct psi_c (pairs sharing a psi_c, e.g. bumps/chain, share a run)
+    groups = {}
+    for a, b in pairs:
+        ip = case.impact(a, b)
+        groups.setdefault(round(psi1_crossover(ip.e, ip.mu_f, ip.beta0), 12), []).append((a, b))
+    for k, (psi_c, grp) in enumerate(sorted(groups.items())):
+        with _drift_compensated_layout():
+            res, _ = run_impacts(case, psi1_values=[f * psi_c for f in fractions], knobs=knobs,
+                                 workdir=Path(workdir) / f"group{k}", pairs=grp, relative=False)
+        per = {}
+        for r in res:
+            per.setdefault((r["a"], r["b"]), []).append(r)
+        for (a, b), lst in per.items():
+            for f, r in zip(fractions, lst):
+                rows.append(_row(case, "liggghts", a, b, f, r["psi1"], r["e"], r["psi2"]))
+    return rows
+
+
+def _yade(case, pairs, fractions, workdir, knobs):
+    from ..engines.yade import run_impacts
+    specs = []
+    for a, b in pairs:
+        ip = case.impact(a, b)
+        psi_c = psi1_crossover(ip.e, ip.mu_f, ip.beta0)
+        for f in fractions:
+            # flat walls as the window's thin Box panels (what the window script uses)
+            specs.append(dict(sphere=a, target=b, psi1=f * psi_c, box=True, _a=a, _b=b, _f=f))
+    res = run_impacts(case, [{k: v for k, v in s.items() if not k.startswith("_")} for s in specs],
+                      Path(workdir), knobs=knobs)
+    rows = []
+    for s, r in zip(specs, res):
+        psi1 = r["psi1"]
+        psi2 = -r["beta"] * psi1 if psi1 > 0 else 0.0
+        row = _row(case, "yade", s["_a"], s["_b"], s["_f"], psi1, r["e"], psi2)
+        row["max_contacts"] = r.get("max_contacts")
+        rows.append(row)
+    return rows
+
+
+def _reference(case, pairs, fractions, knobs):
+    """Reference DEM impacts through reference_dem.simulate (one or two spheres, real stepping and walls)."""
+    from reference_dem import Box, Window, simulate
+    from ..engines.reference import impact_tables, CASE_WALL_KEYS
+    from ..geometry import window_scene
+    tol = float((knobs or {}).get("overlap_tolerance", 0.01))
+    pair_tab, wall_tab = impact_tables(case)
+    sp = {s.name: (k, s) for k, s in enumerate(case.species)}
+    scene = window_scene(case)
+    geom = Window(Lx=scene.Lx, Y=scene.Y, Z=scene.Z, d=scene.d, U=scene.U, chain_pitch=scene.chain_pitch,
+                  stationary_pitch=scene.stationary_pitch, chain_x0=float(np.min(scene.chain_x0)),
+                  stationary_x0=float(np.min(scene.stationary_x)))
+    vn = 2.0 * case.U
+    r_rod = 0.5 * scene.d
+    rows = []
+    for a, b in pairs:
+        ia, sa = sp[a]
+        ip = case.impact(a, b)
+        psi_c = psi1_crossover(ip.e, ip.mu_f, ip.beta0)
+        for f in fractions:
+            psi1 = f * psi_c
+            # start inside the Verlet skin (0.3 r_small): reference_dem bounds dt by the listed pairs only, so a
+            # pair starting beyond the skin with no other pair listed is stepped through (reported); the
+            # tangential drift psi1 x gap is kept below 0.1 r_small as well
+            gap = 0.1 * min(s.radius for s in case.species) / max(1.0, psi1)
+            if b in sp:
+                ib, sb = sp[b]
+                L = 20.0 * max(sa.radius, sb.radius) + 2.0 * psi1 * gap
+                ma, mb = sa.mass, sb.mass
+                g = np.array([psi1 * vn, -vn, 0.0])       # n = +y from b to a
+                # a starts behind by its tangential drift psi1 * gap, so the two meet on the line of centres
+                x = np.array([[0.5 * L - psi1 * gap, 0.5 * L + sa.radius + sb.radius + gap, 0.5 * L],
+                              [0.5 * L, 0.5 * L, 0.5 * L]])
+                v = np.array([g * mb / (ma + mb), -g * ma / (ma + mb)])
+                radius = np.array([sa.radius, sb.radius])
+                mass = np.array([ma, mb])
+                species = np.array([ia, ib])
+                res = simulate(x, v, np.zeros((2, 3)), radius, mass, species, Box(L, L, L), pair_tab,
+                               t_end=2.0 * gap / vn, overlap_tolerance=tol)
+                n, t_hat = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+                gv = res.v[0] - res.v[1] - np.cross(sa.radius * res.omega[0] + sb.radius * res.omega[1], n)
+            else:
+                k = CASE_WALL_KEYS.index(b)
+                u_wall = np.zeros(3)
+                if b == "bumps":      # above a stationary rod axis, approach along -y, tangential along z
+                    n, t_hat = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+                    x0 = np.array([geom.stationary_x0, r_rod + sa.radius + gap, 0.0])
+                elif b == "chain":    # below a chain rod axis, moving with the chain in x
+                    n, t_hat = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+                    x0 = np.array([geom.chain_x0, scene.Y - r_rod - sa.radius - gap, 0.0])
+                    u_wall = np.array([scene.U, 0.0, 0.0])
+                else:                 # flat side wall, tangential along x
+                    sgn = 1.0 if b == "camera_side" else -1.0
+                    n, t_hat = np.array([0.0, 0.0, -sgn]), np.array([1.0, 0.0, 0.0])
+                    x0 = np.array([0.5 * scene.Lx, 0.5 * scene.Y, sgn * (0.5 * scene.Z - sa.radius - gap)])
+                v0 = u_wall + (-vn) * n + psi1 * vn * t_hat
+                res = simulate(x0[None, :], v0[None, :], np.zeros((1, 3)), np.array([sa.radius]),
+                               np.array([sa.mass]), np.array([ia]), geom, pair_tab, wall_tab,
+                               t_end=2.0 * gap / vn, overlap_tolerance=tol)
+                gv = res.v[0] - u_wall - np.cross(sa.radius * res.omega[0], n)
+            if not res.ok:
+                raise GransegError(f"reference impact {a}-{b} at psi1 = {psi1:.3g} failed: {res.message}")
+            if res.stats["collisions"] != 1:
+                raise GransegError(f"reference impact {a}-{b} at psi1 = {psi1:.3g}: {res.stats['collisions']} "
+                                   "collisions instead of one (impact layout)")
+            rows.append(_row(case, "reference", a, b, f, psi1, (gv @ n) / vn, (gv @ t_hat) / vn))
+    return rows
+
+
+def impact_sweep(case, engine, fractions=DEFAULT_FRACTIONS, workdir="calibration_work", knobs=None, pairs=None):
+    """Single impacts of `engine` for every pair of `case` (or `pairs`, list of (a, b)) at psi_1 = f psi_c for
+    f in `fractions`; normal approach speed 2U (the stiffness criterion's reference speed).
+
+    Returns a list of row dicts: case, engine, a, b, fraction, psi_c, psi1, angle_deg, e, psi2, beta, targets,
+    psi2_walton, e_rel_err, psi2_err, regime ("sticking" / "crossover" / "sliding").
+    """
+    pairs = _pairs(case, pairs)
+    fractions = [float(f) for f in fractions]
+    if not fractions or min(fractions) < 0:
+        raise GransegError("calibrate: incidence fractions (psi_1 / psi_c) must be a non-empty list of values >= 0")
+    wd = Path(workdir) / f"{case.name}-{engine}"
+    if engine == "liggghts":
+        return _liggghts(case, pairs, fractions, wd, knobs)
+    if engine == "yade":
+        return _yade(case, pairs, fractions, wd, knobs)
+    if engine == "reference":
+        return _reference(case, pairs, fractions, knobs)
+    raise GransegError(f"calibrate: unknown engine '{engine}'; choose from {', '.join(ENGINES)}")
+
+
+# ---------------------------------------------------------------- verdicts
+@dataclass
+class PairVerdict:
+    """Checks of one (case, engine, pair). Errors are NaN where no incidence fell in that regime."""
+    case: str
+    engine: str
+    a: str
+    b: str
+    e_err_max: float          # max |e/e_target - 1| for psi1 <= GRAZE_MIN psi_c (head-on to sliding)
+    beta_err_max: float       # max |beta - beta0| for 0 < psi1 <= STICK_MAX psi_c
+    slide_err_max: float      # max |(psi1-psi2) / (7/2 mu_f (1+e)) - 1| for SLIDE_MIN <= psi1/psi_c <= GRAZE_MIN
+    crossover_dev: float      # max |psi2 - psi2_Walton| / psi_c for STICK_MAX < psi1/psi_c < SLIDE_MIN
+    crossover_at: float       # psi1 / psi_c where that largest departure occurs
+    grazing_e_err: float      # max |e/e_target - 1| for psi1 > GRAZE_MIN psi_c (reported only)
+    grazing_slide_err: float  # max tangential-impulse error there (reported only)
+    e_ok: bool
+    beta_ok: bool
+    slide_ok: bool
+
+    @property
+    def passed(self):
+        return self.e_ok and self.beta_ok and self.slide_ok
+
+
+def _nanmax(vals):
+    vals = [v for v in vals if np.isfinite(v)]
+    return max(vals) if vals else float("nan")
+
+
+def _impulse_err(r):
+    """Relative error of the tangential impulse psi1 - psi2 against Walton's sliding value (7/2) mu_f (1 + e)."""
+    return abs((r["psi1"] - r["psi2"]) / (3.5 * r["mu_f"] * (1 + r["e_target"])) - 1)
+
+
+def evaluate(rows):
+    """One PairVerdict per (case, engine, a, b) of `rows` (as from impact_sweep), in first-seen order."""
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["case"], r["engine"], r["a"], r["b"]), []).append(r)
+    out = []
+    for (case, eng, a, b), lst in groups.items():
+        e_err = _nanmax([abs(r["e_rel_err"]) for r in lst if r["regime"] != "grazing"])
+        b_err = _nanmax([abs(r["beta"] - r["beta0_target"]) for r in lst
+                         if r["regime"] == "sticking" and r["psi1"] > 0])
+        s_err = _nanmax([_impulse_err(r) for r in lst if r["regime"] == "sliding" and r["mu_f"] > 0])
+        cross = [(abs(r["psi2_err"]) / r["psi_c"], r["fraction"]) for r in lst if r["regime"] == "crossover"]
+        c_dev, c_at = max(cross) if cross else (float("nan"), float("nan"))
+        g_e = _nanmax([abs(r["e_rel_err"]) for r in lst if r["regime"] == "grazing"])
+        g_s = _nanmax([_impulse_err(r) for r in lst if r["regime"] == "grazing" and r["mu_f"] > 0])
+        out.append(PairVerdict(case, eng, a, b, e_err, b_err, s_err, c_dev, c_at, g_e, g_s,
+                               e_ok=not e_err > E_TOL, beta_ok=not b_err > BETA_TOL, slide_ok=not s_err > SLIDE_TOL))
+    return out
+
+
+def format_table(verdicts):
+    """Printable pass/fail table of PairVerdicts (one line each)."""
+    head = (f"{'case':8s} {'engine':9s} {'pair':14s} {'|de/e|':>7s} {'|dbeta|':>7s} {'slide':>7s} "
+            f"{'cross':>6s} {'@psi/pc':>7s} {'graze e':>8s} {'graze J':>8s}  verdict")
+    lines = [head, "-" * len(head)]
+    for v in verdicts:
+        fails = [n for n, ok in (("e", v.e_ok), ("beta0", v.beta_ok), ("sliding", v.slide_ok)) if not ok]
+        lines.append(f"{v.case:8s} {v.engine:9s} {v.a + '-' + v.b:14s} {100 * v.e_err_max:6.2f}% "
+                     f"{v.beta_err_max:7.3f} {100 * v.slide_err_max:6.2f}% {v.crossover_dev:6.3f} "
+                     f"{v.crossover_at:7.2f} {100 * v.grazing_e_err:7.1f}% {100 * v.grazing_slide_err:7.1f}%  "
+                     f"{'PASS' if not fails else 'FAIL (' + ', '.join(fails) + ')'}")
+    lines.append(f"checked: e within {100 * E_TOL:g} % for psi1 <= {GRAZE_MIN:g} psi_c; beta0 within {BETA_TOL} for "
+                 f"psi1 <= {STICK_MAX} psi_c; sliding tangential impulse within {100 * SLIDE_TOL:g} % for "
+                 f"{SLIDE_MIN:g}-{GRAZE_MIN:g} psi_c.")
+    lines.append(f"reported: 'cross' = max |psi2 - Walton| / psi_c between {STICK_MAX} and {SLIDE_MIN} psi_c (at "
+                 f"'@psi/pc'); 'graze' = errors in e and impulse beyond {GRAZE_MIN:g} psi_c.")
+    return "\n".join(lines)
+
+
+def write_csv(path, dict_rows):
+    """Write a list of flat dicts as CSV (columns from the union of keys, first-seen order)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cols = []
+    for r in dict_rows:
+        for k in r:
+            if k not in cols:
+                cols.append(k)
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for r in dict_rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return path
+
+
+# ---------------------------------------------------------------- figures
+_STYLE = {"liggghts": ("o", "tab:blue"), "yade": ("s", "tab:orange"), "reference": ("x", "tab:green")}
+
+
+def plot_case(rows, case_name, out_dir):
+    """Two PNGs for one case: psi_2 against psi_1 per pair with Walton's lines, and e against incidence angle.
+    Returns the two paths."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    rows = [r for r in rows if r["case"] == case_name]
+    pairs = list(dict.fromkeys((r["a"], r["b"]) for r in rows))
+    n = len(pairs)
+    nc = min(4, n)
+    nr = int(math.ceil(n / nc))
+    paths = []
+    for kind in ("psi", "e"):
+        fig, axes = plt.subplots(nr, nc, figsize=(3.3 * nc, 2.8 * nr), squeeze=False)
+        for ax, (a, b) in zip(axes.ravel(), pairs):
+            pr = [r for r in rows if (r["a"], r["b"]) == (a, b)]
+            r0 = pr[0]
+            if kind == "psi":      # up to 3 psi_c, so the crossover is readable (grazing: e figure and table)
+                pr = [r for r in pr if r["fraction"] <= 3.0]
+            if kind == "psi":
+                x = np.linspace(0, max(r["psi1"] for r in pr) * 1.02, 400)
+                ax.plot(x, walton_psi2(x, r0["e_target"], r0["mu_f"], r0["beta0_target"]), "k-", lw=1,
+                        label="Walton")
+                ax.axvline(r0["psi_c"], color="0.7", ls=":", lw=1)
+            else:
+                ax.axhline(r0["e_target"], color="k", lw=1, label="target e")
+                ax.axhspan(r0["e_target"] * (1 - E_TOL), r0["e_target"] * (1 + E_TOL), color="0.9")
+            for eng in dict.fromkeys(r["engine"] for r in pr):
+                er = [r for r in pr if r["engine"] == eng]
+                m, c = _STYLE.get(eng, ("+", "k"))
+                if kind == "psi":
+                    ax.plot([r["psi1"] for r in er], [r["psi2"] for r in er], m, color=c, ms=4, mfc="none",
+                            label=eng)
+                else:
+                    ax.plot([r["angle_deg"] for r in er], [r["e"] for r in er], m + "-", color=c, ms=4, lw=0.6,
+                            mfc="none", label=eng)
+            ax.set_title(f"{a}-{b} (e={r0['e_target']:g}, mu={r0['mu_f']:g}, b0={r0['beta0_target']:g})",
+                         fontsize=8)
+            ax.tick_params(labelsize=7)
+            if kind == "psi":
+                ax.set_xlabel(r"$\psi_1$", fontsize=8)
+                ax.set_ylabel(r"$\psi_2$", fontsize=8)
+            else:
+                ax.set_xlabel("incidence angle from normal [deg]", fontsize=8)
+                ax.set_ylabel("e", fontsize=8)
+        for ax in axes.ravel()[n:]:
+            ax.axis("off")
+        h, lab = axes.ravel()[0].get_legend_handles_labels()
+        fig.legend(h, lab, loc="lower center", ncol=len(lab), fontsize=8, frameon=False)
+        title = ("tangential rebound psi_2 vs psi_1 up to 3 psi_c (dotted: crossover psi_c)" if kind == "psi"
+                 else "normal restitution vs incidence (band: 1 %)")
+        fig.suptitle(f"{case_name}: {title}", fontsize=10)
+        fig.tight_layout(rect=(0, 0.05, 1, 0.96))
+        p = Path(out_dir) / f"calibration_{case_name}_{kind}.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def calibrate(cases, engines=ENGINES, out_dir="calibration", fractions=DEFAULT_FRACTIONS, knobs=None, pairs=None,
+              plot=True, progress=None):
+    """Run the whole calibration chart: impact_sweep for every case x engine, CSV of every impact
+    (calibration_impacts.csv), per-pair verdicts (calibration_summary.csv), PNGs per case.
+
+    cases: list of Case; engines: names; knobs: dict engine -> knobs dict (or None). progress(msg) is called
+    before each sweep. Returns (rows, verdicts).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for case in cases:
+        for eng in engines:
+            if progress:
+                progress(f"{case.name}: {eng} impacts")
+            rows += impact_sweep(case, eng, fractions, out_dir / "work", (knobs or {}).get(eng), pairs)
+    verdicts = evaluate(rows)
+    write_csv(out_dir / "calibration_impacts.csv", rows)
+    write_csv(out_dir / "calibration_summary.csv", [dict(asdict(v), passed=v.passed) for v in verdicts])
+    if plot:
+        for case in cases:
+            plot_case(rows, case.name, out_dir)
+    return rows, verdicts
