@@ -134,3 +134,8 @@ def test_bad_knobs_are_clear():
 def test_unreachable_beta0_is_an_error():
     with pytest.raises(GransegError, match="beta0"):
         calibrate_pair(0.9, 0.1, 0.999, 1e6, 2e-5, 1e-7, 2.0)
+    with pytest.raises(GransegError, match="beta0 = -0.5"):
+        calibrate_pair(0.9, 0.1, -0.5, 1e6, 2e-5, 1e-7, 2.0)
+    # smooth spheres (mu_f = 0) are fine whatever beta0: no tangential force acts
+    gn, gt, zt, capped, mu = calibrate_pair(0.9, 0.0, -1.0, 1e6, 2e-5, 1e-7, 2.0)
+    assert mu == 0.0 and gn > 0

@@ -260,6 +260,10 @@ def calibrate_pair(e, mu_f, beta0, kn, meff, dt, v_ref, zeta_t_max=3.0):
     else:
         zn = 0.0
     gn = 2.0 * zn * w0
+    if beta0 < 0.0 and mu_f > 0.0:
+        raise CaseError("pairs.*.beta0", f"beta0 = {beta0} < 0 cannot be reached by a tangential spring-dashpot "
+                        "(its sticking restitution lies between 0 and 1)",
+                        "use beta0 >= 0, or mu_f = 0 for smooth spheres")
     if mu_f <= 0.0:          # no sticking regime: tangential spring irrelevant, keep the analytic damping
         zt, capped = zeta_t_for_beta(beta0, zn0, zeta_t_max)
         return gn, 4.0 / 7.0 * zt * w0, zt, capped, 0.0
