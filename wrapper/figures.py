@@ -208,6 +208,12 @@ def plot_compare(runs, path, theory=None, theory_label="kinetic theory"):
     axs[1].set_ylabel(r"mixture fluctuation velocity $\sqrt{T^\dagger}$ (eq 4) [-]")
     axs[2].set_ylabel(r"relative number fraction $\phi$ (eq 28) [-]")
     axs[2].axhline(1.0, color="0.6", lw=0.8, ls=":")
+    windows = "; ".join(f"{m.get('engine', '?')}: t$^\\dagger$ {m.get('t_from_dagger', float('nan')):.4g}-"
+                        f"{m.get('t_to_dagger', float('nan')):.4g}" + (" PARTIAL" if m.get("partial") else "")
+                        for _, m in runs)
+    fig.suptitle(textwrap.fill(f"Fully developed window, {runs[0][1].get('case', '?') if runs else ''}: "
+                               f"simulations (symbols, 1 s.e.) vs {theory_label if theory is not None else 'each other'}"
+                               f". Averaging: {windows}", 160), fontsize=9)
     for ax in axs:
         ax.set_xlabel(r"$y/Y$ [-] (0: stationary rods, 1: moving chain)")
         ax.set_xlim(0, 1)
