@@ -39,6 +39,7 @@ from . import walls as W
 from .params import TheoryOptions, TheoryParams
 
 NU_MAX = 0.65          # above random close packing eq 14 has no meaning
+AUTO_BAND = 0.05       # relative width of the smoothed rolling/sliding switch of side_walls="auto"
 STAGES = ("grain dissipation", "bump walls", "segregation", "side walls")
 
 
@@ -145,9 +146,11 @@ class _Problem:
                     s_r, q_r = W.side_rolling(xc, e, b0, o.k_s)
                     if o.side_walls == "rolling":
                         s_k, q_k = s_r, q_r
-                    else:                                                  # "auto": roll unless |tau| > mu_w P
-                        roll = np.abs(s_r) < m
-                        s_k, q_k = np.where(roll, s_r, s_sl), np.where(roll, q_r, q_sl)
+                    else:
+                        # "auto" [G]: roll unless rolling would need |tau| > mu_w P; the switch is smoothed over
+                        # a band of width AUTO_BAND mu_w so that the BVP stays differentiable
+                        wr = 0.5 * (1.0 - np.tanh((np.abs(s_r) - m) / (AUTO_BAND * max(m, 1e-6))))
+                        s_k, q_k = wr * s_r + (1 - wr) * s_sl, wr * q_r + (1 - wr) * q_sl
                 sn, qn = sn + wk * s_k, qn + wk * q_k
             taus.append(c * sn * P)
             qs.append(c * qn * P * sq)
@@ -245,21 +248,32 @@ class _Problem:
         return res
 
 
-def _physical(y):
-    return (np.all(np.isfinite(y)) and np.all(y[5] > 0) and np.all(y[5] < NU_MAX)
-            and np.all(y[4] >= -1e-9) and np.all(y[4] <= 1 + 1e-9))
+def _unphysical(y):
+    """Reason why a state is not physical, or '' if it is."""
+    if not np.all(np.isfinite(y)):
+        return "non-finite values"
+    if np.any(y[5] >= NU_MAX) or np.any(y[5] <= 0):
+        return (f"the volume fraction left (0, {NU_MAX}) (max {np.nanmax(y[5]):.3f}): the cold wall packs beyond "
+                "random close packing, where eq 14 does not hold")
+    if np.any(y[4] < -1e-9) or np.any(y[4] > 1 + 1e-9):
+        return "the number fraction left [0, 1]"
+    return ""
 
 
 def _solve(prob, s, y, tol, max_nodes):
+    """One solve_bvp call; returns (solution or None, reason of failure)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
             sol = solve_bvp(prob.rhs, prob.bc, s, y, tol=tol, bc_tol=tol, max_nodes=max_nodes)
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError, ZeroDivisionError):
-            return None
-    if sol.status != 0 or not _physical(sol.y):
-        return None
-    return sol
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError, ZeroDivisionError) as exc:
+            return None, f"solver exception {exc}"
+    why = _unphysical(sol.y)
+    if why:
+        return None, why
+    if sol.status != 0:
+        return None, sol.message
+    return sol, ""
 
 
 def _continue(prob, stage, s, y, o, log):
@@ -269,7 +283,7 @@ def _continue(prob, stage, s, y, o, log):
     while c < 1.0:
         trial = min(1.0, c + step)
         prob.c[stage] = trial
-        sol = _solve(prob, s, y, max(o.tol, 1e-4) if trial < 1.0 else o.tol, o.max_nodes)
+        sol, why = _solve(prob, s, y, max(o.tol, 1e-4) if trial < 1.0 else o.tol, o.max_nodes)
         if sol is None:
             step /= 2.0
             if step < min_step:
@@ -277,7 +291,7 @@ def _continue(prob, stage, s, y, o, log):
                 done = [st for st in STAGES[:STAGES.index(stage)]]
                 raise TheoryError(
                     f"kinetic theory did not converge: continuation in '{stage}' stalled at {c:.3f} of the way to "
-                    f"the target (stages completed: {done or 'none'}; options {o.to_dict()}). "
+                    f"the target (stages completed: {done or 'none'}; last failure: {why}; options {o.to_dict()}). "
                     "Fix: try another wall option (e.g. --option bump_friction=effective_restitution, "
                     "--option side_walls=sliding), check the volume fractions, or loosen --option tol=1e-4")
             continue
@@ -338,9 +352,9 @@ def solve_params(params: TheoryParams, options: TheoryOptions | None = None, ini
         y = np.asarray(initial(s), dtype=float)
         if y.shape != (9, s.size):
             raise TheoryError(f"initial guess has shape {y.shape}, expected (9, {s.size})")
-        sol = _solve(prob, s, y, o.tol, o.max_nodes)
+        sol, why = _solve(prob, s, y, o.tol, o.max_nodes)
         if sol is None:
-            raise TheoryError("kinetic theory did not converge from the given initial guess -- fix: omit `initial` "
+            raise TheoryError(f"kinetic theory did not converge from the given initial guess ({why}) -- fix: omit `initial` "
                               "so that continuation from the homogeneous solution is used")
         s, y = sol.x, sol.y
         log.append(("direct", 1.0, int(s.size)))
@@ -351,9 +365,9 @@ def solve_params(params: TheoryParams, options: TheoryOptions | None = None, ini
         for st in STAGES:
             s, y = _continue(prob, st, s, y, o, log)
     # final polish at the requested tolerance with every knob at 1
-    sol = _solve(prob, s, y, o.tol, o.max_nodes)
+    sol, why = _solve(prob, s, y, o.tol, o.max_nodes)
     if sol is None:
-        raise TheoryError("kinetic theory did not converge at the target after continuation -- fix: loosen "
+        raise TheoryError(f"kinetic theory did not converge at the target after continuation ({why}) -- fix: loosen "
                           "--option tol=1e-4 or choose other wall options")
     return _summarise(prob, sol, log)
 
