@@ -1,6 +1,6 @@
 """Neighbour search: a cell list that builds a Verlet pair list with a skin (numba kernels).
 
-The pair list holds every pair (i < j) whose centre distance is below r_i + r_j + skin. It stays valid until some
+The pair list holds every unordered pair whose centre distance is below r_i + r_j + skin. It stays valid until some
 sphere has moved more than skin/2 since the build (then two spheres may have closed the skin between them), so
 the stepping loop rebuilds it only then (hard_sphere_facts.md: about every 40 steps at skin = 0.2 r_small, and
 3-6x faster than a cell list rebuilt every step).
@@ -50,9 +50,11 @@ def build_pairs(x, radius, lo, L, periodic, skin, pairs):
     """Build the Verlet pair list.
 
     x (N, 3) [m], radius (N,) [m], skin [m]; pairs (P, 2) int32 is a work array, replaced by a larger one if full.
-    Returns (pairs, npairs): rows 0..npairs-1 hold (i, j), i < j, with |x_i - x_j| < r_i + r_j + skin.
-    The cell edge is at least 2 r_max + skin, so only the 27 (or fewer, if an axis has < 3 cells) neighbouring
-    cells need to be searched.
+    Returns (pairs, npairs): rows 0..npairs-1 hold (i, j), i != j, with |x_i - x_j| < r_i + r_j + skin, each
+    unordered pair once. The cell edge is at least 2 r_max + skin, so only neighbouring cells (27, or fewer if an
+    axis has < 3 cells) need to be searched. Spheres are counting-sorted by cell so that every cell's spheres are
+    contiguous; each unordered pair of neighbouring cells is visited once (from the lower cell index), which
+    halves the distance tests of a full stencil.
     """
     N = x.shape[0]
     rmax = 0.0
@@ -60,55 +62,99 @@ def build_pairs(x, radius, lo, L, periodic, skin, pairs):
         if radius[i] > rmax:
             rmax = radius[i]
     cut = 2.0 * rmax + skin
-    nc = np.empty(3, np.int64)
-    for a in range(3):
-        nc[a] = max(1, int(math.floor(L[a] / cut)))
-    ncell = nc[0] * nc[1] * nc[2]
-    head = -np.ones(ncell, np.int64)
-    nxt = np.empty(N, np.int64)
-    cell = np.empty((N, 3), np.int64)
+    n0 = max(1, int(math.floor(L[0] / cut)))
+    n1 = max(1, int(math.floor(L[1] / cut)))
+    n2 = max(1, int(math.floor(L[2] / cut)))
+    ncell = n0 * n1 * n2
+    cell_of = np.empty(N, np.int64)
+    count = np.zeros(ncell + 1, np.int64)
     for i in range(N):
-        for a in range(3):
-            c = int(math.floor((x[i, a] - lo[a]) / L[a] * nc[a]))
-            if c < 0:
-                c = 0 if not periodic[a] else c % nc[a]
-            elif c >= nc[a]:
-                c = nc[a] - 1 if not periodic[a] else c % nc[a]
-            cell[i, a] = c
-        ci = (cell[i, 0] * nc[1] + cell[i, 1]) * nc[2] + cell[i, 2]
-        nxt[i] = head[ci]
-        head[ci] = i
+        c0 = _cell_index(x[i, 0], lo[0], L[0], n0, periodic[0])
+        c1 = _cell_index(x[i, 1], lo[1], L[1], n1, periodic[1])
+        c2 = _cell_index(x[i, 2], lo[2], L[2], n2, periodic[2])
+        c = (c0 * n1 + c1) * n2 + c2
+        cell_of[i] = c
+        count[c + 1] += 1
+    start = np.empty(ncell + 1, np.int64)
+    start[0] = 0
+    for c in range(ncell):
+        start[c + 1] = start[c] + count[c + 1]
+    fill = start[:-1].copy()
+    order = np.empty(N, np.int64)
+    for i in range(N):
+        c = cell_of[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    xs = np.empty((N, 3))
+    rs = np.empty(N)
+    for k in range(N):
+        i = order[k]
+        xs[k, 0] = x[i, 0]
+        xs[k, 1] = x[i, 1]
+        xs[k, 2] = x[i, 2]
+        rs[k] = radius[i]
+    p0 = periodic[0] != 0
+    p1 = periodic[1] != 0
+    p2 = periodic[2] != 0
+    L0 = L[0]
+    L1 = L[1]
+    L2 = L[2]
     nb0 = np.empty(3, np.int64)
     nb1 = np.empty(3, np.int64)
     nb2 = np.empty(3, np.int64)
     npairs = 0
     cap = pairs.shape[0]
-    for i in range(N):
-        k0 = _neighbour_cells(cell[i, 0], nc[0], periodic[0], nb0)
-        k1 = _neighbour_cells(cell[i, 1], nc[1], periodic[1], nb1)
-        k2 = _neighbour_cells(cell[i, 2], nc[2], periodic[2], nb2)
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        ri = radius[i]
-        for a0 in range(k0):
-            for a1 in range(k1):
-                for a2 in range(k2):
-                    j = head[(nb0[a0] * nc[1] + nb1[a1]) * nc[2] + nb2[a2]]
-                    while j >= 0:
-                        if j > i:
-                            d0 = min_image(xi0 - x[j, 0], L[0], periodic[0])
-                            d1 = min_image(xi1 - x[j, 1], L[1], periodic[1])
-                            d2 = min_image(xi2 - x[j, 2], L[2], periodic[2])
-                            rc = ri + radius[j] + skin
-                            if d0 * d0 + d1 * d1 + d2 * d2 < rc * rc:
-                                if npairs == cap:
-                                    cap = 2 * cap + 16
-                                    bigger = np.empty((cap, 2), np.int32)
-                                    bigger[:npairs] = pairs[:npairs]
-                                    pairs = bigger
-                                pairs[npairs, 0] = i
-                                pairs[npairs, 1] = j
-                                npairs += 1
-                        j = nxt[j]
+    for c0 in range(n0):
+        k0 = _neighbour_cells(c0, n0, p0, nb0)
+        for c1 in range(n1):
+            k1 = _neighbour_cells(c1, n1, p1, nb1)
+            for c2 in range(n2):
+                k2 = _neighbour_cells(c2, n2, p2, nb2)
+                c = (c0 * n1 + c1) * n2 + c2
+                a_lo = start[c]
+                a_hi = start[c + 1]
+                if a_lo == a_hi:
+                    continue
+                for a0 in range(k0):
+                    for a1 in range(k1):
+                        for a2 in range(k2):
+                            cn = (nb0[a0] * n1 + nb1[a1]) * n2 + nb2[a2]
+                            if cn < c:
+                                continue
+                            b_hi = start[cn + 1]
+                            for a in range(a_lo, a_hi):
+                                xa0 = xs[a, 0]
+                                xa1 = xs[a, 1]
+                                xa2 = xs[a, 2]
+                                ra = rs[a] + skin
+                                b_lo = a + 1 if cn == c else start[cn]
+                                for b in range(b_lo, b_hi):
+                                    d0 = xa0 - xs[b, 0]
+                                    d1 = xa1 - xs[b, 1]
+                                    d2 = xa2 - xs[b, 2]
+                                    if p0:
+                                        d0 = min_image(d0, L0, True)
+                                    if p1:
+                                        d1 = min_image(d1, L1, True)
+                                    if p2:
+                                        d2 = min_image(d2, L2, True)
+                                    rc = ra + rs[b]
+                                    if d0 * d0 + d1 * d1 + d2 * d2 < rc * rc:
+                                        if npairs == cap:
+                                            cap = 2 * cap + 16
+                                            bigger = np.empty((cap, 2), np.int32)
+                                            bigger[:npairs] = pairs[:npairs]
+                                            pairs = bigger
+                                        pairs[npairs, 0] = order[a]
+                                        pairs[npairs, 1] = order[b]
+                                        npairs += 1
     return pairs, npairs
+
+
+@njit(cache=True)
+def _cell_index(xa, lo, L, n, periodic):
+    """Cell index along one axis of n cells; out-of-range positions are clamped (walls) or wrapped (periodic)."""
+    c = int(math.floor((xa - lo) / L * n))
+    if c < 0 or c >= n:
+        c = c % n if periodic else (0 if c < 0 else n - 1)
+    return c
