@@ -149,10 +149,17 @@ def test_development_needs_a_track_run_and_measures_it(tmp_path):
     n = 2000
     r = np.full(n, CASE.species[0].radius)
     for k in range(6):
-        # spheres only in the lower straight, uniform: nu = n V_s / (L Y Z) there, 0 elsewhere
+        # spheres only in the lower straight, uniform: nu = n V_s / (L Y Z) there, 0 elsewhere; u_x = 0.5 U y_win / Y
         x = np.c_[rng.uniform(0, L, n), rng.uniform(-(Rc + Y), -Rc, n), rng.uniform(-0.02, 0.02, n)]
-        run.write_frame(k * 1e-3, x, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, np.int8), r, np.arange(n))
+        v = np.zeros((n, 3))
+        v[:, 0] = 0.5 * CASE.U * (x[:, 1] + Rc + Y) / Y
+        run.write_frame(k * 1e-3, x, v, np.zeros((n, 3)), np.zeros(n, np.int8), r, np.arange(n))
     run.finish("complete")
+    # profiles of a track run: the lower straight's x1..x2 mapped to window y (contracts.md)
+    prof = run_profiles(tmp_path / "t", t_from_dagger=0, n_slices=5).table
+    a = prof[prof.species == "A"]
+    assert np.allclose(a.u_over_U, 0.5 * a.y_over_Y, atol=0.01)
+    assert a["count"].sum() == pytest.approx(6 * n * (CASE.cell.x2 - CASE.cell.x1) / L, rel=0.2)
     res = run_development(tmp_path / "t", t_from_dagger=0, bin_width=0.05)
     t = res.table
     low = t[t.section == "lower straight"]
