@@ -193,13 +193,20 @@ def test_speed_colouring_follows_the_shear(window_run, tmp_path):
     assert top.sum() > 1000 and bottom.sum() > 1000 and g_top > g_bot + 30
 
 
-def test_gif_movie_has_every_frame(window_run, tmp_path):
-    out = R.render_movie(window_run, tmp_path / "m.gif", frames="0:3", window_size=(240, 220), fps=5)
+def test_gif_movie_has_every_frame_and_the_chain_moves(window_run, tmp_path):
+    out = R.render_movie(window_run, tmp_path / "m.gif", frames="0:3", window_size=(320, 300), fps=5)
     with Image.open(out) as im:
-        assert im.n_frames == 3 and im.size == (240, 220) and im.info["duration"] == 200
+        assert im.n_frames == 3 and im.size == (320, 300) and im.info["duration"] == 200
+        first = scene_band(np.asarray(im.convert("RGB"), float))
         im.seek(2)
-        last = np.asarray(im.convert("RGB"), float)
+        last = scene_band(np.asarray(im.convert("RGB"), float))
     assert colour_mask(last, R.SPECIES_COLORS[0]).any() and colour_mask(last, R.SPECIES_COLORS[1]).any()
+    # The spheres do not move in this run, the chain does (0.73 pitch between frames 0 and 2): the chain band at
+    # the top of the scene changes, the stationary band at the bottom does not.
+    band = max(3, int(0.12 * first.shape[0]))
+    top = np.abs(first[:band] - last[:band]).max(axis=2) > 30
+    bottom = np.abs(first[-band:] - last[-band:]).max(axis=2) > 30
+    assert top.sum() > 100 and bottom.sum() < 5, (top.sum(), bottom.sum())
 
 
 def test_mp4_movie_where_ffmpeg_exists(window_run, tmp_path):
@@ -251,3 +258,17 @@ def test_headless_backend_choice(monkeypatch):
     monkeypatch.setattr(R.ctypes.util, "find_library", lambda name: None)
     with pytest.raises(GransegError, match="libegl1 libegl-mesa0 libgl1-mesa-dri"):
         R.configure_offscreen()
+
+
+def test_unstable_frame_still_renders_and_bad_species_is_named(case, tmp_path):
+    scene = window_dict(case)
+    run = RunDir.create(tmp_path / "bad", case=case, engine="synthetic", scene=scene)
+    x, sp = lattice(case, scene["Lx"])
+    x[:3] = np.nan                                    # what an exploded run can leave behind
+    rad = np.where(sp == 0, case.species[0].radius, case.species[1].radius)
+    run.write_frame(0.0, x, np.zeros_like(x), np.zeros_like(x), sp, rad)
+    img = scene_band(load_rgb(R.render_frame(run, 0, out=tmp_path / "b.png", window_size=SIZE)))
+    assert colour_mask(img, R.SPECIES_COLORS[0]).mean() > 0.02
+    run.write_frame(0.1, np.nan_to_num(x), np.zeros_like(x), np.zeros_like(x), sp + 1, rad)   # species 1, 2
+    with pytest.raises(RunDirError, match=r"species values \[2\].*0 = A and 1 = B"):
+        R.render_frame(run, 1, out=tmp_path / "c.png", window_size=SIZE)

@@ -255,6 +255,14 @@ def scene_kind(scene):
     return kind
 
 
+def window_chain_rods(scene, t):
+    """The window's chain rods at time t [s]: axes at x = x0 + U t mod Lx, y = Y, bulging towards -y, each rod cut
+    by x = 0 / x = Lx drawn in its two parts. scene: window scene dict. Returns a PolyData."""
+    Lx, Y, Z, d, U = (float(scene[k]) for k in ("Lx", "Y", "Z", "d", "U"))
+    xc = np.mod(np.asarray(scene["chain_x0"], float) + U * t, Lx)
+    return _clip_x(_row_of_rods(_periodic_images(xc, d / 2, Lx), Y, -1, d, Z), 0.0, Lx)
+
+
 def window_meshes(scene, t):
     """Boundary meshes of the periodic window at time t [s] from its scene dict (fields of contracts.md).
 
@@ -268,9 +276,8 @@ def window_meshes(scene, t):
     except (KeyError, TypeError, ValueError) as exc:
         raise RunDirError(f"the run record's scene lacks a valid window field ({exc}); it needs Lx, Y, Z, d, U, "
                           "chain_x0 and stationary_x (wrapper.geometry.window_scene(...).to_dict())") from None
-    xc = np.mod(x0 + U * t, Lx)
     rods_s = _clip_x(_row_of_rods(_periodic_images(xs, d / 2, Lx), 0.0, +1, d, Z), 0.0, Lx)
-    rods_c = _clip_x(_row_of_rods(_periodic_images(xc, d / 2, Lx), Y, -1, d, Z), 0.0, Lx)
+    rods_c = window_chain_rods(scene, t)
     solid = dict(color=ROD_COLOR)         # flat shading: the caps, which the camera sees, are planar
     out = {
         "stationary rods": (rods_s, solid),
@@ -411,6 +418,7 @@ class _Scene:
             self.pl.enable_anti_aliasing("ssaa")
         self._legend_done = False
         self._track = None
+        self._static_done = False
         # Facets per sphere from its size on screen (about one facet per 5 px of diameter, 8..24): round in a
         # close-up of the window, cheap for the ~10^4 spheres of the whole track.
         px_per_m = self.window_size[0] / max(self.bounds[1] - self.bounds[0], 1e-12)
@@ -455,6 +463,13 @@ class _Scene:
                     position_y=0.08 * band, width=w, height=0.8 * band, fmt="%.1f", n_labels=4,
                     title_font_size=14, label_font_size=12, unconstrained_font_size=True)
 
+    def _chain_rods(self, t):
+        if self.kind == "window":
+            return window_chain_rods(self.run.scene, t)
+        sc = self._track
+        xy, tg, nm, _ = sc.chain_rods(t)
+        return hemicylinders(xy, tg, nm, sc.d, sc.Z)
+
     def _boundaries(self, t):
         if self.kind == "window":
             return window_meshes(self.run.scene, t)
@@ -467,11 +482,27 @@ class _Scene:
     def draw(self, frame, index, n_frames):
         """Draw `frame` (a rundir.Frame, number `index` of n_frames) and return the image (H, W, 3) uint8."""
         pl = self.pl
-        for name, (mesh, style) in self._boundaries(frame.t).items():
-            if mesh.n_points:
-                pl.add_mesh(mesh, name=f"boundary:{name}", render=False, **style)
+        if not self._static_done:
+            for name, (mesh, style) in self._boundaries(frame.t).items():
+                if mesh.n_points:
+                    pl.add_mesh(mesh, name=f"boundary:{name}", render=False, **style)
+            self._static_done = True
+        elif self.kind in ("window", "track"):
+            # Later frames: only the chain moved (the actor of the same name is replaced).
+            chain = self._chain_rods(frame.t)
+            if chain.n_points:
+                pl.add_mesh(chain, name="boundary:chain rods", render=False, color=ROD_COLOR)
         U = float(self.case.U)
         x, radius, species, v = frame.x, frame.radius, frame.species, frame.v
+        bad_sp = np.setdiff1d(np.unique(species), (0, 1))
+        if bad_sp.size:
+            raise RunDirError(f"{self.run.path} frame {index} has species values {bad_sp.tolist()}; run directories "
+                              "store 0 = A and 1 = B (fix the engine adapter's read_results)")
+        # A failed (unstable) run may have left non-finite positions: draw the others and say how many are missing.
+        ok = np.isfinite(x).all(axis=1) & np.isfinite(radius) & (radius > 0)
+        n_bad = int((~ok).sum())
+        if n_bad:
+            x, radius, species, v = x[ok], radius[ok], species[ok], v[ok]
         Lx = float(self.run.scene["Lx"]) if self.kind == "window" else None
         if Lx is not None:
             x, radius, species, v = periodic_spheres(x, radius, Lx, species, v)
@@ -496,7 +527,7 @@ class _Scene:
                 leg.SetPosition2(w, h)
                 self._legend_done = True
         else:
-            speed = np.linalg.norm(v, axis=1) / U if len(v) else np.zeros(0)
+            speed = np.nan_to_num(np.linalg.norm(v, axis=1) / U, nan=0.0) if len(v) else np.zeros(0)
             g = sphere_glyphs(x, radius, resolution=self.sphere_resolution, speed=speed)
             if Lx is not None:
                 g = _clip_x(g, 0.0, Lx)
@@ -516,8 +547,11 @@ class _Scene:
                  "track": "race track, chain = inner loop, observation window boxed"}.get(self.kind, "no scene geometry")
         parts = [where, f"frame {index} of {n_frames}", f"t = {frame.t:.4g} s", f"{frame.n} spheres",
                  "seen through the glass wall z = +Z/2, +x to the right"]
+        if n_bad:
+            parts.insert(4, f"{n_bad} spheres with non-finite position or radius not drawn")
         lines = _wrap(parts, max_chars=int(self.window_size[0] / 7.5))
-        pl.add_text("\n".join(lines[:2]), position=(10, self.window_size[1] - _TITLE_PX + 20 - 13 * min(len(lines), 2)),
+        # Lower-left corner just above the scene band (the text grows upwards), so it never overlaps the scene.
+        pl.add_text("\n".join(lines[:2]), position=(10, self.window_size[1] - _TITLE_PX + 4),
                     font_size=8, color=(0.25, 0.25, 0.25), name="subtitle", render=False)
         pl.renderer.reset_camera_clipping_range()
         # screenshot() renders only the first time; every later frame needs its own render pass.
