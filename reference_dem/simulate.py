@@ -8,8 +8,8 @@ Each step (paper, section 3):
 3. every pair of the Verlet list that overlaps and approaches collides with Walton's operator
    (collision.py); then every sphere against the walls and rods (walls.py). Pairs and walls are visited in a
    fixed order, so a run is deterministic.
-The Verlet list (grid.py) is rebuilt only when the next step could carry a sphere more than skin/2 from
-where it was at the build (dt is then also capped so that a fresh list stays valid through the step).
+The Verlet list (grid.py) is rebuilt only when the next step could bring an unlisted pair into contact (a
+displacement criterion relative to the mean shear, see advance); dt is also capped by the skin.
 
 Failure detection (status codes, each message names the knob to change):
 overlap past overlap_fail_factor x tol, a centre leaving the gap (escape), a speed above speed_limit
@@ -32,8 +32,9 @@ from .walls import window_walls
 
 # stats vector layout (float64)
 # S_BLK_*: collisions and steps of the current collapse-test block (carried across calls of advance)
-S_STEPS, S_PP, S_WALL, S_OVL_SUM, S_OVL_MAX, S_REBUILDS, S_SLIDING, S_BLK_COLL, S_BLK_STEPS = range(9)
-N_STATS = 9
+# S_TAU: time since the last list build [s]
+S_STEPS, S_PP, S_WALL, S_OVL_SUM, S_OVL_MAX, S_REBUILDS, S_SLIDING, S_BLK_COLL, S_BLK_STEPS, S_TAU = range(10)
+N_STATS = 10
 
 OK, FAIL_OVERLAP, FAIL_ESCAPE, FAIL_SPEED, FAIL_COLLAPSE, FAIL_NONFINITE, FAIL_ENERGY = range(7)
 STATUS_NAMES = {OK: "ok", FAIL_OVERLAP: "overlap", FAIL_ESCAPE: "escape", FAIL_SPEED: "speed",
@@ -82,14 +83,27 @@ def approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
 
 
 @njit(cache=True)
+def _max_remainder(disp, y0, ux_ref, tau):
+    """max_i |disp_i - (ux_ref y0_i tau, 0, 0)| [m]: displacement since the build less the reference shear."""
+    e2max = 0.0
+    for i in range(disp.shape[0]):
+        ex = disp[i, 0] - ux_ref * y0[i] * tau
+        e2 = ex * ex + disp[i, 1] * disp[i, 1] + disp[i, 2] * disp[i, 2]
+        if e2 > e2max:
+            e2max = e2
+    return math.sqrt(e2max)
+
+
+@njit(cache=True)
 def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
-            x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, tol, r_small, skin, disp, pairs, npairs, vmax,
+            x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, tol, r_small, skin, disp, y0, pairs, npairs, vmax,
             overlap_fail, collapse_rate, speed_limit, max_steps, stats):
     """Advance the system in place from time t to t_stop [s] (or until a failure or max_steps steps).
 
     lo, L (3,) [m] and periodic (3,) int64 describe the domain (grid.py); for the window (is_window = 1) also
     Y, Z [m], rod_r [m], pitches p_s, p_c [m], phases x0_s, x0_c [m] (chain axis at x0_c + U t), U [m/s].
-    disp (N, 3) [m] is the displacement since the last list build; pairs/npairs the Verlet list; vmax [m/s]
+    disp (N, 3) [m] is the displacement since the last list build, y0 (N,) [m] the y at the build; pairs/npairs the
+    Verlet list; vmax [m/s]
     an upper bound of the current speeds; overlap_fail [-] the largest allowed overlap / smaller radius;
     collapse_rate [collisions per sphere per step]; speed_limit [m/s]. stats (N_STATS,) is accumulated.
     Returns (t, vmax, pairs, npairs, status, culprit index, culprit value).
@@ -108,34 +122,50 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     lim2 = speed_limit * speed_limit
     gnorm = math.sqrt(gx * gx + gy * gy + gz * gz)
     steps = 0
-    # largest displacement since the last list build (carried in disp across calls)
-    d2max = 0.0
+    # List validity. At the build every unlisted pair was >= r_i + r_j + skin apart. Split each displacement
+    # since the build into the reference shear U y0 tau / Y (along x) plus a remainder e; the reference part
+    # moves two spheres apart by at most lam = |U| tau / Y times their separation, so no unlisted pair can
+    # touch while 2 max|e| + lam (2 r_max + skin) < skin. In shear flow this allows ~1.6x longer list lifetimes
+    # than max|disp| < skin/2 (the rule for U = 0).
+    rmax = 0.0
     for i in range(N):
-        d2 = disp[i, 0] * disp[i, 0] + disp[i, 1] * disp[i, 1] + disp[i, 2] * disp[i, 2]
-        if d2 > d2max:
-            d2max = d2
-    dmax = math.sqrt(d2max)
+        if radius[i] > rmax:
+            rmax = radius[i]
+    shear = Uabs / Y if is_window else 0.0
+    span = 2.0 * rmax + skin
+    tau = stats[S_TAU]
+    emax = _max_remainder(disp, y0, U / Y if is_window else 0.0, tau)
     while t < t_stop and steps < max_steps:
         gmax = approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
         dt = t_stop - t
         if gmax > 0.0 and tol * r_small / gmax < dt:
             dt = tol * r_small / gmax
-        # the list must stay valid through the step (every sphere within skin/2 of where it was at the build):
-        # rebuild now if this step could break that, then bound dt by the skin as well
-        if dmax + vmax * dt + gnorm * dt * dt > 0.5 * skin:
+        # no sphere may cross more than half the skin in one step (walls are checked for spheres within skin)
+        if vmax > 0.0 and (vmax * dt + gnorm * dt * dt) > 0.5 * skin:
+            dt = 0.5 * skin / (vmax + math.sqrt(gnorm * 0.5 * skin))
+        # rebuild now if the list might not survive this step (worst-case growth of e: (vmax + |U|) dt)
+        grow = (vmax + Uabs) * dt + gnorm * dt * dt
+        if 2.0 * (emax + grow) + shear * (tau + dt) * span >= skin:
             pairs, npairs = build_pairs(x, radius, lo, L, periodic, skin, pairs)
-            disp[:, :] = 0.0
-            dmax = 0.0
+            for i in range(N):
+                disp[i, 0] = 0.0
+                disp[i, 1] = 0.0
+                disp[i, 2] = 0.0
+                y0[i] = x[i, 1]
+            tau = 0.0
+            emax = 0.0
             stats[S_REBUILDS] += 1.0
             gmax = approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
             dt = t_stop - t
             if gmax > 0.0 and tol * r_small / gmax < dt:
                 dt = tol * r_small / gmax
-            while vmax * dt + gnorm * dt * dt > 0.25 * skin:
+            while 2.0 * ((vmax + Uabs) * dt + gnorm * dt * dt) + shear * dt * span > 0.5 * skin:
                 dt *= 0.5
+        ux_ref = U / Y if is_window else 0.0
+        tau += dt
         # ballistic flight; track the largest speed (for the next dt) and displacement (for the list)
         v2max = 0.0
-        d2max = 0.0
+        e2max = 0.0
         hdt2 = 0.5 * dt * dt
         for i in range(N):
             x[i, 0] += v[i, 0] * dt + gx * hdt2
@@ -169,13 +199,15 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
                 return t, vmax, pairs, npairs, FAIL_SPEED, i, math.sqrt(s2)
             if s2 > v2max:
                 v2max = s2
-            d2 = disp[i, 0] * disp[i, 0] + disp[i, 1] * disp[i, 1] + disp[i, 2] * disp[i, 2]
-            if d2 > d2max:
-                d2max = d2
+            ex = disp[i, 0] - ux_ref * y0[i] * tau
+            e2 = ex * ex + disp[i, 1] * disp[i, 1] + disp[i, 2] * disp[i, 2]
+            if e2 > e2max:
+                e2max = e2
         t += dt
         steps += 1
         vmax = math.sqrt(v2max)
-        dmax = math.sqrt(d2max)
+        emax = math.sqrt(e2max)
+        stats[S_TAU] = tau
         ncoll = 0
         # sphere-sphere impacts: overlapping and approaching pairs of the list
         for k in range(npairs):
@@ -471,6 +503,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
                  collapse_rate=collapse_rate, speed_limit=speed_limit)
     inertia = 0.4 * mass * radius ** 2
     disp = np.zeros((N, 3))
+    y0 = x[:, 1].copy()
     pairs, npairs = build_pairs(x, radius, lo, L, periodic, skin_m, np.empty((8 * N, 2), np.int32))
     stats = np.zeros(N_STATS)
     stats[S_REBUILDS] = 1.0
@@ -506,7 +539,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
                 break
             t, vmax, pairs, npairs, status, culprit, value = advance(
                 x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
-                x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, overlap_tolerance, r_small, skin_m, disp, pairs,
+                x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, overlap_tolerance, r_small, skin_m, disp, y0, pairs,
                 npairs, vmax, overlap_fail_factor * overlap_tolerance, collapse_rate, speed_limit, steps_left,
                 stats)
             if status == OK and check_energy:

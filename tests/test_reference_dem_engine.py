@@ -44,6 +44,12 @@ def test_window_run_shears_from_rest(case, still_state, tmp_path):
     assert np.all((f.x[:, 1] > 0) & (f.x[:, 1] < Y)) and np.all(np.abs(f.x[:, 2]) + f.radius <= 0.5 * Z * (1 + 1e-9))
     assert np.all((f.x[:, 0] >= 0) & (f.x[:, 0] < rd.scene["Lx"]))
     np.testing.assert_array_equal(np.sort(f.id), np.sort(f0.id))
+    # brute force over all pairs (minimum image in x): no contact was missed by the neighbour list
+    d = f.x[:, None, :] - f.x[None, :, :]
+    d[..., 0] -= rd.scene["Lx"] * np.round(d[..., 0] / rd.scene["Lx"])
+    gap = np.sqrt((d ** 2).sum(-1)) - (f.radius[:, None] + f.radius[None, :])
+    np.fill_diagonal(gap, np.inf)
+    assert gap.min() > -tol * f.radius.min()
     # the chain drags the bed: mean u rises from the stationary toward the moving boundary
     edges = np.linspace(0, Y, 4)
     u = [f.v[(f.x[:, 1] >= a) & (f.x[:, 1] < b), 0].mean() / case.U for a, b in zip(edges[:-1], edges[1:])]
