@@ -7,8 +7,9 @@ dict in `record.json`:
 * window: stationary hemi-cylindrical rods (axes at y = 0) and chain rods (axes at y = Y, moving along +x at U,
   x = x0 + U t mod Lx), the flat base planes behind them, the far aluminium side wall at z = -Z/2 and the outline of
   the camera-side glass wall at z = +Z/2;
-* track: the triangulated boundaries of `wrapper.geometry.mesh` (rods, base strips, side walls), chain rods
-  placed at time t.
+* track: the triangulated boundaries of `wrapper.geometry.mesh.track_meshes` (inner base loop, outer bumpy band,
+  side plates) for the TrackScene rebuilt from the run's case, half-disc caps on every rod (chain rods advanced by
+  U t along the loop), and the observation window x1..x2 of the lower straight outlined.
 
 The camera looks through the glass wall at z = +Z/2 towards -z, with +x (the flow) to the right and +y up, so in
 the window the stationary boundary is at the bottom and the chain at the top.
@@ -74,6 +75,11 @@ def configure_offscreen():
         return os.environ[_VTK_WINDOW_ENV]
     if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
         return "vtkXOpenGLRenderWindow"
+    from vtkmodules.vtkCommonCore import vtkVersion
+    if (vtkVersion.GetVTKMajorVersion(), vtkVersion.GetVTKMinorVersion()) < (9, 4):
+        raise RenderError(f"VTK {vtkVersion.GetVTKVersion()} cannot choose a head-less OpenGL window at run time and "
+                          "there is no display; fix: pip install 'vtk>=9.4' (its wheels fall back to EGL/OSMesa), or "
+                          "run under a display (e.g. xvfb-run)")
     if ctypes.util.find_library("EGL"):
         choice = "vtkEGLRenderWindow"
     elif ctypes.util.find_library("OSMesa"):
