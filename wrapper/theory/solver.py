@@ -199,6 +199,16 @@ class _Problem:
         y[8] = n * p.fbar_A * s
         return y
 
+    def guess_from_profiles(self, s, u, th, nu, f):
+        """State (9, len(s)) from guessed profiles u/U, T/(mbar U^2), nu, f_A on s; q = 0, S = 0.3 P."""
+        u, th, nu, f = (np.broadcast_to(np.asarray(v, dtype=float), s.shape) for v in (u, th, nu, f))
+        if np.any(th <= 0) or np.any(nu <= 0) or np.any(nu >= NU_MAX) or np.any(f < 0) or np.any(f > 1):
+            raise TheoryError("initial guess needs T_dagger > 0, 0 < nu < 0.65 and 0 <= f_A <= 1")
+        P = self.coefs(nu, f, th)[3]
+        n = self.ntilde(nu, f)
+        cum = lambda v: np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(s))])
+        return np.vstack([u, np.log(th), 0.0 * s, 0.3 * P / self.P_ref, f, nu, cum(nu), cum(n), cum(n * f)])
+
     # ---- BVP
     def unpack(self, y):
         u, w, qh, Sh, f, nu = y[0], y[1], y[2], y[3], y[4], y[5]
@@ -338,8 +348,9 @@ def _jsonable(v):
 def solve_params(params: TheoryParams, options: TheoryOptions | None = None, initial=None) -> TheoryResult:
     """Solve the window problem for plain parameters.
 
-    initial: optional callable s -> state (9, len(s)) used as the first guess instead of the exact homogeneous
-    solution (tests use it to start far from the answer); continuation is then skipped for the first solve.
+    initial: optional callable s -> (u_over_U, T_dagger, nu, f_A), arrays over s = y/Y' in [0, 1], used as the
+    first guess instead of continuation from the exact homogeneous solution (tests use it to start far from the
+    answer; q starts at 0 and S at 0.3 P).
     Raises TheoryError when the solver fails (naming the stage and how far continuation got) or the result
     violates a check (constraints, uniform pressure, residuals).
     """
@@ -349,9 +360,7 @@ def solve_params(params: TheoryParams, options: TheoryOptions | None = None, ini
     log = []
     s = np.linspace(0.0, 1.0, 41)
     if initial is not None:
-        y = np.asarray(initial(s), dtype=float)
-        if y.shape != (9, s.size):
-            raise TheoryError(f"initial guess has shape {y.shape}, expected (9, {s.size})")
+        y = prob.guess_from_profiles(s, *initial(s))
         sol, why = _solve(prob, s, y, o.tol, o.max_nodes)
         if sol is None:
             raise TheoryError(f"kinetic theory did not converge from the given initial guess ({why}) -- fix: omit `initial` "
@@ -419,13 +428,13 @@ def _summarise(prob, sol, log):
         "y_over_Y": (s * p.Y_prime + 0.5 * (p.d + p.r_AB)) / p.Y,
         "u_over_U": u,
         "sqrtT_over_U": np.sqrt(th),
-        "T_dagger": th,
         "nu": nu,
         "f_A": f,
         "phi_A": f / fb if fb > 0 else np.nan,
         "phi_B": (1 - f) / (1 - fb) if fb < 1 else np.nan,
         "nu_A": nuA,
         "nu_B": nu - nuA,
+        "T_dagger": th,
     })
     # wall quantities
     mu, ka, ga, P = prob.coefs(nu, f, th)
