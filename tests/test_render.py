@@ -272,3 +272,11 @@ def test_unstable_frame_still_renders_and_bad_species_is_named(case, tmp_path):
     run.write_frame(0.1, np.nan_to_num(x), np.zeros_like(x), np.zeros_like(x), sp + 1, rad)   # species 1, 2
     with pytest.raises(RunDirError, match=r"species values \[2\].*0 = A and 1 = B"):
         R.render_frame(run, 1, out=tmp_path / "c.png", window_size=SIZE)
+
+
+def test_too_small_picture_is_refused(window_run, tmp_path, capsys):
+    assert main(["render", str(window_run.path), "--size", "100x100", "--out", str(tmp_path / "x.png")]) == 2
+    assert "height >= 210" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["render", str(window_run.path), "--size", "big"])
+    assert exc.value.code == 2 and "--size: expects WIDTHxHEIGHT" in capsys.readouterr().err

@@ -382,9 +382,10 @@ def _bounds(run, frames):
     lo = np.full(3, np.inf)
     hi = np.full(3, -np.inf)
     for f in frames:
-        if f.n:
-            lo = np.minimum(lo, (f.x - f.radius[:, None]).min(0))
-            hi = np.maximum(hi, (f.x + f.radius[:, None]).max(0))
+        ok = np.isfinite(f.x).all(axis=1) & np.isfinite(f.radius)
+        if ok.any():
+            lo = np.minimum(lo, (f.x[ok] - f.radius[ok, None]).min(0))
+            hi = np.maximum(hi, (f.x[ok] + f.radius[ok, None]).max(0))
     if not np.all(np.isfinite(lo)):
         lo, hi = np.full(3, -0.01), np.full(3, 0.01)
     return lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
@@ -416,8 +417,10 @@ class _Scene:
         if window_size is None:
             window_size = default_window_size(run, frames_for_bounds)
         self.window_size = tuple(int(v) for v in window_size)
-        if len(self.window_size) != 2 or min(self.window_size) < 16:
-            raise RenderError(f"window_size must be (width, height) in pixels, each >= 16, got {window_size!r}")
+        h_min = _TITLE_PX + _LEGEND_PX + 60          # title band + legend band + some scene
+        if len(self.window_size) != 2 or self.window_size[0] < 120 or self.window_size[1] < h_min:
+            raise RenderError(f"--size / window_size must be WIDTHxHEIGHT with width >= 120 and height >= {h_min} "
+                              f"pixels (room for title and legend), got {window_size!r}")
         self.pl = pv.Plotter(off_screen=True, window_size=list(self.window_size))
         self.pl.set_background(BACKGROUND)
         if self._want_ssaa():
@@ -428,13 +431,14 @@ class _Scene:
         # Facets per sphere from its size on screen (about one facet per 5 px of diameter, 8..24): round in a
         # close-up of the window, cheap for the ~10^4 spheres of the whole track.
         px_per_m = self.window_size[0] / max(self.bounds[1] - self.bounds[0], 1e-12)
-        r_max = max((float(np.max(f.radius)) for f in frames_for_bounds if f.n), default=1e-3)
+        radii = [f.radius[np.isfinite(f.radius)] for f in frames_for_bounds]
+        r_max = max((float(r.max()) for r in radii if r.size), default=1e-3)
         self.sphere_resolution = int(np.clip(round(2 * r_max * px_per_m / 5), 8, 24))
         self._set_camera()
 
     @staticmethod
     def _want_ssaa():
-        # Supersampling doubles the rendering cost; worth it for the published pictures, not needed for checks.
+        # Supersampling (SSAA) multiplies the pixel work; worth it for pictures people look at, not for checks.
         return os.environ.get("GRANSEG_RENDER_FAST", "") == ""
 
     def _set_camera(self):
@@ -460,8 +464,7 @@ class _Scene:
         cam.parallel_scale = half_h
 
     def _scalar_bar_args(self):
-        """Horizontal speed bar centred in the bottom band; VTK puts the title beside the bar (left), the labels
-        below it."""
+        """Horizontal speed bar centred in the bottom band kept free by the camera."""
         W, H = self.window_size
         band = _LEGEND_PX / H
         w = min(0.6, 360 / W)

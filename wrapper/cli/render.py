@@ -1,6 +1,7 @@
 """`granseg render RUN_DIR`: off-screen pictures and movies of a run directory (wrapper.render)."""
 from __future__ import annotations
 
+import argparse
 import sys
 
 from ..errors import GransegError
@@ -10,7 +11,8 @@ def _size(text):
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise GransegError(f"--size expects WIDTHxHEIGHT in pixels, e.g. 1200x900, got {text!r}") from None
+        # argparse turns this into a one-line usage error (exit status 2)
+        raise argparse.ArgumentTypeError(f"expects WIDTHxHEIGHT in pixels, e.g. 1200x900, got {text!r}") from None
     return w, h
 
 
