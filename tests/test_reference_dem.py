@@ -354,3 +354,20 @@ def test_bad_input_is_rejected():
                  Box(0.03, 0.03, 0.03), np.tile([1.2, 0.1, 0.3], (1, 1, 1)), t_end=1e-3)
     with pytest.raises(ValueError, match="whole multiple"):
         Window(Lx=0.0385, Y=0.029, Z=0.04, d=3.2e-3, U=0.9, chain_pitch=3.2e-3, stationary_pitch=4.8e-3)
+
+
+def test_residual_gravity_is_ballistic_and_off_by_default():
+    r = np.array([1.6e-3])
+    m = sphere_mass(r)
+    x0 = np.array([[0.01, 0.015, 0.012]])
+    v0 = np.array([[0.05, -0.02, 0.01]])
+    box = Box(0.03, 0.03, 0.03)
+    tab = np.tile([0.9, 0.1, 0.3], (1, 1, 1))
+    g = np.array([0.0, -0.1, 0.05])
+    T = 0.05
+    res = simulate(x0, v0, np.zeros((1, 3)), r, m, np.zeros(1, int), box, tab, t_end=T, gravity=g)
+    assert res.ok, res.message
+    np.testing.assert_allclose(res.x, x0 + v0 * T + 0.5 * g * T ** 2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.v, v0 + g * T, rtol=0, atol=1e-12)
+    res = simulate(x0, v0, np.zeros((1, 3)), r, m, np.zeros(1, int), box, tab, t_end=T)
+    np.testing.assert_allclose(res.v, v0, rtol=0, atol=0)
