@@ -280,3 +280,14 @@ def test_too_small_picture_is_refused(window_run, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["render", str(window_run.path), "--size", "big"])
     assert exc.value.code == 2 and "--size: expects WIDTHxHEIGHT" in capsys.readouterr().err
+
+
+def test_run_without_scene_geometry_draws_the_spheres(case, tmp_path):
+    run = RunDir.create(tmp_path / "bare", case=case, engine="synthetic", scene={})
+    x, sp = lattice(case, 0.02)
+    rad = np.where(sp == 0, case.species[0].radius, case.species[1].radius)
+    run.write_frame(0.0, x, np.zeros_like(x), np.zeros_like(x), sp, rad)
+    img = scene_band(load_rgb(R.render_frame(run, "last", out=tmp_path / "bare.png", window_size=SIZE)))
+    assert colour_mask(img, R.SPECIES_COLORS[0]).mean() > 0.03 and colour_mask(img, R.SPECIES_COLORS[1]).mean() > 0.03
+    with pytest.raises(GransegError, match="writable path"):
+        R.render_frame(run, 0, out=tmp_path / "bare.png" / "sub" / "x.png", window_size=SIZE)

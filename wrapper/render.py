@@ -600,7 +600,7 @@ def render_frame(run, index="last", color="species", out=None, window_size=None)
     out = Path(out) if out is not None else run.path / "render" / f"frame_{i:06d}_{color}.png"
     if out.suffix.lower() != ".png":
         raise RenderError(f"--out must end in .png, got {out}")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    _writable_dir(out)
     sc = _Scene(run, color, window_size, [frame])
     try:
         img = sc.draw(frame, i, run.n_frames)
@@ -608,6 +608,17 @@ def render_frame(run, index="last", color="species", out=None, window_size=None)
         sc.close()
     _write_png(out, img)
     return out
+
+
+def _writable_dir(out):
+    """Create out's folder; RenderError (naming --out / --movie) when that is impossible."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RenderError(f"cannot create the folder of {out} ({exc.strerror}); fix: pass --out / --movie with a "
+                          "writable path") from None
+    if not os.access(out.parent, os.W_OK):
+        raise RenderError(f"cannot write into {out.parent}; fix: pass --out / --movie with a writable path")
 
 
 def _write_png(path, img):
@@ -655,7 +666,7 @@ def render_movie(run, out, frames=None, color="species", fps=10, window_size=Non
         if ffmpeg is None:
             raise RenderError("--movie .mp4 needs an ffmpeg executable and none was found; fix: write a .gif "
                               "instead, or install Debian's `ffmpeg` or the PyPI package `imageio-ffmpeg`")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    _writable_dir(out)
     first = _load_frame(run, idx[0])
     last = _load_frame(run, idx[-1]) if len(idx) > 1 else first
     sc = _Scene(run, color, window_size, [first, last])
