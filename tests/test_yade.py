@@ -127,6 +127,26 @@ def test_panel_junction_disturbs_only_a_thin_band(tmp_path):
     assert res[1]["max_contacts"] == 1 and res[1]["e"] == pytest.approx(imp.e, rel=0.01)
 
 
+@pytest.mark.yade
+def test_overlap_guard_stops_run_and_keeps_frames(tmp_path):
+    """An overlap above max_overlap_fraction stops YADE with an InstabilityError naming the knob; the run is marked
+    failed and keeps the frames written before."""
+    from wrapper.errors import InstabilityError
+    from wrapper.rundir import RunDir
+    from wrapper.runner import run
+    case = load_case("test-II")
+    with pytest.raises(InstabilityError, match="steps_per_contact"):
+        run(case, "yade", "window", t_dagger=0.05, out=tmp_path / "run",
+            knobs={"max_overlap_fraction": 1e-4, "n_frames": 20, "vtk": False}, progress=False)
+    rd = RunDir.open(tmp_path / "run")
+    assert rd.status == "failed" and rd.n_frames >= 1
+
+
+def test_coarse_step_is_rejected_before_running():
+    with pytest.raises(GransegError, match="steps_per_contact"):
+        yade_contact_table(load_case("test-II"), {"steps_per_contact": 2})
+
+
 def test_track_scene_is_refused_clearly():
     with pytest.raises(GransegError, match="not available in YADE"):
         get_engine("yade").check_scene("track")

@@ -25,9 +25,7 @@ import json
 import math
 import os
 import re
-import shutil
 import subprocess
-import sys
 import time
 from dataclasses import dataclass, asdict
 from pathlib import Path
@@ -44,6 +42,9 @@ __all__ = ["YadeEngine", "YadePair", "yade_contact_table", "yade_pair_settings",
 
 #: Material ids inside every YADE script (index = material id): the two species, then the walls.
 YADE_MATERIALS = _contact.TYPE_KEYS          # ("A", "B", "bumps", "chain", "camera_side", "far_side")
+
+#: fewest time steps per contact the calibration accepts (coarser steps make the impact outcome erratic)
+MIN_STEPS_PER_CONTACT = 10.0
 
 #: psi_1 of the calibration impact, as a fraction of Walton's sticking/sliding crossover (walton_model.md).
 PSI_CAL_FRACTION = 0.3
@@ -159,8 +160,9 @@ def yade_pair_settings(e, mu, beta0, meff, m_yade, kn, dt, psi_cal):
     else:
         lo, hi = 0.0, cn_max
         if not (e_of_cn(hi) < e < e_of_cn(lo) + 1e-12):
-            raise GransegError(f"restitution e = {e} is out of reach of YADE's ViscElMat at this stiffness; "
-                               "fix: check the pair's e in the case (0.05 < e <= 1)")
+            raise GransegError(f"restitution e = {e} is out of reach of YADE's ViscElMat at this stiffness and step "
+                               f"(dt = {dt:.3g} s); fix: check the pair's e in the case (0 < e <= 1), or raise the "
+                               "setting 'steps_per_contact'")
         cn = brentq(lambda c: e_of_cn(c) - e, lo, hi, xtol=1e-14 * cn_max + 1e-30, rtol=1e-12)
     tc, en = settings_from_cn(cn)
     en = min(en, 1.0 - 1e-12)
@@ -194,6 +196,10 @@ def yade_contact_table(case, knobs=None):
     Returns (pairs: list of YadePair, dt [s], notes: list of str).
     """
     k = _contact.resolve_knobs(knobs)
+    if float(k["steps_per_contact"]) < MIN_STEPS_PER_CONTACT:
+        raise GransegError(f"setting 'steps_per_contact' = {k['steps_per_contact']} is too coarse for YADE's explicit "
+                           f"contacts (the calibration needs >= {MIN_STEPS_PER_CONTACT:g} steps per contact); "
+                           "fix: use the default 50, or at least 20")
     v_ref = float(k["impact_speed"]) if k["impact_speed"] else float(k["impact_speed_factor"]) * case.U
     entries = _contact.pair_table(case)
     sp = {s.name: s for s in case.species}
@@ -240,13 +246,15 @@ def render_template(name, **context):
 def _contact_context(case, pairs):
     """Template context shared by every YADE script: material densities and MatchMaker rows."""
     sp = {s.name: s for s in case.species}
+    # walls and rods are massless bodies in the scripts: their material density is never used
     densities = [(k, float(sp[k].density) if k in sp else 1000.0) for k in YADE_MATERIALS]
     rows = []
     seen = set()
     for p in pairs:
         rows.append((p.i, p.j, p.tc, p.en, p.et, math.atan(p.mu)))
         seen.add((p.i, p.j))
-    # wall-wall pairs never touch (no dynamic body); entries keep MatchMaker total, with neutral values
+    # wall-wall pairs never get a contact (boundaries share a mask excluded by avoidSelfInteractionMask and have
+    # no geometry functor between them); the entries only keep every MatchMaker lookup defined
     n = len(YADE_MATERIALS)
     tc0 = min(p.tc for p in pairs)
     for i in range(n):
@@ -254,11 +262,6 @@ def _contact_context(case, pairs):
             if (i, j) not in seen:
                 rows.append((i, j, tc0, 0.5, 0.5, 0.0))
     return dict(materials=list(YADE_MATERIALS), densities=densities, pair_rows=rows)
-
-
-def yade_command():
-    """The YADE command line as a list (env GRANSEG_YADE_COMMAND, default `yade`)."""
-    return YadeEngine().command()
 
 
 def _yade_traceback(text, limit=40):
@@ -286,6 +289,7 @@ def run_yade_script(script, cwd, threads=1, log_path=None, on_line=None, timeout
     env.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     log = open(log_path, "w") if log_path else None
     out = []
+    proc = None
     try:
         proc = subprocess.Popen(cmd, cwd=str(cwd), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 bufsize=1, env=env, stdin=subprocess.DEVNULL)
@@ -305,7 +309,8 @@ def run_yade_script(script, cwd, threads=1, log_path=None, on_line=None, timeout
         raise EngineNotFound(f"engine 'yade': command '{cmd[0]}' not found. Fix: apt-get install yade, or set "
                              "GRANSEG_YADE_COMMAND to the full command") from None
     except KeyboardInterrupt:
-        proc.kill()
+        if proc is not None:
+            proc.kill()
         raise
     finally:
         if log:
@@ -513,7 +518,12 @@ class YadeEngine(Engine):
         try:
             run_yade_script(run.input_dir / "window.py", run.path, threads=threads, log_path=run.log_path,
                             on_line=on_line)
-        except EngineError as exc:
+        except EngineError:
+            # keep what was simulated: frames written before the failure stay readable in frames/
+            try:
+                self.read_results(run)
+            except GransegError:
+                pass
             log = run.log_path.read_text() if run.log_path.exists() else ""
             m = re.search(r"GRANSEG-INSTABILITY (.*)", log)
             if m:
