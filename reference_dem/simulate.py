@@ -40,6 +40,7 @@ OK, FAIL_OVERLAP, FAIL_ESCAPE, FAIL_SPEED, FAIL_COLLAPSE, FAIL_NONFINITE, FAIL_E
 STATUS_NAMES = {OK: "ok", FAIL_OVERLAP: "overlap", FAIL_ESCAPE: "escape", FAIL_SPEED: "speed",
                 FAIL_COLLAPSE: "collapse", FAIL_NONFINITE: "nonfinite", FAIL_ENERGY: "energy"}
 
+MAX_OVERLAP = 0.5     # absolute cap of the failure threshold, overlap / smaller radius
 _COLLAPSE_BLOCK = 2000  # steps over which the collision rate is averaged for the collapse test
 
 
@@ -391,8 +392,9 @@ def kinetic_energy(v, omega, mass, radius):
 def _failure_message(status, culprit, value, knobs):
     tol = knobs["overlap_tolerance"]
     if status == FAIL_OVERLAP:
-        return (f"overlap reached {value:.3g} of the smaller radius, past overlap_fail_factor x tolerance "
-                f"= {knobs['overlap_fail_factor'] * tol:.3g} (sphere {culprit})", "overlap_tolerance",
+        return (f"overlap reached {value:.3g} of the smaller radius, past min(overlap_fail_factor x tolerance, "
+                f"{MAX_OVERLAP}) = {min(knobs['overlap_fail_factor'] * tol, MAX_OVERLAP):.3g} (sphere {culprit})",
+                "overlap_tolerance",
                 "lower it so the time step shrinks, or raise overlap_fail_factor if the packing is jammed")
     if status == FAIL_ESCAPE:
         return (f"sphere {culprit} left the domain (centre at y = {value:.6g} m or beyond a side wall or inside "
@@ -425,7 +427,7 @@ def _check_table(name, tab, shape):
 
 
 def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_impact=None, t_end=0.0,
-             output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=0.005, skin=0.3,
+             output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=0.005, skin=1.0,
              gravity=(0.0, 0.0, 0.0), overlap_fail_factor=10.0, collapse_rate=0.3, speed_limit=None,
              max_chunk=None, max_steps=None):
     """Run the hard-sphere simulation from t0 to t_end [s].
@@ -434,8 +436,8 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     [0, S). geometry: Window or Box. pair_impact (S, S, 3), wall_impact (S, 4, 3) (window only) of
     (e, mu_f, beta_0). overlap_tolerance: largest overlap per step as a fraction of the smallest radius (sets dt).
     skin: Verlet skin as a fraction of the smallest radius. gravity (3,) [m/s^2], residual, off by default.
-    overlap_fail_factor: fail when an overlap exceeds this multiple of the tolerance. collapse_rate: fail above
-    this many collisions per sphere per step. speed_limit [m/s]: fail above it (default 20 max(U, v_rms0)).
+    overlap_fail_factor: fail when an overlap exceeds this multiple of the tolerance (capped at 0.5).
+    collapse_rate: fail above this many collisions per sphere per step. speed_limit [m/s]: fail above it (default 20 max(U, v_rms0)).
     output_times [s]: callback(t, x, v, omega, stats) is called at each one (exactly at that time); a truthy
     return stops the run. progress(t, stats) is called after every chunk (at most max_chunk [s] of simulated
     time). Returns a Result; a failure is reported in Result.status/message (never raised) with the state at
@@ -480,7 +482,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
         raise ValueError(f"overlap_tolerance = {overlap_tolerance}: must be in (0, 0.5), a fraction of the "
                          "smallest radius (e.g. 0.005)")
     if not (skin > 0):
-        raise ValueError(f"skin = {skin}: must be > 0 (fraction of the smallest radius, e.g. 0.3)")
+        raise ValueError(f"skin = {skin}: must be > 0 (fraction of the smallest radius, e.g. 1.0)")
     lo, L, periodic = geometry.lo, geometry.L, geometry.periodic
     r_small = float(radius.min())
     skin_m = skin * r_small
@@ -499,6 +501,8 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     if speed_limit is None:
         vrms = float(np.sqrt(np.mean(speeds ** 2)))
         speed_limit = 20.0 * max(abs(U), vrms, 1e-12) + 5.0 * float(np.linalg.norm(gravity)) * max(t_end - t0, 0)
+    # an overlap beyond half the smaller radius is a failure whatever the tolerance
+    overlap_fail = min(overlap_fail_factor * overlap_tolerance, MAX_OVERLAP)
     knobs = dict(overlap_tolerance=overlap_tolerance, overlap_fail_factor=overlap_fail_factor,
                  collapse_rate=collapse_rate, speed_limit=speed_limit)
     inertia = 0.4 * mass * radius ** 2
@@ -540,7 +544,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
             t, vmax, pairs, npairs, status, culprit, value = advance(
                 x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
                 x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, overlap_tolerance, r_small, skin_m, disp, y0, pairs,
-                npairs, vmax, overlap_fail_factor * overlap_tolerance, collapse_rate, speed_limit, steps_left,
+                npairs, vmax, overlap_fail, collapse_rate, speed_limit, steps_left,
                 stats)
             if status == OK and check_energy:
                 e1 = kinetic_energy(v, w, mass, radius)

@@ -81,7 +81,8 @@ def test_pair_operator_matches_walton_unequal_spheres(e, mu, beta0):
             else:
                 n_slide += 1
         np.testing.assert_allclose(mass @ v, p0, rtol=0, atol=1e-15 * np.abs(p0).max() + 1e-20)
-        np.testing.assert_allclose(angular_momentum(x, v, w, mass, radius), L0, rtol=0, atol=1e-13 * np.abs(L0).max() + 1e-22)
+        np.testing.assert_allclose(angular_momentum(x, v, w, mass, radius), L0, rtol=0,
+                                   atol=1e-13 * np.abs(L0).max() + 1e-22)
         assert kinetic_energy(v, w, mass, radius) <= E0 * (1 + 1e-12)
     assert n_stick >= 5 and n_slide >= 5                        # both regimes were exercised
 

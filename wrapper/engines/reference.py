@@ -250,7 +250,8 @@ class ReferenceEngine(Engine):
         n = run.n_frames
         expected = run.record["reference"]["n_frames"]
         if n != expected:
-            raise EngineError(f"{run.path}: the reference DEM wrote {n} frames, expected {expected}; see {run.log_path}")
+            raise EngineError(f"{run.path}: the reference DEM wrote {n} frames, expected {expected}; "
+                              f"see {run.log_path}")
         stats = run.record.get("stats", {})
         stats.update(n_frames=n, n_grains=run.record["reference"]["n_spheres"])
         run.update(stats=stats)
