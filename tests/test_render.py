@@ -119,7 +119,8 @@ def test_default_output_and_frame_last(window_run):
         R.resolve_frame_index(window_run, "first")
 
 
-def test_cli_frame_last(window_run, tmp_path, capsys):
+def test_cli_frame_last(window_run, tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("GRANSEG_RENDER_FAST")           # the published path, with supersampling
     out = tmp_path / "cli.png"
     assert main(["render", str(window_run.path), "--frame", "last", "--out", str(out), "--size", "320x300"]) == 0
     assert "wrote" in capsys.readouterr().out
