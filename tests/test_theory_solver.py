@@ -112,7 +112,7 @@ def test_test_I_and_II_qualitative(friction):
 def test_linear_walls_and_side_wall_options_converge_and_differ():
     case = load_case("test-II")
     base = solve_window(case).summary
-    for opt in (dict(wall_form="linear"), dict(side_walls="rolling"), dict(side_walls="auto"),
+    for opt in (dict(wall_form="linear", bump_friction="effective_restitution"), dict(side_walls="rolling"), dict(side_walls="auto"),
                 dict(side_walls="none")):
         s = solve_window(case, options=TheoryOptions(**opt)).summary
         assert s["converged"] and abs(s["slip_Y_over_U"] - base["slip_Y_over_U"]) > 1e-3, opt

@@ -151,8 +151,9 @@ class TheoryOptions:
     """Modelling options; each [G] choice of theory_notes.md is one named field.
 
     wall_form: "nonlinear" (full rod integrals, default) | "linear" (small-slip forms).
-    bump_friction [G]: "effective_restitution" (a: e_w - (pi/2) mu_w, default) | "sliding" (b, both walls) |
-        "sliding_moving" (b at the moving wall, a at the stationary one, where slips are small) | "frictionless".
+    bump_friction [G]: "sliding_moving" (default: b at the moving wall, a at the stationary one, where slips are
+        small; fits the reference-DEM Test II window best, docs/theory.md) | "effective_restitution" (a:
+        e_w - (pi/2) mu_w at both walls) | "sliding" (b at both walls) | "frictionless".
     side_walls [G]: "sliding" (eqs 17-18, default) | "rolling" | "auto" (rolling where its traction is below
         mu_w P, else sliding) | "none".
     side_flux [G]: b_s of sliding walls, "mfix" [C] (default) | "maxwellian" [D].
@@ -165,7 +166,7 @@ class TheoryOptions:
     tol: solve_bvp relative residual tolerance; max_nodes: mesh limit; n_out: rows of the output profile.
     """
     wall_form: str = "nonlinear"
-    bump_friction: str = "effective_restitution"
+    bump_friction: str = "sliding_moving"
     side_walls: str = "sliding"
     side_flux: str = "mfix"
     k_s: float = 7.0
