@@ -12,12 +12,12 @@ DEMO_OUT ?= granseg-demo
 .PHONY: setup engines venv demo demo-quick test test-slow bench clean
 
 engines:
-	@if command -v liggghts >/dev/null 2>&1 && command -v yade >/dev/null 2>&1; then \
-	  echo "engines: liggghts and yade present"; \
+	@if command -v liggghts >/dev/null 2>&1 && command -v yade >/dev/null 2>&1 && ldconfig -p | grep -q libEGL_mesa; then \
+	  echo "engines: liggghts, yade and Mesa EGL present"; \
 	else \
-	  echo "engines: installing Debian's liggghts and yade (about 1 GB)"; \
+	  echo "engines: installing Debian's liggghts, yade and Mesa EGL (about 1 GB)"; \
 	  $(SUDO) apt-get update -q && \
-	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends liggghts yade; \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q --no-install-recommends liggghts yade libegl1 libegl-mesa0 libgl1-mesa-dri; \
 	fi
 
 $(BIN)/.granseg-installed: pyproject.toml
