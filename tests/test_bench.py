@@ -1,5 +1,6 @@
 """Smoke versions of the issue-9 benchmarks: impact calibration chart and failure detection, on the real engines."""
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -88,3 +89,70 @@ def test_calibrate_cli_errors():
     from wrapper.cli import main
     assert main(["calibrate", "--engine", "nope", "--out", "/tmp/unused"]) == 2
     assert main(["calibrate", "--engine", "reference", "--fractions", "a,b", "--out", "/tmp/unused"]) == 2
+
+
+# ---------------------------------------------------------------- stability: the runner's detection must fire
+from wrapper.bench import stability as stab  # noqa: E402
+from wrapper.bench.metrics import frame_contacts  # noqa: E402
+from wrapper.errors import InstabilityError  # noqa: E402
+
+
+def _probe(tmp_path, **kw):
+    return stab.run_probe(stab.Probe(**kw), tmp_path)
+
+
+@pytest.mark.liggghts
+def test_liggghts_dt_above_contact_time_is_detected(tmp_path):
+    """dt = tc (steps_per_contact = 1): LIGGGHTS loses atoms; the runner raises InstabilityError naming the knob."""
+    row = _probe(tmp_path, name="lg", engine="liggghts", knobs={"steps_per_contact": 1}, t_dagger=0.2)
+    assert row["status"] == "failed" and row["error"] == "InstabilityError", row["message"]
+    assert row["knob"] == "steps_per_contact" and "steps_per_contact" in row["message"]
+    rec = json.loads((tmp_path / "lg" / "record.json").read_text())
+    assert rec["status"] == "failed"
+
+
+@pytest.mark.yade
+def test_yade_refuses_dt_too_large_for_contacts(tmp_path):
+    """YADE checks steps_per_contact before running (its overlap abort exists but hangs the process: see
+    docs/benchmarks.md), so dt = tc/2 is refused with one clear error naming the setting."""
+    row = _probe(tmp_path, name="yd", engine="yade", knobs={"steps_per_contact": 2}, t_dagger=0.2)
+    assert row["status"] == "failed" and row["error"] == "GransegError"
+    assert "steps_per_contact" in row["message"] and "fix" in row["message"]
+
+
+def test_reference_dense_low_restitution_is_detected(tmp_path):
+    """Hard spheres at nu = 0.47 with e = 0.3 cluster: overlaps grow past the limit and the runner stops with
+    InstabilityError naming overlap_tolerance, keeping the frames written so far."""
+    row = _probe(tmp_path, name="ref", engine="reference", changes={"nu_scale": 1.6, "e": 0.3}, t_dagger=2.0)
+    assert row["status"] == "failed" and row["error"] == "InstabilityError", row["message"]
+    assert row["knob"] == "overlap_tolerance"
+    assert 0 < row["t_dagger_reached"] < 2.0 and row["n_frames"] >= 2
+    assert row["multi_contact_fraction"] > 0.1      # the clustering is visible in the kept frames
+
+
+def test_reference_baseline_is_stable_and_overlaps_within_tolerance(tmp_path):
+    row = _probe(tmp_path, name="ok", engine="reference", t_dagger=0.5)
+    assert row["status"] == "complete" and not row["undetected"]
+    assert row["max_overlap"] < 0.01 and row["energy_growth"] <= 1.0 + 1e-9
+
+
+def test_case_variant_and_dense_start_error():
+    from wrapper.cases import load_case
+    c = load_case("test-II")
+    v = stab.case_variant(c, {"nu_scale": 1.6, "e": 0.5})
+    assert v.species[0].nu == pytest.approx(1.6 * c.species[0].nu)
+    assert v.impact("A", "B").e == 0.5 and v.impact("A", "bumps").e == 0.5
+    with pytest.raises(GransegError, match="unknown case change"):
+        stab.case_variant(c, {"gravity": 1})
+    with pytest.raises(GransegError, match="random close packing"):
+        stab.case_variant(c, {"nu_scale": 2.0})
+
+
+def test_frame_contacts_counts_periodic_overlaps():
+    r = np.full(3, 1e-3)
+    Lx = 0.02
+    # sphere 0 and 1 overlap by 1 % of r across x = 0 / Lx; sphere 2 touches nobody
+    x = np.array([[0.0005e-3, 0.01, 0.0], [Lx - 1.9895e-3 + 0.0005e-3, 0.01, 0.0], [0.01, 0.01, 0.0]])
+    c = frame_contacts(x, r, Lx)
+    assert c["overlaps"] == pytest.approx([0.0105], rel=1e-6)
+    assert list(c["contacts_per_sphere"]) == [1, 1, 0]

@@ -1,0 +1,78 @@
+"""`granseg bench accuracy|stability ...`: speed against accuracy and where each method fails (wrapper.bench)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..errors import GransegError
+
+
+def register(sub):
+    p = sub.add_parser("bench", help="speed-accuracy chart and stability map of the engines (issue 9)")
+    bsub = p.add_subparsers(dest="bench_command", metavar="BENCH")
+
+    a = bsub.add_parser("accuracy", help="cost vs accuracy on the periodic window, Pareto front (CSV, PNG)")
+    a.add_argument("--case", default="test-II", help="built-in case name or TOML path (default test-II)")
+    a.add_argument("--out", required=True, help="output folder (runs are kept there and reused)")
+    a.add_argument("--engine", default="liggghts,yade,reference", help="comma-separated engines to sweep")
+    a.add_argument("--duration", type=float, default=3.0, help="t-dagger of every run (default 3)")
+    a.add_argument("--from", dest="t_from", type=float, default=1.0,
+                   help="average profiles from this t-dagger (default 1)")
+    a.add_argument("--slices", type=int, default=12, help="transverse slices of the profiles (default 12)")
+    a.add_argument("--no-impacts", action="store_true", help="skip the impact-level errors of each point")
+    a.set_defaults(func=_accuracy)
+
+    s = bsub.add_parser("stability", help="run the stability probes; table of which detection fired (CSV)")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--probe", action="append", metavar="NAME", help="run only these probes (repeatable)")
+    s.add_argument("--list", action="store_true", help="list the probes and exit")
+    s.set_defaults(func=_stability)
+    p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
+
+
+def _accuracy(args):
+    from ..bench.accuracy import DEFAULT_POINTS, accuracy_sweep, plot_chart
+    from ..cases import load_case
+    engines = [e.strip() for e in args.engine.split(",") if e.strip()]
+    known = {p.engine for p in DEFAULT_POINTS}
+    bad = [e for e in engines if e not in known]
+    if bad or not engines:
+        raise GransegError(f"--engine: unknown engine(s) {bad or engines}; choose from {', '.join(sorted(known))}")
+    case = load_case(args.case)
+    points = [p for p in DEFAULT_POINTS if p.engine in engines]
+    out = Path(args.out)
+    df = accuracy_sweep(case, out, points, t_dagger=args.duration, t_from=args.t_from, n_slices=args.slices,
+                        impacts=not args.no_impacts, progress=lambda m: print(m, flush=True))
+    csv_path = out / f"accuracy_{case.name}.csv"
+    df.assign(knobs=df.knobs.map(json.dumps)).to_csv(csv_path, index=False)
+    png = plot_chart(df, out / f"accuracy_{case.name}.png",
+                     f"{case.name} window, t+ = {args.duration:g} (profiles from {args.t_from:g}), one initial state")
+    cols = [c for c in ("label", "wall_s_per_tdagger", "rmsz", "mean_overlap", "multi_contact_fraction",
+                        "impact_e_err", "impact_beta_err", "pareto") if c in df]
+    print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(f"wrote {csv_path} and {png}")
+    return 0
+
+
+def _stability(args):
+    from ..bench.calibrate import write_csv
+    from ..bench.stability import DEFAULT_PROBES, stability_map
+    if args.list:
+        for p in DEFAULT_PROBES:
+            print(f"{p.name:24s} {p.engine:9s} {p.case:8s} knobs={p.knobs} changes={p.changes} "
+                  f"t+={p.t_dagger:g}  probes: {p.expect}")
+        return 0
+    names = set(args.probe or [])
+    unknown = names - {p.name for p in DEFAULT_PROBES}
+    if unknown:
+        raise GransegError(f"--probe: unknown probe(s) {sorted(unknown)}; see granseg bench stability --list")
+    rows = stability_map(DEFAULT_PROBES, Path(args.out) / "runs", names=names or None,
+                         progress=lambda m: print(m, flush=True))
+    path = write_csv(Path(args.out) / "stability.csv",
+                     [{k: (json.dumps(v) if isinstance(v, dict) else v) for k, v in r.items()} for r in rows])
+    for r in rows:
+        flag = f"  MISSED: {r['undetected']}" if r["undetected"] else ""
+        print(f"{r['name']:24s} {r['status']:11s} {r['detected_by'] or '-':36s} t+={r['t_dagger_reached']:.3g} "
+              f"E/E0={r['energy_growth']:.3g} max ovl={100 * r['max_overlap']:.3g}%{flag}")
+    print(f"wrote {path}")
+    return 0
