@@ -33,7 +33,7 @@ def main():
     from wrapper.analysis.compare import compare_profiles
     from wrapper.analysis.run import run_profiles
     from wrapper.bench.calibrate import write_csv
-    from wrapper.bench.metrics import run_contact_stats
+    from wrapper.bench.metrics import output_knobs, run_contact_stats
     from wrapper.cases import load_case
     from wrapper.runner import run
     case = load_case(args.case)
@@ -43,7 +43,8 @@ def main():
         print(f"reference window, {n} periods, t+ = {args.duration}", flush=True)
         t0 = time.perf_counter()
         rd = run(case, "reference", "window", args.duration, Path(args.work) / f"p{n}", n_periods=n,
-                 knobs={"vtk": False, "output_dtdagger": 0.25}, reuse=True, progress=False)
+                 knobs=output_knobs("reference", case, args.duration, int(round(args.duration / 0.25))), reuse=True,
+                 progress=False)
         wall = rd.record.get("stats", {}).get("wall_time_s") or time.perf_counter() - t0
         tab = run_profiles(rd.path, t_from_dagger=args.t_from, n_slices=args.slices).table
         profs[n] = tab

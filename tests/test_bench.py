@@ -156,3 +156,37 @@ def test_frame_contacts_counts_periodic_overlaps():
     c = frame_contacts(x, r, Lx)
     assert c["overlaps"] == pytest.approx([0.0105], rel=1e-6)
     assert list(c["contacts_per_sphere"]) == [1, 1, 0]
+
+
+# ---------------------------------------------------------------- speed-accuracy, scale
+def test_pareto_front_marks_only_undominated_points():
+    import pandas as pd
+    from wrapper.bench.accuracy import pareto_front
+    df = pd.DataFrame(dict(kind=["reference", "point", "point", "point", "point"],
+                           wall_s_per_tdagger=[9.0, 1.0, 2.0, 3.0, 2.5], rmsz=[0.0, 5.0, 1.0, 0.5, 2.0]))
+    assert list(pareto_front(df)) == [False, True, True, True, False]
+
+
+def test_accuracy_sweep_smoke_reference(tmp_path):
+    """Reference-only sweep (short): the coarse tolerance deviates more than the noise floor allows for nothing,
+    every row has a cost, the reference row has zero deviation, and rerunning reuses the runs."""
+    from wrapper.bench.accuracy import Point, accuracy_sweep, plot_chart
+    case = load_case("test-II")
+    pts = [Point("reference", {"overlap_tolerance": 0.2}), Point("reference", {"overlap_tolerance": 0.01})]
+    df = accuracy_sweep(case, tmp_path, pts, t_dagger=0.6, t_from=0.2, n_slices=6, impacts=False)
+    assert list(df.kind) == ["reference", "noise", "point", "point"]
+    assert df.rmsz.iloc[0] == 0 and (df.wall_s_per_tdagger > 0).all()
+    coarse, fine = df.iloc[2], df.iloc[3]
+    assert coarse.max_overlap > fine.max_overlap        # overlaps grow with the tolerance
+    assert np.isfinite(df.rmsz.iloc[1:]).all() and df.pareto.iloc[2:].any()
+    assert plot_chart(df, tmp_path / "a.png").stat().st_size > 10_000
+    with pytest.raises(GransegError, match="--from"):
+        accuracy_sweep(case, tmp_path, pts, t_dagger=0.5, t_from=0.5)
+
+
+def test_fit_exponent_recovers_power_law():
+    from wrapper.bench.scale import fit_exponent
+    n = np.array([100, 200, 400, 800])
+    a, c = fit_exponent(n, 3e-4 * n ** 1.1)
+    assert a == pytest.approx(1.1) and c == pytest.approx(3e-4)
+    assert np.isnan(fit_exponent([100], [1.0])[0])

@@ -98,12 +98,9 @@ def _impact_errors(case, point, workdir):
 def _one_run(case, point, state, t_dagger, out, seed, progress):
     from ..rundir import RunDir
     from ..runner import run
+    from .metrics import output_knobs
     knobs = dict(point.knobs)
-    knobs["vtk"] = False
-    if point.engine in ("liggghts", "reference"):
-        knobs["output_dtdagger"] = 0.05
-    elif point.engine == "yade":
-        knobs["n_frames"] = int(round(t_dagger / 0.05))
+    knobs.update(output_knobs(point.engine, case, t_dagger, int(round(t_dagger / 0.05))))
     t0 = time.perf_counter()
     rd = run(case, point.engine, "window", t_dagger, out, knobs=knobs, seed=seed, state=state, reuse=True,
              progress=progress)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["frame_contacts", "run_contact_stats", "kinetic_energy_series"]
+__all__ = ["frame_contacts", "run_contact_stats", "kinetic_energy_series", "output_knobs"]
 
 
 def frame_contacts(x, radius, Lx):
@@ -78,3 +78,20 @@ def kinetic_energy_series(run, density_of_species):
         es.append(0.5 * float(np.sum(m * np.sum(f.v ** 2, axis=1)) + np.sum(inertia * np.sum(f.omega ** 2, axis=1))))
         ts.append(f.t)
     return np.array(ts), np.array(es)
+
+
+def output_knobs(engine, case, t_dagger, n_frames):
+    """Knobs for about n_frames evenly spaced frames over t_dagger and no VTK, for any engine.
+
+    The reference adapter gets an interval a hair (1e-13) below duration / n_frames: its output_times can
+    otherwise put the last frame one rounding step past the end time, which the kernel then never reaches
+    (reported for wrapper/engines/reference.py: clip the output times to the duration).
+    """
+    n = max(1, int(n_frames))
+    if engine == "reference":
+        return {"vtk": False, "output_interval": t_dagger * case.time_scale / n * (1.0 - 1e-13)}
+    if engine == "liggghts":
+        return {"vtk": False, "output_dtdagger": t_dagger / n}
+    if engine == "yade":
+        return {"vtk": False, "n_frames": n}
+    return {}

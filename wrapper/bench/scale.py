@@ -27,11 +27,8 @@ def scale_point(case, engine, n_periods, t_dagger, out, seed=12345, np_ranks=Non
     """One window run; returns dict(engine, n_periods, Lx, n_spheres, t_dagger, wall_s, loop_s, wall_per_tdagger,
     loop_per_tdagger, particle_steps_per_s, ranks)."""
     from ..runner import run
-    knobs = {"vtk": False}
-    if engine in ("liggghts", "reference"):
-        knobs["output_dtdagger"] = t_dagger
-    elif engine == "yade":
-        knobs["n_frames"] = 1
+    from .metrics import output_knobs
+    knobs = output_knobs(engine, case, t_dagger, 1)
     if np_ranks:
         knobs["np"] = int(np_ranks)
     t0 = time.perf_counter()

@@ -123,15 +123,9 @@ def run_probe(probe, out_dir, seed=12345, progress=False):
     row = dict(name=probe.name, engine=probe.engine, case=case.name, knobs=dict(probe.knobs),
                changes=dict(probe.changes), t_dagger=probe.t_dagger, expect=probe.expect)
     t0 = time.perf_counter()
-    knobs = dict(probe.knobs)
-    if probe.engine in ("liggghts", "yade", "reference"):
-        knobs.setdefault("vtk", False)
-    if probe.engine == "liggghts":
-        knobs.setdefault("output_dtdagger", probe.t_dagger / 10)
-    elif probe.engine == "reference":
-        knobs.setdefault("output_dtdagger", probe.t_dagger / 10)
-    elif probe.engine == "yade":
-        knobs.setdefault("n_frames", 10)
+    from .metrics import output_knobs
+    knobs = output_knobs(probe.engine, case, probe.t_dagger, 10)
+    knobs.update(probe.knobs)
     err = None
     try:
         run(case, probe.engine, "window", probe.t_dagger, out, knobs=knobs, seed=seed, overwrite=True,
