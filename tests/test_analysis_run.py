@@ -82,6 +82,10 @@ def test_bad_run_directories_get_clear_messages(tmp_path, capsys):
     write_gas_run(tmp_path / "short", n_frames=6)
     with pytest.raises(RunDirError, match="averaging window starts at t-dagger = 50"):
         run_profiles(tmp_path / "short", t_from_dagger=50)
+    with pytest.raises(RunDirError, match="ends .* before it starts"):
+        run_profiles(tmp_path / "short", t_from_dagger=0.1, t_to_dagger=0.05)
+    res = run_profiles(tmp_path / "short", t_from_dagger=0, t_to_dagger=0.05)
+    assert res.meta["n_frames_used"] == 2 and res.meta["t_to_dagger"] <= 0.05    # frames every 1/(2F)
     assert main(["profiles", str(tmp_path / "short"), "--from", "50"]) == 2
     assert "fix:" in capsys.readouterr().err
 

@@ -49,14 +49,20 @@ def open_run(path):
     return run, notes
 
 
-def averaging_times(run, t_from_dagger=None, min_frames=2):
+def averaging_times(run, t_from_dagger=None, min_frames=2, t_to_dagger=None):
     """Times [s] of the frames to average, shape (k,), and the start time [s]. Default: the second half of the
-    run. Raises RunDirError when the window starts after the last frame or holds fewer than min_frames."""
+    run, up to its last frame (or t_to_dagger). Raises RunDirError when the window starts after the last frame or
+    holds fewer than min_frames."""
     times = run.times
     ts = run.case.time_scale
     t_last = float(times.max())
     t_min = 0.5 * t_last if t_from_dagger is None else float(t_from_dagger) * ts
-    sel = times[times >= t_min - 1e-12 * max(ts, 1.0)]
+    t_max = np.inf if t_to_dagger is None else float(t_to_dagger) * ts
+    if t_max <= t_min:
+        raise RunDirError(f"the averaging window ends (t-dagger {t_to_dagger}) before it starts "
+                          f"({t_min / ts:.4g}) -- fix: pass --to larger than --from")
+    tol = 1e-9 * ts
+    sel = times[(times >= t_min - tol) & (times <= t_max + tol)]
     if sel.size < min_frames:
         raise RunDirError(
             f"the averaging window starts at t-dagger = {t_min / ts:.4g} but the run has {sel.size} frame(s) from "
@@ -151,14 +157,14 @@ def _frames_at(run, times):
             yield fr
 
 
-def run_profiles(path, t_from_dagger=None, n_slices=20, slice_width=None, n_blocks=10):
+def run_profiles(path, t_from_dagger=None, n_slices=20, slice_width=None, n_blocks=10, t_to_dagger=None):
     """Center-averaged profiles of a run (window: whole window; track: lower straight, x1 <= x < x2).
 
     Returns AnalysisResult(table = TransverseProfiles.profiles, steadiness, meta); meta adds nubar_A/B
     (mean volume fractions of the averaged region, used in eq 28) and the slicing.
     """
     run, notes = open_run(path)
-    times, t_min = averaging_times(run, t_from_dagger)
+    times, t_min = averaging_times(run, t_from_dagger, t_to_dagger=t_to_dagger)
     case = run.case
     geo = _Geometry(run)
     edges = slice_edges(0.0, geo.Y, n_slices, slice_width)
@@ -194,11 +200,11 @@ def camera_stride(times, F):
     return k
 
 
-def run_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10):
+def run_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None):
     """Virtual camera of a run (section 5). depth [m] defaults to r_AB. Returns AnalysisResult with the
     VirtualCamera.strips table; meta adds tracking counts, strips, depth, F and camera gaps."""
     run, notes = open_run(path)
-    times, t_min = averaging_times(run, t_from_dagger)
+    times, t_min = averaging_times(run, t_from_dagger, t_to_dagger=t_to_dagger)
     case = run.case
     geo = _Geometry(run)
     k = camera_stride(times, case.F)
@@ -223,14 +229,14 @@ def run_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10):
     return AnalysisResult(cam.strips, st, meta)
 
 
-def run_development(path, t_from_dagger=None, bin_width=0.01, n_blocks=10):
+def run_development(path, t_from_dagger=None, bin_width=0.01, n_blocks=10, t_to_dagger=None):
     """Cross-sectional averaged volume fraction along a track run (Fig 3). Returns AnalysisResult with the
     FlowDevelopment.profile table; meta adds L, Rc, x1, x2, bin_width."""
     run, notes = open_run(path)
     if run.scene.get("kind") != "track":
         raise RunDirError(f"{run.path} is a '{run.scene.get('kind')}' run; flow development needs a full-track run "
                           "-- fix: granseg run CASE --scene track")
-    times, t_min = averaging_times(run, t_from_dagger)
+    times, t_min = averaging_times(run, t_from_dagger, t_to_dagger=t_to_dagger)
     case = run.case
     geo = _Geometry(run)
     dev = FlowDevelopment(geo.L, geo.Rc, geo.Y, geo.Z, bin_width=bin_width, n_blocks=n_blocks)

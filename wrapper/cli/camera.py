@@ -22,12 +22,13 @@ def _camera(args):
     from ..figures import plot_camera_fluctuations, plot_camera_phi
     depth = None if args.depth is None else args.depth * 1e-3
     res = run_camera(args.run_dir, t_from_dagger=args.t_from, n_strips=args.strips, depth=depth,
-                     n_blocks=args.blocks)
+                     n_blocks=args.blocks, t_to_dagger=args.t_to)
     out = Path(args.out_dir or args.run_dir)
     csv, js = write_result(res, out, "camera")
     interior = None
     if not args.no_interior:
-        interior = run_profiles(args.run_dir, t_from_dagger=args.t_from, n_blocks=args.blocks).table
+        interior = run_profiles(args.run_dir, t_from_dagger=args.t_from, n_blocks=args.blocks,
+                                t_to_dagger=args.t_to).table
     p4 = plot_camera_fluctuations(res.table, res.meta, out / "camera_fluctuations.png", interior=interior)
     p5 = plot_camera_phi(res.table, res.meta, out / "camera_phi.png", interior=interior)
     m = res.meta

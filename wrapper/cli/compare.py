@@ -17,6 +17,8 @@ def register(sub):
                    help="kinetic-theory option (repeatable), e.g. wall_form=linear; see `granseg theory --help`")
     p.add_argument("--from", dest="t_from", type=float, default=None, metavar="TDAGGER",
                    help="start of the averaging window in t-dagger (default: second half of each run)")
+    p.add_argument("--to", dest="t_to", type=float, default=None, metavar="TDAGGER",
+                   help="end of the averaging window in t-dagger (default: each run's last frame)")
     p.add_argument("--slices", type=int, default=20, help="slices across the gap (default 20)")
     p.add_argument("--blocks", type=int, default=10, help="time blocks for the error bars (default 10)")
     p.add_argument("--out", required=True, metavar="FIG.png",
@@ -50,7 +52,8 @@ def _compare(args):
     from ..analysis.run import open_run, run_profiles
     from ..figures import plot_compare, run_label
 
-    results = [run_profiles(r, t_from_dagger=args.t_from, n_slices=args.slices, n_blocks=args.blocks)
+    results = [run_profiles(r, t_from_dagger=args.t_from, n_slices=args.slices, n_blocks=args.blocks,
+                            t_to_dagger=args.t_to)
                for r in args.run_dirs]
     for res in results:
         for n in res.notes:

@@ -18,7 +18,7 @@ def _development(args):
     from ..analysis.run import run_development, write_result
     from ..figures import plot_development
     res = run_development(args.run_dir, t_from_dagger=args.t_from, bin_width=args.bin_width * 1e-3,
-                          n_blocks=args.blocks)
+                          n_blocks=args.blocks, t_to_dagger=args.t_to)
     out = Path(args.out_dir or args.run_dir)
     csv, js = write_result(res, out, "development")
     png = plot_development(res.table, res.meta, out / "development.png")

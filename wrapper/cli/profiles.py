@@ -8,6 +8,8 @@ def add_window_arguments(p):
     p.add_argument("run_dir", help="run directory written by `granseg run`")
     p.add_argument("--from", dest="t_from", type=float, default=None, metavar="TDAGGER",
                    help="start of the averaging window in t-dagger = t U / Y (default: second half of the run)")
+    p.add_argument("--to", dest="t_to", type=float, default=None, metavar="TDAGGER",
+                   help="end of the averaging window in t-dagger (default: the last frame)")
     p.add_argument("--blocks", type=int, default=10, help="time blocks for the error bars (default 10)")
     p.add_argument("--out-dir", default=None, help="where to write the outputs (default: the run directory)")
 
@@ -31,7 +33,7 @@ def _profiles(args):
     from ..figures import plot_profiles
     width = None if args.slice_width is None else args.slice_width * 1e-3
     res = run_profiles(args.run_dir, t_from_dagger=args.t_from, n_slices=args.slices, slice_width=width,
-                       n_blocks=args.blocks)
+                       n_blocks=args.blocks, t_to_dagger=args.t_to)
     out = Path(args.out_dir or args.run_dir)
     csv, js = write_result(res, out, "profiles")
     png = plot_profiles(res.table, res.meta, out / "profiles.png")
