@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wrapper.analysis.compare import camera_vs_interior, compare_profiles, summarize_comparison
+from wrapper.analysis.compare import camera_vs_interior, compare_profiles, rms_vs_theory, summarize_comparison
 from wrapper.analysis.run import run_camera, run_development, run_profiles
 from wrapper.cases import load_case
 from wrapper.cli import main
@@ -170,3 +170,27 @@ def test_development_needs_a_track_run_and_measures_it(tmp_path):
     nu_true = n * 4 / 3 * np.pi * r[0] ** 3 / (L * Y * CASE.cell.Z)
     assert np.allclose(low.nu, nu_true, rtol=0.15)
     assert (t[t.section != "lower straight"].nu == 0).all()
+
+
+def test_rms_vs_theory_known_offset_and_compare_cli_with_theory(tmp_path):
+    write_gas_run(tmp_path / "g", fresh=True)
+    prof = run_profiles(tmp_path / "g", n_slices=10).table
+    mix = prof[prof.species == "mixture"]
+    # a "theory" equal to the run's profiles plus known offsets, on a finer grid inside (0.1, 0.9)
+    y = np.linspace(0.1, 0.9, 81)
+    th = pd.DataFrame({"y_over_Y": y,
+                       "u_over_U": 0.5 * y + 0.02,                           # run: u/U = y/(2) -> offset -0.02
+                       "sqrtT_over_U": np.interp(y, mix.y_over_Y, mix.sqrtT_over_U) - 0.01,
+                       "phi_A": np.ones_like(y), "phi_B": np.ones_like(y)})
+    r = rms_vs_theory(prof, th).set_index("quantity")
+    assert r.loc["u_over_U", "n_points"] == 8                               # slices centred 0.15 .. 0.85
+    assert r.loc["u_over_U", "rms_diff"] == pytest.approx(0.02, abs=0.01)
+    assert r.loc["sqrtT_over_U", "rms_diff"] == pytest.approx(0.01, rel=0.05)
+    # the CLI with the real kinetic-theory solver at the run's volume fractions
+    fig = tmp_path / "th.png"
+    assert main(["compare", str(tmp_path / "g"), "--theory", "--slices", "10", "--out", str(fig)]) == 0
+    rms = pd.read_csv(tmp_path / "th_rms.csv")
+    assert list(rms.quantity) == ["u_over_U", "sqrtT_over_U", "phi_A", "phi_B"]
+    assert (rms.reference == "theory").all() and np.isfinite(rms.rms_diff).all()
+    assert main(["compare", str(tmp_path / "g"), "--theory", "--theory-option", "wall_form=cubic",
+                 "--out", str(fig)]) == 2
