@@ -64,12 +64,14 @@ def test_uniform_gas_density_volume_fraction_and_maxwellian_temperature():
         assert np.median(d.n_se) == pytest.approx(np.sqrt(n_true / (LX * Z * Y / 8) / 60), rel=0.4)
         nu_true = N * 4 / 3 * np.pi * r ** 3 / V
         assert np.all(np.abs(d.nu - nu_true) < 4 * d.nu_se)
-        assert np.all(np.abs(d.u_over_U) < 4 * d.u_over_U_se)
+        for c in ("u_over_U", "uy_over_U", "uz_over_U"):
+            assert np.all(np.abs(d[c]) < 4 * d[c + "_se"])
         for c in ("ux", "uy", "uz"):
             assert np.allclose(d[f"{c}_rms_over_U"], sigma / U, rtol=0.06)
         # T_alpha = m sigma^2 for a Maxwellian; T_dagger = T / (m_AB U^2 / 2)
         T_true = m * sigma ** 2 / (0.5 * (MA + MB) * U ** 2)
         assert np.all(np.abs(d.T_dagger - T_true) < 4 * d.T_dagger_se)
+        assert np.allclose(d.sqrtT_over_U, np.sqrt(d.T_dagger))
         assert np.allclose(d.phi, 1.0, atol=0.15)
         assert np.allclose(d.f, N / (nA + nB), atol=0.06)
     mix = df[df.species == "mixture"]
