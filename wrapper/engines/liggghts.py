@@ -564,6 +564,8 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
         raise GransegError(f"render_window_deck needs a window scene, got {getattr(scene, 'kind', scene)!r}")
     dt = params.dt
     interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
+    # a run shorter than one output interval writes its end as the only frame after t = 0
+    interval = min(interval, duration_s - start_step * dt) if duration_s > start_step * dt else interval
     dump_every = max(1, int(round(interval / dt)))
     # end on a frame: the first whole multiple of dump_every at or after the duration (less 0.1 % of a frame
     # interval, so that rounding dump_every does not add a whole extra frame)
