@@ -216,3 +216,18 @@ def test_stopped_run_keeps_frames_and_continues(case, tmp_path):
     assert rd.frame(-1).n == rd.frame(0).n
     get_engine("liggghts").extend(rd, rd.times[-1] / case.time_scale + 0.02, progress=False)
     assert rd.status == "complete" and rd.n_frames > n and np.all(np.diff(rd.times) > 0)
+
+
+def test_cli_deck_renders_without_running(tmp_path, capsys):
+    from wrapper.cli import main
+    out = tmp_path / "deck"
+    assert main(["deck", "test-I", "--engine", "liggghts", "--scene", "window", "--out", str(out),
+                 "--duration", "0.2", "--set", "steps_per_contact=60"]) == 0
+    assert (out / "input" / "window.in").is_file() and (out / "input" / "window_chain.stl").is_file()
+    assert not list((out / "frames").glob("*.npz"))           # rendered, not run
+    text = (out / "input" / "window.in").read_text()
+    p = hooke_parameters(load_case("test-I"), {"steps_per_contact": 60})
+    assert re.search(rf"^timestep {p.dt:.10g}$", text, re.M)
+    assert main(["deck", "test-I", "--engine", "liggghts", "--out", str(tmp_path / "bad"),
+                 "--set", "overlap_fraction=0.5"]) == 2
+    assert "overlap_fraction" in capsys.readouterr().err
