@@ -84,6 +84,39 @@ def approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
 
 
 @njit(cache=True)
+def _shift(i, c0, c1, c2, x, disp, lo, L, px, py, pz):
+    """Move sphere i by (c0, c1, c2) [m] (position and list displacement), wrapping periodic axes."""
+    x[i, 0] += c0
+    x[i, 1] += c1
+    x[i, 2] += c2
+    disp[i, 0] += c0
+    disp[i, 1] += c1
+    disp[i, 2] += c2
+    if px:
+        if x[i, 0] >= lo[0] + L[0]:
+            x[i, 0] -= L[0]
+        elif x[i, 0] < lo[0]:
+            x[i, 0] += L[0]
+    if py:
+        if x[i, 1] >= lo[1] + L[1]:
+            x[i, 1] -= L[1]
+        elif x[i, 1] < lo[1]:
+            x[i, 1] += L[1]
+    if pz:
+        if x[i, 2] >= lo[2] + L[2]:
+            x[i, 2] -= L[2]
+        elif x[i, 2] < lo[2]:
+            x[i, 2] += L[2]
+
+
+@njit(cache=True)
+def _remainder(i, disp, y0, ux_ref, tau):
+    """|disp_i - (ux_ref y0_i tau, 0, 0)| [m] for one sphere (see _max_remainder)."""
+    ex = disp[i, 0] - ux_ref * y0[i] * tau
+    return math.sqrt(ex * ex + disp[i, 1] * disp[i, 1] + disp[i, 2] * disp[i, 2])
+
+
+@njit(cache=True)
 def _max_remainder(disp, y0, ux_ref, tau):
     """max_i |disp_i - (ux_ref y0_i tau, 0, 0)| [m]: displacement since the build less the reference shear."""
     e2max = 0.0
@@ -98,7 +131,7 @@ def _max_remainder(disp, y0, ux_ref, tau):
 @njit(cache=True)
 def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
             x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, tol, r_small, skin, disp, y0, pairs, npairs, vmax,
-            overlap_fail, collapse_rate, speed_limit, max_steps, stats):
+            overlap_fail, collapse_rate, speed_limit, max_steps, backtrack, stats):
     """Advance the system in place from time t to t_stop [s] (or until a failure or max_steps steps).
 
     lo, L (3,) [m] and periodic (3,) int64 describe the domain (grid.py); for the window (is_window = 1) also
@@ -106,7 +139,8 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     disp (N, 3) [m] is the displacement since the last list build, y0 (N,) [m] the y at the build; pairs/npairs the
     Verlet list; vmax [m/s]
     an upper bound of the current speeds; overlap_fail [-] the largest allowed overlap / smaller radius;
-    collapse_rate [collisions per sphere per step]; speed_limit [m/s]. stats (N_STATS,) is accumulated.
+    collapse_rate [collisions per sphere per step]; speed_limit [m/s]; backtrack (1/0): resolve impacts as at
+    first touch (see walls.py) or at the detected overlap. stats (N_STATS,) is accumulated.
     Returns (t, vmax, pairs, npairs, status, culprit index, culprit value).
     """
     N = x.shape[0]
@@ -227,18 +261,44 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             dd = d0 * d0 + d1 * d1 + d2 * d2
             if dd >= rs * rs:
                 continue
-            dist = math.sqrt(dd)
-            n0 = d0 / dist
-            n1 = d1 / dist
-            n2 = d2 / dist
-            if (v[i, 0] - v[j, 0]) * n0 + (v[i, 1] - v[j, 1]) * n1 + (v[i, 2] - v[j, 2]) * n2 >= 0.0:
+            u0 = v[i, 0] - v[j, 0]
+            u1 = v[i, 1] - v[j, 1]
+            u2 = v[i, 2] - v[j, 2]
+            b = u0 * d0 + u1 * d1 + u2 * d2
+            if b >= 0.0:                 # not approaching
                 continue
-            si = species[i]
-            sj = species[j]
-            sl = collide_pair(i, j, n0, n1, n2, dist, v, w, radius, mass, inertia,
-                              pair_tab[si, sj, 0], pair_tab[si, sj, 1], pair_tab[si, sj, 2])
+            dist = math.sqrt(dd)
             rmin = radius[i] if radius[i] < radius[j] else radius[j]
             ov = (rs - dist) / rmin
+            s_back = 0.0
+            if backtrack:
+                # time s since touch: |d - u s| = r_i + r_j (ballistic flight traced back)
+                a = u0 * u0 + u1 * u1 + u2 * u2
+                s_back = (b + math.sqrt(max(b * b - a * (dd - rs * rs), 0.0))) / a
+                if s_back > dt:          # touched before this step: persistent contact, use the present
+                    s_back = 0.0
+                else:
+                    d0 -= u0 * s_back
+                    d1 -= u1 * s_back
+                    d2 -= u2 * s_back
+                    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            si = species[i]
+            sj = species[j]
+            vi0 = v[i, 0]
+            vi1 = v[i, 1]
+            vi2 = v[i, 2]
+            vj0 = v[j, 0]
+            vj1 = v[j, 1]
+            vj2 = v[j, 2]
+            sl = collide_pair(i, j, d0 / dist, d1 / dist, d2 / dist, dist, v, w, radius, mass, inertia,
+                              pair_tab[si, sj, 0], pair_tab[si, sj, 1], pair_tab[si, sj, 2])
+            if s_back > 0.0:
+                # event-driven position: both spheres left the touch point with their new velocities
+                _shift(i, (v[i, 0] - vi0) * s_back, (v[i, 1] - vi1) * s_back, (v[i, 2] - vi2) * s_back, x, disp,
+                       lo, L, px, py, pz)
+                _shift(j, (v[j, 0] - vj0) * s_back, (v[j, 1] - vj1) * s_back, (v[j, 2] - vj2) * s_back, x, disp,
+                       lo, L, px, py, pz)
+                emax = max(emax, _remainder(i, disp, y0, ux_ref, tau), _remainder(j, disp, y0, ux_ref, tau))
             stats[S_PP] += 1.0
             stats[S_SLIDING] += sl
             stats[S_OVL_SUM] += ov
@@ -263,11 +323,12 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
                 if yi > ri + rod_r and Y - yi > ri + rod_r and zw - zi > ri and zi + zw > ri:
                     continue
                 before = stats[S_WALL]
-                if window_walls(i, x, v, w, radius, mass, inertia, species, Y, Z, rod_r, p_s, x0_s, p_c, x0c,
-                                U, wall_tab, stats) < 0:
+                if window_walls(i, x, v, w, disp, radius, mass, inertia, species, Y, Z, rod_r, p_s, x0_s, p_c,
+                                x0c, U, wall_tab, stats, dt, backtrack, L[0]) < 0:
                     return t, vmax, pairs, npairs, FAIL_ESCAPE, i, x[i, 1]
                 if stats[S_WALL] > before:
                     ncoll += 1
+                    emax = max(emax, _remainder(i, disp, y0, ux_ref, tau))
                     s2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
                     if s2 > vmax * vmax:
                         vmax = math.sqrt(s2)
@@ -429,7 +490,7 @@ def _check_table(name, tab, shape):
 def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_impact=None, t_end=0.0,
              output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=0.005, skin=1.0,
              gravity=(0.0, 0.0, 0.0), overlap_fail_factor=10.0, collapse_rate=0.3, speed_limit=None,
-             max_chunk=None, max_steps=None):
+             max_chunk=None, max_steps=None, backtrack=True):
     """Run the hard-sphere simulation from t0 to t_end [s].
 
     x, v, omega (N, 3) [m, m/s, rad/s] (copied, not modified); radius, mass (N,) [m, kg]; species (N,) int in
@@ -440,8 +501,11 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     collapse_rate: fail above this many collisions per sphere per step. speed_limit [m/s]: fail above it (default 20 max(U, v_rms0)).
     output_times [s]: callback(t, x, v, omega, stats) is called at each one (exactly at that time); a truthy
     return stops the run. progress(t, stats) is called after every chunk (at most max_chunk [s] of simulated
-    time). Returns a Result; a failure is reported in Result.status/message (never raised) with the state at
-    the moment of failure.
+    time). backtrack: resolve each impact as at first touch, traced back along the ballistic flight, and move the
+    spheres on as an event-driven simulation would (default; binary impacts then follow Walton's operator exactly
+    at any tolerance); False resolves it at the detected overlap (line of centres at detection).
+    Returns a Result; a failure is reported in Result.status/message (never raised) with the state at the moment
+    of failure.
     """
     x = np.array(x, dtype=np.float64, order="C", copy=True)
     v = np.array(v, dtype=np.float64, order="C", copy=True)
@@ -545,7 +609,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
                 x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
                 x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, overlap_tolerance, r_small, skin_m, disp, y0, pairs,
                 npairs, vmax, overlap_fail, collapse_rate, speed_limit, steps_left,
-                stats)
+                1 if backtrack else 0, stats)
             if status == OK and check_energy:
                 e1 = kinetic_energy(v, w, mass, radius)
                 if e1 > e0 * (1 + 1e-9) + 1e-300:

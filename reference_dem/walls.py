@@ -11,6 +11,12 @@
 Because Lx is a whole multiple of both pitches, the nearest rod to a sphere is found from its x alone and the
 periodic images of the rods coincide with rods. Wall keys (second index of the wall impact table):
 0 stationary rods and base, 1 chain rods and base, 2 camera wall (z = +Z/2), 3 far wall (z = -Z/2).
+
+Contact point (backtrack = 1, default): an impact detected at a small overlap is resolved as at the moment of
+first touch, found by tracing the ballistic flight back (in the rod's frame for the chain): the normal is the one
+at touch and the sphere is then moved on by dv s_back, s_back being the time since touch, exactly as an
+event-driven simulation would have it. Touches older than the current step (persistent multi-body contacts) are
+resolved at the detected configuration instead. backtrack = 0 always uses the detected configuration.
 """
 import math
 
@@ -26,35 +32,70 @@ WALL_KEYS = ("stationary", "chain", "camera", "far")
 
 
 @njit(cache=True)
-def _rods(i, x, v, w, radius, mass, inertia, species, y_axis, x_first, pitch, ux, key, rod_r,
-          wall_tab, stats):
-    """Collide sphere i with the up to three nearest rods of one boundary (axes at y = y_axis).
+def _impact(i, nx, ny, nz, ux, s_back, x, v, w, disp, radius, mass, inertia, e, mu, beta0, Lx, stats, overlap):
+    """Walton impact of sphere i with a wall of surface velocity (ux, 0, 0) and normal n (wall -> sphere), then
+    the event-driven position correction dv * s_back [m] (s_back [s] since touch; 0 for none)."""
+    v0 = v[i, 0]
+    v1 = v[i, 1]
+    v2 = v[i, 2]
+    collide_wall(i, nx, ny, nz, ux, 0.0, 0.0, v, w, radius, mass, inertia, e, mu, beta0)
+    if s_back > 0.0:
+        c0 = (v[i, 0] - v0) * s_back
+        c1 = (v[i, 1] - v1) * s_back
+        c2 = (v[i, 2] - v2) * s_back
+        x[i, 0] += c0
+        x[i, 1] += c1
+        x[i, 2] += c2
+        disp[i, 0] += c0
+        disp[i, 1] += c1
+        disp[i, 2] += c2
+        if x[i, 0] >= Lx:
+            x[i, 0] -= Lx
+        elif x[i, 0] < 0.0:
+            x[i, 0] += Lx
+    stats_contact(stats, overlap / radius[i])
+
+
+@njit(cache=True)
+def _rods(i, x, v, w, disp, radius, mass, inertia, species, y_axis, x_first, pitch, ux, key, rod_r, wall_tab,
+          stats, dt, backtrack, Lx):
+    """Collide sphere i with the up to three nearest rods of one boundary (axes at y = y_axis, moving at ux).
 
     Returns 0, or -1 when the sphere's centre is inside a rod (it went through the boundary).
     """
     ri = radius[i]
     k = math.floor((x[i, 0] - x_first) / pitch + 0.5)
     s = species[i]
+    rc = ri + rod_r
     for dk in (-1.0, 0.0, 1.0):
         xa = x_first + (k + dk) * pitch
         dx = x[i, 0] - xa
         dy = x[i, 1] - y_axis
         d2 = dx * dx + dy * dy
-        rc = ri + rod_r
         if d2 >= rc * rc:
             continue
         dist = math.sqrt(d2)
         if dist < rod_r:
             return -1
-        nx = dx / dist
-        ny = dy / dist
-        # approaching the rod surface, in the rod's frame
-        if (v[i, 0] - ux) * nx + v[i, 1] * ny >= 0.0:
+        qx = v[i, 0] - ux            # velocity in the rod's frame (xy plane)
+        qy = v[i, 1]
+        if qx * dx + qy * dy >= 0.0:  # not approaching
             continue
-        overlap = rc - dist
-        collide_wall(i, nx, ny, 0.0, ux, 0.0, 0.0, v, w, radius, mass, inertia,
-                     wall_tab[s, key, 0], wall_tab[s, key, 1], wall_tab[s, key, 2])
-        stats_contact(stats, overlap / ri)
+        s_back = 0.0
+        if backtrack:
+            # |p - q s|^2 = rc^2 for the time s >= 0 since touch (p = (dx, dy) now)
+            a = qx * qx + qy * qy
+            b = qx * dx + qy * dy
+            c = d2 - rc * rc
+            s_back = (b + math.sqrt(max(b * b - a * c, 0.0))) / a
+            if s_back > dt:
+                s_back = 0.0
+            else:
+                dx -= qx * s_back
+                dy -= qy * s_back
+                dist = math.sqrt(dx * dx + dy * dy)
+        _impact(i, dx / dist, dy / dist, 0.0, ux, s_back, x, v, w, disp, radius, mass, inertia,
+                wall_tab[s, key, 0], wall_tab[s, key, 1], wall_tab[s, key, 2], Lx, stats, rc - math.sqrt(d2))
     return 0
 
 
@@ -68,12 +109,22 @@ def stats_contact(stats, rel_overlap):
 
 
 @njit(cache=True)
-def window_walls(i, x, v, w, radius, mass, inertia, species, Y, Z, rod_r, p_s, x0_s, p_c, x0_c_now, U,
-                 wall_tab, stats):
-    """Resolve every contact of sphere i with the window's boundaries (in place).
+def _plane_back(overlap, vn, dt, backtrack):
+    """Time [s] since a sphere approaching a plane at normal speed vn [m/s] touched it (0 if older than dt)."""
+    if not backtrack:
+        return 0.0
+    s_back = overlap / abs(vn)
+    return s_back if s_back <= dt else 0.0
 
-    x0_c_now [m] is the chain phase x0_c + U t at the current time. Returns 0, or -1 if the sphere's centre has
-    left the gap (behind a base plane or a side wall, or inside a rod), i.e. it escaped the domain.
+
+@njit(cache=True)
+def window_walls(i, x, v, w, disp, radius, mass, inertia, species, Y, Z, rod_r, p_s, x0_s, p_c, x0_c_now, U,
+                 wall_tab, stats, dt, backtrack, Lx):
+    """Resolve every contact of sphere i with the window's boundaries (in place: x, v, w, disp).
+
+    x0_c_now [m] is the chain phase x0_c + U t at the current time, dt [s] the step just taken, Lx [m] the
+    period. Returns 0, or -1 if the sphere's centre has left the gap (behind a base plane or a side wall, or
+    inside a rod), i.e. it escaped the domain.
     """
     ri = radius[i]
     y = x[i, 1]
@@ -83,27 +134,30 @@ def window_walls(i, x, v, w, radius, mass, inertia, species, Y, Z, rod_r, p_s, x
         return -1
     reach = ri + rod_r
     if y < reach:
-        if _rods(i, x, v, w, radius, mass, inertia, species, 0.0, x0_s, p_s, 0.0, WALL_STATIONARY, rod_r,
-                 wall_tab, stats) < 0:
+        if _rods(i, x, v, w, disp, radius, mass, inertia, species, 0.0, x0_s, p_s, 0.0, WALL_STATIONARY, rod_r,
+                 wall_tab, stats, dt, backtrack, Lx) < 0:
             return -1
+        y = x[i, 1]
         if y < ri and v[i, 1] < 0.0:
-            collide_wall(i, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, v, w, radius, mass, inertia,
-                         wall_tab[s, 0, 0], wall_tab[s, 0, 1], wall_tab[s, 0, 2])
-            stats_contact(stats, (ri - y) / ri)
+            _impact(i, 0.0, 1.0, 0.0, 0.0, _plane_back(ri - y, v[i, 1], dt, backtrack), x, v, w, disp, radius,
+                    mass, inertia, wall_tab[s, 0, 0], wall_tab[s, 0, 1], wall_tab[s, 0, 2], Lx, stats, ri - y)
     if Y - y < reach:
-        if _rods(i, x, v, w, radius, mass, inertia, species, Y, x0_c_now, p_c, U, WALL_CHAIN, rod_r,
-                 wall_tab, stats) < 0:
+        if _rods(i, x, v, w, disp, radius, mass, inertia, species, Y, x0_c_now, p_c, U, WALL_CHAIN, rod_r,
+                 wall_tab, stats, dt, backtrack, Lx) < 0:
             return -1
+        y = x[i, 1]
         if Y - y < ri and v[i, 1] > 0.0:
-            collide_wall(i, 0.0, -1.0, 0.0, U, 0.0, 0.0, v, w, radius, mass, inertia,
-                         wall_tab[s, 1, 0], wall_tab[s, 1, 1], wall_tab[s, 1, 2])
-            stats_contact(stats, (ri - (Y - y)) / ri)
+            _impact(i, 0.0, -1.0, 0.0, U, _plane_back(ri - (Y - y), v[i, 1], dt, backtrack), x, v, w, disp,
+                    radius, mass, inertia, wall_tab[s, 1, 0], wall_tab[s, 1, 1], wall_tab[s, 1, 2], Lx, stats,
+                    ri - (Y - y))
+    z = x[i, 2]
     if 0.5 * Z - z < ri and v[i, 2] > 0.0:
-        collide_wall(i, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, v, w, radius, mass, inertia,
-                     wall_tab[s, 2, 0], wall_tab[s, 2, 1], wall_tab[s, 2, 2])
-        stats_contact(stats, (ri - (0.5 * Z - z)) / ri)
+        ov = ri - (0.5 * Z - z)
+        _impact(i, 0.0, 0.0, -1.0, 0.0, _plane_back(ov, v[i, 2], dt, backtrack), x, v, w, disp, radius, mass,
+                inertia, wall_tab[s, 2, 0], wall_tab[s, 2, 1], wall_tab[s, 2, 2], Lx, stats, ov)
+    z = x[i, 2]
     if z + 0.5 * Z < ri and v[i, 2] < 0.0:
-        collide_wall(i, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, v, w, radius, mass, inertia,
-                     wall_tab[s, 3, 0], wall_tab[s, 3, 1], wall_tab[s, 3, 2])
-        stats_contact(stats, (ri - (z + 0.5 * Z)) / ri)
+        ov = ri - (z + 0.5 * Z)
+        _impact(i, 0.0, 0.0, 1.0, 0.0, _plane_back(ov, v[i, 2], dt, backtrack), x, v, w, disp, radius, mass,
+                inertia, wall_tab[s, 3, 0], wall_tab[s, 3, 1], wall_tab[s, 3, 2], Lx, stats, ov)
     return 0

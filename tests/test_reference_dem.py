@@ -120,8 +120,14 @@ def _post_impact_psi(g_before, g_after, n):
     return gn, gn2, psi1, psi2
 
 
+# backtrack=True: impacts resolved as at first touch, exact at the default tolerance; False: at the detected
+# overlap, exact only to O(tolerance), so a fine tolerance is used
+MODES = [(True, 0.01, 1e-9), (False, 1e-4, 2e-3)]
+
+
+@pytest.mark.parametrize("backtrack,tol,acc", MODES)
 @pytest.mark.parametrize("angle_deg", [0, 10, 25, 40, 55, 70, 80])
-def test_two_sphere_run_matches_walton(angle_deg):
+def test_two_sphere_run_matches_walton(angle_deg, backtrack, tol, acc):
     """A full run (ballistic flight, detection at a small overlap) reproduces the analytic impact."""
     e, mu, beta0 = 0.93, 0.12, 0.35
     r1, r2 = 1.6e-3, 1.98e-3
@@ -140,13 +146,16 @@ def test_two_sphere_run_matches_walton(angle_deg):
     g0 = contact_velocity(v[0], w[0], r1, v[1], w[1], r2, n)
     pair = np.tile([e, mu, beta0], (1, 1, 1))
     res = simulate(x, v, w, radius, mass, np.zeros(2, int), Box(L, L, L), pair, t_end=0.03,
-                   overlap_tolerance=1e-4)
+                   overlap_tolerance=tol, backtrack=backtrack)
     assert res.ok, res.message
     assert res.stats["collisions"] == 1
     g1 = contact_velocity(res.v[0], res.omega[0], r1, res.v[1], res.omega[1], r2, n)
     gn, gn2, psi1, psi2 = _post_impact_psi(g0, g1, n)
-    assert gn2 == pytest.approx(-e * gn, rel=2e-3, abs=2e-3 * abs(gn))
-    assert psi2 == pytest.approx(walton_psi2(psi1, e, mu, beta0), abs=2e-3 * max(1.0, psi1))
+    assert gn2 == pytest.approx(-e * gn, rel=acc, abs=acc * abs(gn))
+    assert psi2 == pytest.approx(walton_psi2(psi1, e, mu, beta0), abs=acc * max(1.0, psi1))
+    if backtrack:   # event-driven positions: the spheres are where exact hard spheres would be
+        t_touch = (x[0, 0] - xc1[0]) / 0.5
+        np.testing.assert_allclose(res.x[1], x[1] + res.v[1] * (0.03 - t_touch), atol=1e-12)
     np.testing.assert_allclose(mass @ res.v, mass @ v, atol=1e-18)
     L0 = angular_momentum(x, v, w, mass, radius)
     np.testing.assert_allclose(angular_momentum(res.x, res.v, res.omega, mass, radius), L0,
@@ -178,9 +187,10 @@ def _first_rod_contact(x0, v, r, R, axes_x, y_axis, U):
     return best
 
 
+@pytest.mark.parametrize("backtrack,tol,acc", MODES)
 @pytest.mark.parametrize("angle_deg", [0, 15, 30, 45, 60, 70])
 @pytest.mark.parametrize("which", ["stationary", "chain"])
-def test_sphere_rod_run_matches_walton(angle_deg, which):
+def test_sphere_rod_run_matches_walton(angle_deg, which, backtrack, tol, acc):
     """A sphere flying into a rod (at rest, or moving with the chain at U): Walton's wall operator with the
     rod's surface velocity and the cylinder normal, at many angles of incidence, with spin and a z component."""
     e, mu, beta0 = 0.97, 0.22, 0.28
@@ -212,13 +222,17 @@ def test_sphere_rod_run_matches_walton(angle_deg, which):
     g0 = v0 - uw - np.cross(r * w0, n)
     pair, wall = _wall_tables(e, mu, beta0)
     res = simulate(x0.reshape(1, 3), v0.reshape(1, 3), w0.reshape(1, 3), radius, mass, np.zeros(1, int), geo,
-                   pair, wall, t_end=T + 0.002, overlap_tolerance=1e-4)
+                   pair, wall, t_end=T + 0.002, overlap_tolerance=tol, backtrack=backtrack)
     assert res.ok, res.message
     assert res.stats["collisions"] == 1
     g1 = res.v[0] - uw - np.cross(r * res.omega[0], n)
     gn, gn2, psi1, psi2 = _post_impact_psi(g0, g1, n)
-    assert gn2 == pytest.approx(-e * gn, rel=2e-3)
-    assert psi2 == pytest.approx(walton_psi2(psi1, e, mu, beta0), abs=2e-3 * max(1.0, psi1))
+    assert gn2 == pytest.approx(-e * gn, rel=acc)
+    assert psi2 == pytest.approx(walton_psi2(psi1, e, mu, beta0), abs=acc * max(1.0, psi1))
+    if backtrack:
+        x_end = xc + res.v[0] * 0.002
+        x_end[0] %= geo.Lx
+        np.testing.assert_allclose(res.x[0], x_end, atol=1e-12)
 
 
 @pytest.mark.parametrize("angle_deg", [0, 20, 45, 60, 75, 85])
@@ -242,7 +256,7 @@ def test_sphere_side_wall_run_matches_walton(angle_deg, side):
     n = np.array([0.0, 0.0, -float(side)])
     g0 = v0 - np.cross(r * w0, n)
     res = simulate(x0, v0.reshape(1, 3), w0.reshape(1, 3), radius, mass, np.zeros(1, int), geo,
-                   np.tile([0.9, 0.1, 0.3], (1, 1, 1)), wall, t_end=T + 0.002, overlap_tolerance=1e-4)
+                   np.tile([0.9, 0.1, 0.3], (1, 1, 1)), wall, t_end=T + 0.002, overlap_tolerance=0.01)
     assert res.ok, res.message
     assert res.stats["collisions"] == 1
     g1 = res.v[0] - np.cross(r * res.omega[0], n)

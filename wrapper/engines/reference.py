@@ -34,6 +34,7 @@ DEFAULT_KNOBS = {
     "overlap_fail_factor": 10.0,  # stop when an overlap exceeds this multiple of overlap_tolerance
     "collapse_rate": 0.3,         # stop above this many collisions per sphere per step (inelastic collapse)
     "speed_limit_U": 20.0,        # stop when a sphere is faster than this multiple of U (energy without source)
+    "backtrack": True,            # resolve impacts as at first touch (exact binary impacts); false: at the overlap
 }
 
 
@@ -230,6 +231,7 @@ class ReferenceEngine(Engine):
                                gravity=(k["gravity_x"], k["gravity_y"], k["gravity_z"]),
                                overlap_fail_factor=k["overlap_fail_factor"], collapse_rate=k["collapse_rate"],
                                speed_limit=k["speed_limit_U"] * abs(info["U"]) if info["U"] else None,
+                               backtrack=bool(k.get("backtrack", True)),
                                max_chunk=min(info["output_interval_s"], 0.1 * ts))
             finally:
                 if bar is not None:
