@@ -116,6 +116,8 @@ def main(argv=None):
     ap.add_argument("--steps-per-contact", type=float, default=None, help="contact knob (default 50)")
     ap.add_argument("--work", default="/tmp/granseg_bench_track")
     ap.add_argument("--out", default=str(RESULTS / "track_chain.json"))
+    ap.add_argument("--append", action="store_true",
+                    help="add these runs to those already in --out (repeats: ratios use the mean static cost)")
     a = ap.parse_args(argv)
     case = load_case(a.case)
     scene = track_scene(case)
@@ -133,12 +135,20 @@ def main(argv=None):
             runs.append(r)
             print(f"  {r['cpu_per_step_ms']:.3f} ms CPU/step, {r['loop_wall_per_step_ms']:.3f} ms wall/step, "
                   f"overhead {r['overhead_wall_per_pitch_s']:.2f} s/pitch, lost {r['grains_lost']}", flush=True)
-    base = next((r for r in runs if r["design"] == "static"), None)
+    if a.append and Path(a.out).exists():
+        old = json.loads(Path(a.out).read_text())
+        if old.get("case") != case.name or old.get("np") != a.np:
+            raise SystemExit(f"{a.out} holds runs of another case or rank count; drop --append")
+        runs = old["runs"] + runs
+    base = [r for r in runs if r["design"] == "static"]
     if base:
+        b_cpu = float(np.mean([r["cpu_per_step_ms"] for r in base]))
+        b_wall = float(np.mean([r["loop_wall_per_step_ms"] for r in base]))
+        b_over = float(np.mean([r["overhead_wall_per_pitch_s"] for r in base]))
         for r in runs:
-            r["cost_ratio_cpu"] = r["cpu_per_step_ms"] / base["cpu_per_step_ms"]
-            r["cost_ratio_loop_wall"] = r["loop_wall_per_step_ms"] / base["loop_wall_per_step_ms"]
-            r["extra_overhead_per_pitch_s"] = r["overhead_wall_per_pitch_s"] - base["overhead_wall_per_pitch_s"]
+            r["cost_ratio_cpu"] = r["cpu_per_step_ms"] / b_cpu
+            r["cost_ratio_loop_wall"] = r["loop_wall_per_step_ms"] / b_wall
+            r["extra_overhead_per_pitch_s"] = r["overhead_wall_per_pitch_s"] - b_over
     result = {
         "benchmark": "track chain designs (benchmarks/bench_track_chain.py)",
         "case": case.name, "np": a.np, "liggghts": liggghts_version(), "machine": platform.node(),

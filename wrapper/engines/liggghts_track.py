@@ -38,6 +38,7 @@ Chain rod k sits at s_k(t) = (k + 1/2) p + U t (mod n p).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -410,7 +411,8 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     (x, v, omega (N, 3) [m, m/s, rad/s], species (N,), radius (N,) [m]); params: wrapper.contact.HookeParams (None:
     computed from the case and the contact knobs); knobs: track knobs (DEFAULT_KNOBS) plus ``duration_s`` (simulated
     time [s], rounded up to whole pitch times; default t_dagger Y / U) and ``start_cycle`` (pitch cycles already
-    done, for continuing a run; default 0). Writes track.in, track.data, meshes/*.stl; the deck's dumps go to
+    done, for continuing a run; default 0). Writes track.in, track.data, meshes/*.stl, with every path relative to
+    out_dir: run LIGGGHTS with out_dir as the working directory. The deck's dumps go to
     ``knobs['dump_dir']`` (default: a ``dump`` folder beside an ``input`` folder, else inside out_dir).
     Grain i of the state is LIGGGHTS atom i + 1. The derived numbers are returned by `track_deck_info(out_dir)`.
     """
@@ -449,6 +451,11 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
         vtk_dir.mkdir(parents=True, exist_ok=True)
     else:
         vtk_dir = None
+
+    def rel(path):
+        # every path in the deck is relative to its folder: LIGGGHTS runs there (the adapter's workdir), and a
+        # rendered run folder can be copied to a cluster as it is
+        return os.path.relpath(Path(path).resolve(), out_dir)
 
     # ---- grains
     x, rad, sp = _check_state(case, scene, state)
@@ -490,7 +497,7 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
         f = mesh_dir / f"{name}.stl"
         gmesh.write_stl(f, *vf)
         names.append(f.name)
-        return str(f)
+        return rel(f)
 
     def add_static(name, ttype, vf):
         static_meshes.append({"id": f"m_{name}", "file": write(name, vf), "type": ttype})
@@ -536,15 +543,15 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
         contact=_contact_context(params), chain=k["chain"], cl=loop, R_nominal=float(scene.R_inner),
         bounds=[float(b) for b in loop.bounds], steps_per_pitch=steps_per_pitch, dt=dt, n_cycles=n_cycles,
         start_cycle=start_cycle, n_grains=n_grains, n_chain_atoms=nc, spheres_per_rod=m, sphere_dz=dz, ridge=ridge,
-        chain_id0=chain_id0, mid_sphere=m // 2, processors=_processors(knobs.get("processors")), data_file=str(data_file),
+        chain_id0=chain_id0, mid_sphere=m // 2, processors=_processors(knobs.get("processors")), data_file=rel(data_file),
         skin=k["skin"] * float(max(s.radius for s in case.species)), T_CHAIN=T_CHAIN, T_CAMERA=T_CAMERA,
         T_FAR=T_FAR, T_BUMPS=T_BUMPS, Z=Z, residual_accel_mag=gmag,
         residual_accel_dir=(g / gmag if gmag > 0 else g), static_meshes=static_meshes, wall_meshes=wall_meshes,
         chain_mesh=chain_mesh, sections=sections, section_ids=[s["id"] for s in sections],
         slot_lo=[int(v) for v in loop.slot_ranges()[:, 0]], slot_len=[int(v) for v in loop.slot_ranges()[:, 1]],
         rot_period=2.0 * math.pi * loop.Rc / loop.U, thermo_every=int(k["thermo_every"]), lost=k["lost"],
-        dump_every=dump_every, chain_dump_every=chain_dump_every, dump_dir=str(dump_dir), vtk=bool(k["vtk"]), vtk_every=vtk_every,
-        vtk_dir=str(vtk_dir) if vtk_dir else "", restart_file=str(dump_dir / "track.restart"),
+        dump_every=dump_every, chain_dump_every=chain_dump_every, dump_dir=rel(dump_dir), vtk=bool(k["vtk"]), vtk_every=vtk_every,
+        vtk_dir=rel(vtk_dir) if vtk_dir else "", restart_file=rel(dump_dir / "track.restart"),
     )
     deck = out_dir / "track.in"
     deck.write_text(env.get_template("track.j2").render(**ctx))
