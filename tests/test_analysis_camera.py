@@ -59,7 +59,7 @@ def test_fast_spheres_are_not_tracked():
     x = np.array([[0.01, 0.01, Z / 2 - RA], [0.02, 0.02, Z / 2 - RA]])
     sp = np.array([0, 1], np.int8)
     r = np.array([RA, RB])
-    cam = camera()
+    cam = camera(min_count=1)
     cam.accumulate(0.0, x, sp, r, [1, 2])
     # sphere 1 moves 0.5 radius, sphere 2 moves 1.5 radii between images
     x2 = x + np.array([[0.5 * RA, 0, 0], [1.5 * RB, 0, 0]])
@@ -69,6 +69,11 @@ def test_fast_spheres_are_not_tracked():
     a = d[(d.species == "A") & (d["count"] > 0)]
     assert a.u_over_U.iloc[0] == pytest.approx(0.5 * RA * F / U)
     assert d[d.species == "B"]["count"].sum() == 0
+    # with the default min_count a single track gives no statistics rather than a zero spread
+    cam2 = camera()
+    cam2.accumulate(0.0, x, sp, r, [1, 2])
+    cam2.accumulate(1 / F, x2, sp, r, [1, 2])
+    assert cam2.strips.ux_rms_over_U.isna().all()
 
 
 def test_area_fractions_and_eq28_on_a_segregated_image():

@@ -174,6 +174,20 @@ def test_mixture_velocity_eq3_and_temperature_eq4():
     assert np.allclose(mix.T_dagger, T_mix, rtol=0.1)
 
 
+def test_undersampled_slices_give_nan_not_zero_spread():
+    # one sphere in the top slice: density is defined, the velocity spread is not
+    x = np.array([[0.01, 0.3 * Y, 0.0], [0.01, 0.3 * Y + 1e-4, 0.0], [0.02, 0.99 * Y, 0.0]])
+    v = np.array([[0.1, 0, 0], [0.3, 0, 0], [0.5, 0, 0]])
+    frames = [Frame(x, v, np.zeros(3, np.int8), np.full(3, RA))] * 6
+    d = make_prof(n_slices=2, min_count=10).compute(frames).profiles
+    top = d[(d.species == "A") & (d.slice == 1)].iloc[0]
+    low = d[(d.species == "A") & (d.slice == 0)].iloc[0]
+    assert top["count"] == 6 and np.isnan(top.ux_rms_over_U) and np.isnan(top.T_dagger) and top.n > 0
+    assert low.ux_rms_over_U == pytest.approx(0.1 / U)
+    mix = d[(d.species == "mixture") & (d.slice == 1)].iloc[0]
+    assert np.isnan(mix.u_over_U)
+
+
 def test_jackknife_matches_standard_error_for_independent_frames():
     rng = np.random.default_rng(5)
     vals = rng.normal(3.0, 2.0, (400, 1))

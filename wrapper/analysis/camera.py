@@ -42,13 +42,15 @@ class VirtualCamera:
         for the mixture velocity (eq 3); Y : gap [m] for y/Y.
     period : x period [m] for displacements of a periodic window (minimum image), None for the track.
     n_blocks : time blocks for the jackknife errors.
+    min_count : fewest tracked displacements in a strip for its velocity statistics (else NaN).
     strict : if True, images not 1/F apart raise AnalysisError; if False such a gap only breaks the tracking
         (no velocities across it; counted in ``gaps``).
 
     Feed frames in time order, exactly 1/F apart, with ``accumulate(t, x, species, radius, ids)``.
     """
 
-    def __init__(self, edges, x_range, wall_z, depth, F, U, radii, masses, Y, period=None, n_blocks=10, strict=True):
+    def __init__(self, edges, x_range, wall_z, depth, F, U, radii, masses, Y, period=None, n_blocks=10, strict=True,
+                 min_count=10):
         self.edges = np.asarray(edges, dtype=float)
         self.x_lo, self.x_hi = float(x_range[0]), float(x_range[1])
         if self.x_hi <= self.x_lo:
@@ -62,6 +64,7 @@ class VirtualCamera:
         self.period = None if period is None else float(period)
         self.n_blocks = int(n_blocks)
         self.strict = bool(strict)
+        self.min_count = int(min_count)
         self.reset()
 
     @property
@@ -154,10 +157,14 @@ class VirtualCamera:
             a = s["area"] / (nf * self.strip_area[:, None])        # area fraction of projected disks
             mean = s["sv"] / c[..., None]
             var = np.maximum(s["sv2"] / c[..., None] - mean ** 2, 0.0)
+            few = c < self.min_count                                # too few tracks for statistics
+            mean[few] = np.nan
+            var[few] = np.nan
             ctot = c.sum(1)
-            w = c * self.masses[None, :]                            # eq 3 with counts standing for n
+            c_ok = c * ~few
+            w = c_ok * self.masses[None, :]                         # eq 3 with counts standing for n
             u_mix = (w[..., None] * np.nan_to_num(mean)).sum(1) / w.sum(1)[:, None]
-            var_mix = (c[..., None] * np.nan_to_num(var)).sum(1) / ctot[:, None]
+            var_mix = (c_ok[..., None] * np.nan_to_num(var)).sum(1) / c_ok.sum(1)[:, None]
         abar = s["area"].sum(0) / (nf * self.strip_area.sum())
         phi_A, phi_B = relative_number_fraction(a[:, 0], a[:, 1], abar[0], abar[1], *self.radii)
 

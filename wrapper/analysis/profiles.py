@@ -77,12 +77,16 @@ class TransverseProfiles:
     Y : gap width [m] between rod axes (for y/Y); y_theory_offset : (d + r_AB)/2 [m], so y_th = y - offset.
     n_blocks : contiguous time blocks for the jackknife errors.
     nubar : optional (nubar_A, nubar_B) for eq 28; default the mean of this profile over all slices.
+    min_count : fewest centre samples (over all frames) for a slice's velocity statistics and temperature; below
+        it they are NaN (a single sample would give a zero spread). The mixture (eqs 3, 4) then uses the sampled
+        species only, and is NaN if the slice holds fewer than min_count centres in all.
 
     Use ``accumulate(x, v, species, radius)`` once per frame (or ``compute(frames)``), then read ``profiles``
     (tidy DataFrame) and ``steadiness``.
     """
 
-    def __init__(self, edges, cross_section, U, masses, radii, Y, y_theory_offset=0.0, n_blocks=10, nubar=None):
+    def __init__(self, edges, cross_section, U, masses, radii, Y, y_theory_offset=0.0, n_blocks=10, nubar=None,
+                 min_count=10):
         self.edges = np.asarray(edges, dtype=float)
         if self.edges.ndim != 1 or self.edges.size < 2 or np.any(np.diff(self.edges) <= 0):
             raise AnalysisError("edges must be an increasing 1-D array of at least 2 values -- fix: use slice_edges()")
@@ -97,6 +101,7 @@ class TransverseProfiles:
         self.y_theory_offset = float(y_theory_offset)
         self.n_blocks = int(n_blocks)
         self.nubar = nubar
+        self.min_count = int(min_count)
         self.reset()
 
     @property
@@ -183,19 +188,27 @@ class TransverseProfiles:
             var = np.maximum(sums["sv2"] / c[..., None] - mean ** 2, 0.0)   # <u'^2> about the slice mean
             T = m / 3.0 * var.sum(-1)                    # T_alpha = (2/3)(1/2) m <|u'|^2>  [J]
             ntot = n.sum(1)
+            # velocity statistics of a slice need samples: fewer than min_count centres -> NaN (not 0 spread)
+            few = c < self.min_count
+            mean[few] = np.nan
+            var[few] = np.nan
+            T[few] = np.nan
+            ok = ~few
             # eq 3: rho_a nu_a = n_a m_a (centre counts, consistent with the centre-averaged velocities)
-            rho_nu = n * m
+            rho_nu = n * m * ok
             u_mix = (rho_nu[..., None] * np.nan_to_num(mean)).sum(1) / rho_nu.sum(1)[:, None]
-            T_mix = (n * np.nan_to_num(T)).sum(1) / ntot    # eq 4
-            var_mix = (n[..., None] * np.nan_to_num(var)).sum(1) / ntot[:, None]
+            n_ok = n * ok
+            T_mix = (n_ok * np.nan_to_num(T)).sum(1) / n_ok.sum(1)    # eq 4
+            var_mix = (n_ok[..., None] * np.nan_to_num(var)).sum(1) / n_ok.sum(1)[:, None]
             f = n / ntot[:, None]
         nubar_A, nubar_B = self._nubar(sums)
         phi_A, phi_B = relative_number_fraction(nu[:, 0], nu[:, 1], nubar_A, nubar_B, *self.radii)
         eps = 0.5 * (self.masses.sum()) * self.U ** 2    # energy scale m_AB U^2 / 2
         empty = ntot == 0
-        u_mix[empty] = np.nan
-        T_mix[empty] = np.nan
-        var_mix[empty] = np.nan
+        unsampled = c.sum(1) < self.min_count
+        u_mix[unsampled] = np.nan
+        T_mix[unsampled] = np.nan
+        var_mix[unsampled] = np.nan
 
         def cols(a, b, mix):
             return np.stack([a, b, mix], axis=1)
