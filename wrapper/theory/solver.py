@@ -299,11 +299,17 @@ def _continue(prob, stage, s, y, o, log):
             if step < min_step:
                 prob.c[stage] = c
                 done = [st for st in STAGES[:STAGES.index(stage)]]
+                if "volume fraction" in why:
+                    fix = ("the model has no solution below random close packing for these inputs: lower the "
+                           "volume fractions (--nu) or use a less dissipative wall option (e.g. --option "
+                           "bump_friction=sliding_moving)")
+                else:
+                    fix = ("try another wall option (e.g. --option bump_friction=effective_restitution, --option "
+                           "side_walls=sliding), check the volume fractions, or loosen --option tol=1e-4")
                 raise TheoryError(
                     f"kinetic theory did not converge: continuation in '{stage}' stalled at {c:.3f} of the way to "
                     f"the target (stages completed: {done or 'none'}; last failure: {why}; options {o.to_dict()}). "
-                    "Fix: try another wall option (e.g. --option bump_friction=effective_restitution, "
-                    "--option side_walls=sliding), check the volume fractions, or loosen --option tol=1e-4")
+                    f"Fix: {fix}")
             continue
         c = trial
         s, y = sol.x, sol.y
