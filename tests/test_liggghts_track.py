@@ -118,6 +118,9 @@ def test_rendered_deck_has_contacts_pitch_and_chain(case, scene, loop, small_sta
                              tmp_path / "sec").read_text()
     assert "fix grav grains gravity 0.1 vector 0 1 0" in g
     assert g.count("move/mesh mesh m_chain") == 4 and "neigh_modify delay 0\n" in g
+    st = lt.render_track_deck(case, scene, small_state, params, {"duration_s": loop.tau, "chain": "static"},
+                              tmp_path / "static").read_text()
+    assert "fix mv" not in st and "move/mesh" not in st and "meshes m_stationary chainmesh" in st
 
 
 def test_render_rejects_window_scene(case, small_state, tmp_path):
