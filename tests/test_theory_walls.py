@@ -119,3 +119,26 @@ def test_side_walls():
     assert sr[0] == 0 and sr[1] == pytest.approx(0.1 * W.rolling_traction_factor(e, b0))
     assert qr[0] == pytest.approx(-np.sqrt(2 / np.pi) * ((1 - e) + (1 - b0 ** 2) / (1 + e)))
     assert W.side_rolling(0.0, e, b0, 2.0)[1] > qr[0]          # fewer spin fluctuations, less loss
+
+
+def test_smooth_rod_tractions_and_energy_from_simulated_impacts():
+    # Monte Carlo of actual impacts on smooth rods: Maxwellian spheres (Tt = 1, slip xs along +x) hit the exposed
+    # arc uniformly in psi at a rate proportional to the approach speed; each impact reverses the normal velocity
+    # with restitution e. Summed impulses give N and S, the kinetic-energy loss gives D, and the flux of
+    # fluctuation energy into the flow is S v - D (the wall does no work in its own frame).
+    rng = np.random.default_rng(11)
+    n, xs, e = 400_000, 1.3, 0.8
+    psi = rng.uniform(-THETA, THETA, n)
+    k = np.stack([np.sin(psi), np.cos(psi)], axis=1)
+    c = rng.normal(size=(n, 2)) + np.array([xs, 0.0])
+    xn = -(c * k).sum(axis=1)
+    hit = xn > 0
+    rate = np.where(hit, xn, 0.0)                           # flux of spheres through the contact surface
+    c_after = c + ((1 + e) * np.where(hit, xn, 0.0))[:, None] * k
+    impulse_on_wall = c - c_after                           # per unit mass
+    N = np.mean(rate * -impulse_on_wall[:, 1])
+    S = np.mean(rate * impulse_on_wall[:, 0])
+    D = np.mean(rate * 0.5 * ((c ** 2).sum(axis=1) - (c_after ** 2).sum(axis=1)))
+    sn, qn = W.rod_nonlinear(xs, THETA, e)
+    assert S / N == pytest.approx(sn, rel=0.01)
+    assert (S * xs - D) / N == pytest.approx(qn, abs=0.02 * abs(qn) + 0.005)
