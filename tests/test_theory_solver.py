@@ -65,6 +65,29 @@ def test_exact_homogeneous_shear(start):
     assert abs(sm["b_0"]) < 1e-6 and abs(sm["b_Y"]) < 1e-6
 
 
+def test_exact_homogeneous_shear_unequal_walls():
+    # the homogeneous solution also holds with different bumpiness at the two walls: each wall has its own slip
+    # ratio for the common S/P and its own zero-flux restitution
+    e = 0.95
+    p0 = _mono_params(e=e, theta=math.radians(35.0)).with_(theta_Y=math.radians(60.0))
+    g, j = C.G(p0.nu_bar), C.J(p0.nu_bar)
+    ratio = math.sqrt(192 / (5 * math.pi) * g ** 2 * j * (1 - e) / (1 + 4 * g) ** 2)
+    xs, ews = [], []
+    for th in (p0.theta_0, p0.theta_Y):
+        x = brentq(lambda s: W.rod_nonlinear(s, th, 1.0)[0] - ratio, 1e-9, 40)
+        Nh, Sh, Dh = W.rod_integrals(x, th)
+        xs.append(x)
+        ews.append(float(1 - 2 * Sh * x / Dh))
+    K = ratio * (1 + 4 * g) / (0.8 * 2 / math.sqrt(math.pi) * g * j)
+    sqrt_tt = 1.0 / (K * p0.Y_prime / p0.r_AB + xs[0] + xs[1])
+    p = p0.with_(bump_0=WallImpacts.uniform(ews[0]), bump_Y=WallImpacts.uniform(ews[1]))
+    res = solve_params(p, EXACT_OPTS, initial=lambda s: (0.05 + 0.8 * s, 1.3 * sqrt_tt ** 2 + 0 * s,
+                                                         0.3 + 0 * s, 0.5 + 0 * s))
+    assert np.allclose(res.profiles.sqrtT_over_U, sqrt_tt, rtol=1e-5)
+    assert res.summary["slip_0_over_U"] == pytest.approx(xs[0] * sqrt_tt, rel=1e-5)
+    assert res.summary["slip_Y_over_U"] == pytest.approx(xs[1] * sqrt_tt, rel=1e-5)
+
+
 def test_homogeneous_broken_by_wall_restitution():
     # same problem with more dissipative walls: T must fall toward both walls, symmetric about the centre
     e = 0.95

@@ -465,5 +465,6 @@ def _summarise(prob, sol, log):
         "max_residual": max_res, "bc_residual": bc_res, "pressure_variation": P_var,
         "n_nodes": int(sol.x.size), "continuation": [list(c) for c in log],
         "options": o.to_dict(),
+        "params": p.to_dict(),
     }
     return TheoryResult(prof, summary, p, o, sol)
