@@ -785,9 +785,14 @@ class LiggghtsEngine(Engine):
             w = np.column_stack([cols["omegax"], cols["omegay"], cols["omegaz"]])[keep]
             i = run.write_frame(step * dt, x, v, w, (cols["type"][keep] - 1).astype(np.int8), cols["radius"][keep],
                                 ids - 1)
-            vtu = Path(info["vtk_dir"]) / f"liggghts_particles_{step}.vtu"
-            if vtu.exists():
-                vtu.rename(Path(info["vtk_dir"]) / f"particles_{i:06d}.vtu")
+            # LIGGGHTS names VTK dumps by time step (window: liggghts_particles_<step>, track deck:
+            # particles_<step>); the run directory names them by frame
+            for vtu in (Path(info["vtk_dir"]) / f"liggghts_particles_{step}.vtu",
+                        Path(info["vtk_dir"]) / f"particles_{step}.vtu"):
+                target = Path(info["vtk_dir"]) / f"particles_{i:06d}.vtu"
+                if vtu.exists() and vtu != target:
+                    vtu.rename(target)
+                    break
             converted.append(step)
         if not files:
             raise EngineError(f"LIGGGHTS wrote no dump files in {dump_dir}; see {run.log_path}")
