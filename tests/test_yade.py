@@ -11,8 +11,8 @@ from wrapper import contact
 from wrapper.cases import load_case
 from wrapper.errors import EngineError, EngineNotFound, GransegError
 from wrapper.engines import get_engine
-from wrapper.engines.yade import (YadeEngine, replica_impact, run_impacts, run_yade_script, viscel_constants,
-                                  yade_contact_table)
+from wrapper.engines.yade import (YadeEngine, calibrate_rod_pairs, replica_impact, rod_impact_set, run_impacts,
+                                  run_yade_script, viscel_constants, yade_contact_table)
 
 TARGETS = ("A", "B", "bumps", "chain", "camera_side", "far_side")
 
@@ -59,10 +59,11 @@ def _impacts(case, fractions):
 @pytest.mark.yade
 @pytest.mark.parametrize("name", ["test-I", "test-II"])
 def test_single_impacts_reproduce_walton(name, tmp_path):
-    """Real YADE impacts: e within 1 % and sticking-regime beta within 0.03, sphere-sphere, rods and flat walls,
-    each impact touching exactly one body."""
+    """Real YADE impacts on spheres and flat walls: e within 1 % and sticking-regime beta within 0.03, each impact
+    touching exactly one body."""
     case = load_case(name)
-    res = run_impacts(case, _impacts(case, (0.1, 0.3)), tmp_path)
+    specs = [s for s in _impacts(case, (0.1, 0.3)) if s["target"] not in contact.ROD_KEYS]
+    res = run_impacts(case, specs, tmp_path)
     bad = []
     for r in res:
         target = r.get("other") or contact.TYPE_KEYS[r["mat"]]
@@ -71,6 +72,39 @@ def test_single_impacts_reproduce_walton(name, tmp_path):
             bad.append((r["sphere"], target, round(r["psi1"], 3), r["e"], imp.e, r["beta"], imp.beta0,
                         r["max_contacts"]))
     assert not bad, bad
+
+
+@pytest.mark.yade
+@pytest.mark.parametrize("name", ["test-I", "test-II"])
+def test_rod_impacts_after_calibration(name, tmp_path):
+    """Faceted rods: after the YADE-side correction, e averaged over impact positions is within 1 % of Table 1
+    and beta within 0.03; single impacts scatter (two facets touched at once) but stay within 6 % / 0.08."""
+    case = load_case(name)
+    offsets, history = calibrate_rod_pairs(case, {}, tmp_path / "cal")
+    assert set(offsets) == {(a, b) for a in ("A", "B") for b in contact.ROD_KEYS}
+    res = run_impacts(case, rod_impact_set(case), tmp_path / "check", rod_offsets=offsets)
+    for a in ("A", "B"):
+        for b in contact.ROD_KEYS:
+            imp = case.impact(a, b)
+            sel = [r for r in res if r["sphere"] == a and contact.TYPE_KEYS[r["mat"]] == b]
+            e = np.array([r["e"] for r in sel])
+            beta = np.array([r["beta"] for r in sel])
+            assert abs(e.mean() - imp.e) < 0.01 * imp.e, (a, b, e.mean())
+            assert abs(beta.mean() - imp.beta0) < 0.03, (a, b, beta.mean())
+            assert np.abs(e - imp.e).max() < 0.06 * imp.e and np.abs(beta - imp.beta0).max() < 0.08
+
+
+def test_rod_offsets_shift_the_replica_targets():
+    """The rod correction only moves rod pairs, in the direction asked."""
+    case = load_case("test-II")
+    base, _, _ = yade_contact_table(case)
+    moved, _, _ = yade_contact_table(case, rod_offsets={("A", "bumps"): (0.01, 0.1)})
+    for p0, p1 in zip(base, moved):
+        if (p0.a, p0.b) == ("A", "bumps"):
+            assert p1.e_replica == pytest.approx(p0.e + 0.01, abs=1e-6)
+            assert p1.beta_replica == pytest.approx(p0.beta0 + 0.1, abs=1e-6)
+        else:
+            assert (p1.tc, p1.en, p1.et) == (p0.tc, p0.en, p0.et)
 
 
 @pytest.mark.yade

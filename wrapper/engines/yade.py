@@ -186,8 +186,11 @@ def yade_pair_settings(e, mu, beta0, meff, m_yade, kn, dt, psi_cal):
                 beta_replica=b_r, beta0_used=target)
 
 
-def yade_contact_table(case, knobs=None):
+def yade_contact_table(case, knobs=None, rod_offsets=None):
     """Per-pair ViscElMat settings for a case, and the time step.
+
+    rod_offsets: {(a, b): (de, dbeta)} shifts of the replica's targets for rod pairs, from `calibrate_rod_pairs`
+    (YADE's faceted rods give two contacts at once, which the replica does not know about).
 
     Stiffness follows the same hard-sphere-like criterion as the LIGGGHTS backend (wrapper.contact: largest overlap
     `overlap_fraction` of the smaller radius at `impact_speed_factor` * U, or a prescribed `contact_time`), with the
@@ -220,8 +223,9 @@ def yade_contact_table(case, knobs=None):
         ma = sp[p.a].mass
         m_yade = ma * sp[p.b].mass / (ma + sp[p.b].mass) if p.b in sp else 0.5 * ma
         psi_cal = PSI_CAL_FRACTION * _contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)
-        s = yade_pair_settings(imp.e, imp.mu_f, imp.beta0, p.meff, m_yade, kn, dt, psi_cal)
-        if abs(s["beta0_used"] - imp.beta0) > 1e-9:
+        de, db = (rod_offsets or {}).get((p.a, p.b), (0.0, 0.0))
+        s = yade_pair_settings(min(imp.e + de, 0.999), imp.mu_f, imp.beta0 + db, p.meff, m_yade, kn, dt, psi_cal)
+        if abs(s["beta0_used"] - (imp.beta0 + db)) > 1e-9:
             notes.append(f"{p.a}-{p.b}: beta0 = {imp.beta0} is outside what ViscElMat reaches here; "
                          f"using {s['beta0_used']:.4f}")
         w0 = math.sqrt(kn / p.meff)
@@ -349,19 +353,20 @@ def impact_outcome(rec, spec, radii):
     return float(e), float(beta), float(np.linalg.norm(gt0) / abs(g0 @ n))
 
 
-def run_impacts(case, impacts, workdir, knobs=None, vn=None):
+def run_impacts(case, impacts, workdir, knobs=None, vn=None, rod_strips=None, rod_offsets=None):
     """Run a batch of single impacts in one YADE process and measure e and beta of each.
 
     impacts: list of dicts with keys sphere ("A"/"B"), target ("A"/"B" for a free sphere at rest, or a wall key:
-    "bumps"/"chain" -> rod (GridConnection cylinder) of diameter case.cell.d, "camera_side"/"far_side" -> flat facet), psi1 [-]
-    (|g_t|/|g_n| before impact), optional phi [rad] (azimuth of the normal in the xy plane, default pi/2) and, for
+    "bumps"/"chain" -> faceted hemi-cylinder rod of diameter case.cell.d, "camera_side"/"far_side" -> flat facet), psi1 [-]
+    (|g_t|/|g_n| before impact), optional phi [rad] (azimuth of the normal in the xy plane, default pi/2), for a
+    rod z [m] (impact point along the rod axis, |z| < 5 r), and, for
     a flat wall, box (True: thin Box panels, as in the window; False: facets) and edge_offset [m]: hit two
     coplanar panels this far from their shared edge (default: one panel). vn: normal approach speed [m/s] (default 2U).
     Returns list of dicts: the spec plus e, beta, psi1, max_contacts (largest number of simultaneous contacts).
     """
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
-    pairs, dt, _ = yade_contact_table(case, knobs)
+    pairs, dt, _ = yade_contact_table(case, knobs, rod_offsets=rod_offsets)
     sp = {s.name: s for s in case.species}
     radii = {k: s.radius for k, s in sp.items()}
     vn = 2.0 * case.U if vn is None else float(vn)
@@ -380,8 +385,9 @@ def run_impacts(case, impacts, workdir, knobs=None, vn=None):
             spec.update(target="sphere", other=target, contact=origin.tolist())
         elif target in _contact.ROD_KEYS:
             R = 0.5 * case.cell.d
-            spec.update(target="rod", axis=origin.tolist(), rod_radius=R,
-                        contact=(origin + R * n).tolist(), mat=YADE_MATERIALS.index(target))
+            z = np.array([0.0, 0.0, float(im.get("z", 0.0))])
+            spec.update(target="rod", axis=origin.tolist(), rod_radius=R, gap=0.0,
+                        contact=(origin + R * n + z).tolist(), mat=YADE_MATERIALS.index(target))
         elif target in _contact.WALL_KEYS:
             spec.update(target="plane", contact=origin.tolist(), mat=YADE_MATERIALS.index(target),
                         edge_offset=im.get("edge_offset"), box=bool(im.get("box", False)))
@@ -391,7 +397,9 @@ def run_impacts(case, impacts, workdir, knobs=None, vn=None):
     t_max = max(p.t_contact for p in pairs)
     steps = int(math.ceil((6.0 * dt + 2.5 * t_max) / dt))
     ctx = _contact_context(case, pairs)
+    strips = int(rod_strips or YadeEngine.default_knobs["rod_strips"])
     script = render_template("impact.py.j2", impacts=specs, dt=dt, steps=steps, out_file="impacts_out.json",
+                             rod_strips=strips,
                              species={k: (radii[k], YADE_MATERIALS.index(k)) for k in radii},
                              script_name="impact.py", yade_version="2023.02a",
                              **ctx)
@@ -403,6 +411,62 @@ def run_impacts(case, impacts, workdir, knobs=None, vn=None):
         e, beta, psi1 = impact_outcome(rec, spec, radii)
         out.append({**spec, "e": e, "beta": beta, "psi1": psi1, "max_contacts": rec["max_contacts"]})
     return out
+
+
+def rod_impact_set(case, rod_strips=None, psi_fraction=PSI_CAL_FRACTION):
+    """Impacts that sample a faceted rod uniformly: both species against every rod key, normals spread over one
+    strip (5 azimuths) at 5 points along the axis (the strips' diagonals sweep across the strip along z), psi_1 =
+    psi_fraction of Walton's crossover. Returns a list of impact dicts for `run_impacts`."""
+    n = int(rod_strips or YadeEngine.default_knobs["rod_strips"])
+    r_min = min(s.radius for s in case.species)
+    out = []
+    for sp in ("A", "B"):
+        for rod in _contact.ROD_KEYS:
+            imp = case.impact(sp, rod)
+            psi = psi_fraction * _contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)
+            for f in (0.1, 0.3, 0.5, 0.7, 0.9):
+                for z in (-4.0, -2.0, 0.0, 2.0, 4.0):
+                    out.append(dict(sphere=sp, target=rod, psi1=psi, phi=0.5 * math.pi + (f - 0.5) * math.pi / n,
+                                    z=z * r_min))
+    return out
+
+
+def calibrate_rod_pairs(case, knobs, workdir, iterations=2):
+    """Correct the rod-pair settings on YADE itself: run `rod_impact_set`, compare the mean e and beta of each
+    sphere-rod pair with Walton's targets and shift the replica's targets by the difference; repeat.
+
+    Returns (offsets {(a, b): (de, dbeta)}, history: list of per-iteration dicts {pair: (mean e, mean beta)}).
+    """
+    k = YadeEngine().resolve_knobs(knobs)
+    offsets, prev = {}, {}
+    history = []
+    specs = rod_impact_set(case, k["rod_strips"])
+    for it in range(iterations + 1):
+        res = run_impacts(case, specs, Path(workdir) / f"iter{it}", knobs=k, rod_strips=k["rod_strips"],
+                          rod_offsets=offsets)
+        means = {}
+        for key in {(r["sphere"], s["target"]) for r, s in zip(res, specs)}:
+            sel = [r for r, s in zip(res, specs) if (r["sphere"], s["target"]) == key]
+            means[key] = (float(np.mean([r["e"] for r in sel])), float(np.mean([r["beta"] for r in sel])),
+                          float(np.std([r["e"] for r in sel])), float(np.std([r["beta"] for r in sel])))
+        history.append({f"{a}-{b}": v for (a, b), v in means.items()})
+        if it == iterations:
+            break
+        new = {}
+        for (a, b), (em, bm, _, _) in means.items():
+            imp = case.impact(a, b)
+            de, db = offsets.get((a, b), (0.0, 0.0))
+            if (a, b) in prev:      # secant: YADE's mean responds to the replica's target with a gain != 1
+                (de0, db0), (em0, bm0) = prev[(a, b)]
+                ge = (em - em0) / (de - de0) if abs(de - de0) > 1e-12 and abs(em - em0) > 1e-9 else 1.0
+                gb = (bm - bm0) / (db - db0) if abs(db - db0) > 1e-12 and abs(bm - bm0) > 1e-9 else 1.0
+                ge, gb = min(max(ge, 0.2), 5.0), min(max(gb, 0.2), 5.0)
+            else:
+                ge = gb = 1.0
+            new[(a, b)] = (de + (imp.e - em) / ge, db + (imp.beta0 - bm) / gb)
+            prev[(a, b)] = ((de, db), (em, bm))
+        offsets = new
+    return offsets, history
 
 
 # ---------------------------------------------------------------- the engine adapter
@@ -418,6 +482,8 @@ class YadeEngine(Engine):
         "np": 1,                  # YADE threads (-j N)
         "n_frames": 100,          # output frames over the run (ignored if output_interval is set)
         "output_interval": None,  # time between frames [s]
+        "rod_strips": 16,         # facet strips per rod half-circle (edges on the cylinder)
+        "rod_calibration": True,  # correct rod-pair settings on YADE impacts before the run (about 10 s)
         "panel_fraction": 0.45,   # wall panel length / Lx (must stay below 0.5: YADE's periodic collider)
         "vtk": True,              # write vtk/particles_NNNNNN.vtu for each frame
         "max_overlap_fraction": 0.2,  # abort if any overlap exceeds this fraction of the smaller radius
@@ -455,7 +521,10 @@ class YadeEngine(Engine):
         if not 0.0 < frac < 0.5:
             raise GransegError(f"setting 'panel_fraction' = {frac}: wall panels must be shorter than half the "
                                "periodic length (YADE's periodic collider); fix: use a value in (0, 0.5), e.g. 0.25")
-        pairs, dt, notes = yade_contact_table(case, k)
+        rod_offsets, rod_history = {}, []
+        if k["rod_calibration"]:
+            rod_offsets, rod_history = calibrate_rod_pairs(case, k, run.input_dir / "rod_calibration")
+        pairs, dt, notes = yade_contact_table(case, k, rod_offsets=rod_offsets)
         n_steps = max(1, int(round(duration_s / dt)))
         if k["output_interval"]:
             frame_every = max(1, int(round(float(k["output_interval"]) / dt)))
@@ -490,11 +559,14 @@ class YadeEngine(Engine):
             d=scene.d, U=scene.U, y_off=0.5 * (Ly - scene.Y), z_off=0.5 * Lz, dt=dt, n_steps=n_steps,
             frame_every=frame_every, out_dir="yade_out", max_overlap=float(k["max_overlap_fraction"]) * r_min,
             stationary_x=[float(v) for v in scene.stationary_x], chain_x0=[float(v) for v in scene.chain_x0],
-            n_panels=int(math.ceil(1.0 / frac)), spheres_file="input/spheres.npy", **ctx)
+            n_panels=int(math.ceil(1.0 / frac)), spheres_file="input/spheres.npy", rod_strips=int(k["rod_strips"]),
+            **ctx)
         (inp / "window.py").write_text(script)
         (inp / "contacts.json").write_text(json.dumps(
             {"dt": dt, "notes": notes, "pairs": [asdict(p) for p in pairs],
-             "psi_cal_fraction": PSI_CAL_FRACTION}, indent=1))
+             "psi_cal_fraction": PSI_CAL_FRACTION,
+             "rod_offsets": {f"{a}-{b}": v for (a, b), v in rod_offsets.items()},
+             "rod_calibration_history": rod_history}, indent=1))
         run.update(yade={"dt": dt, "n_steps": n_steps, "frame_every": frame_every, "threads": threads,
                          "notes": notes, "script": "input/window.py"})
         return inp / "window.py"
