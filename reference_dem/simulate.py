@@ -32,9 +32,10 @@ from .walls import window_walls
 
 # stats vector layout (float64)
 # S_BLK_*: collisions and steps of the current collapse-test block (carried across calls of advance)
-# S_TAU: time since the last list build [s]
-S_STEPS, S_PP, S_WALL, S_OVL_SUM, S_OVL_MAX, S_REBUILDS, S_SLIDING, S_BLK_COLL, S_BLK_STEPS, S_TAU = range(10)
-N_STATS = 10
+# S_TAU: time since the last list build [s]; S_PERSIST: sphere pairs that touched before the current step
+S_STEPS, S_PP, S_WALL, S_OVL_SUM, S_OVL_MAX, S_REBUILDS, S_SLIDING, S_BLK_COLL, S_BLK_STEPS, S_TAU, S_PERSIST = \
+    range(11)
+N_STATS = 11
 
 OK, FAIL_OVERLAP, FAIL_ESCAPE, FAIL_SPEED, FAIL_COLLAPSE, FAIL_NONFINITE, FAIL_ENERGY = range(7)
 STATUS_NAMES = {OK: "ok", FAIL_OVERLAP: "overlap", FAIL_ESCAPE: "escape", FAIL_SPEED: "speed",
@@ -270,18 +271,19 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             dist = math.sqrt(dd)
             rmin = radius[i] if radius[i] < radius[j] else radius[j]
             ov = (rs - dist) / rmin
-            s_back = 0.0
-            if backtrack:
-                # time s since touch: |d - u s| = r_i + r_j (ballistic flight traced back)
-                a = u0 * u0 + u1 * u1 + u2 * u2
-                s_back = (b + math.sqrt(max(b * b - a * (dd - rs * rs), 0.0))) / a
-                if s_back > dt:          # touched before this step: persistent contact, use the present
-                    s_back = 0.0
-                else:
-                    d0 -= u0 * s_back
-                    d1 -= u1 * s_back
-                    d2 -= u2 * s_back
-                    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            # time s since touch: |d - u s| = r_i + r_j (ballistic flight traced back)
+            a = u0 * u0 + u1 * u1 + u2 * u2
+            s_back = (b + math.sqrt(max(b * b - a * (dd - rs * rs), 0.0))) / a
+            if s_back > dt:              # touched before this step: a persistent (multi-body) contact
+                s_back = 0.0
+                stats[S_PERSIST] += 1.0
+            elif not backtrack:
+                s_back = 0.0
+            else:                        # normal at touch
+                d0 -= u0 * s_back
+                d1 -= u1 * s_back
+                d2 -= u2 * s_back
+                dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             si = species[i]
             sj = species[j]
             vi0 = v[i, 0]
@@ -450,8 +452,15 @@ def kinetic_energy(v, omega, mass, radius):
     return 0.5 * float(np.sum(mass * np.sum(v * v, axis=1)) + np.sum(inertia * np.sum(omega * omega, axis=1)))
 
 
-def _failure_message(status, culprit, value, knobs):
+def _failure_message(status, culprit, value, knobs, persistent=0.0):
     tol = knobs["overlap_tolerance"]
+    if status == FAIL_OVERLAP and persistent > 0.05:
+        return (f"overlap reached {value:.3g} of the smaller radius, past min(overlap_fail_factor x tolerance, "
+                f"{MAX_OVERLAP}) = {min(knobs['overlap_fail_factor'] * tol, MAX_OVERLAP):.3g} (sphere {culprit}), "
+                f"with {100 * persistent:.0f} % of the sphere impacts between spheres already in contact: the "
+                "packing is clustering (inelastic collapse) or jammed, and a smaller time step will not cure it",
+                "overlap_fail_factor", "raise e or lower the volume fraction of the case; raising overlap_fail_factor "
+                "only lets the overlaps grow further")
     if status == FAIL_OVERLAP:
         return (f"overlap reached {value:.3g} of the smaller radius, past min(overlap_fail_factor x tolerance, "
                 f"{MAX_OVERLAP}) = {min(knobs['overlap_fail_factor'] * tol, MAX_OVERLAP):.3g} (sphere {culprit})",
@@ -593,6 +602,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
                     collisions_wall=int(st[S_WALL]), sliding_pp=int(st[S_SLIDING]),
                     mean_overlap=float(st[S_OVL_SUM] / ncol) if ncol else 0.0, max_overlap=float(st[S_OVL_MAX]),
                     list_rebuilds=int(st[S_REBUILDS]), wall_time_s=wall,
+                    persistent_contacts=int(st[S_PERSIST]),
                     particle_steps_per_s=float(st[S_STEPS] * N / wall) if wall > 0 else 0.0,
                     collisions_per_s=float(ncol / wall) if wall > 0 else 0.0, n_spheres=N, t=t,
                     dt_mean=float((t - t0) / st[S_STEPS]) if st[S_STEPS] else 0.0)
@@ -626,7 +636,8 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     st["kinetic_energy_initial_J"] = e0
     if status == OK:
         return Result(t, x, v, w, "ok", "", st)
-    what, knob, advice = _failure_message(status, culprit, value, knobs)
+    persistent = stats[S_PERSIST] / stats[S_PP] if stats[S_PP] else 0.0
+    what, knob, advice = _failure_message(status, culprit, value, knobs, persistent)
     st["failure"] = STATUS_NAMES[status]
     st["failure_knob"] = knob
     st["failure_advice"] = advice

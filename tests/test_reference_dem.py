@@ -328,7 +328,7 @@ def test_deterministic():
     np.testing.assert_array_equal(a.v, b.v)
 
 
-def test_overlap_failure_names_the_tolerance():
+def test_overlap_failure_names_the_knob():
     r = np.array([1.6e-3, 1.6e-3])
     m = sphere_mass(r)
     x = np.array([[0.010, 0.01, 0.01], [0.010 + 2 * 1.6e-3 * 0.8, 0.01, 0.01]])   # 20 % overlap, approaching
@@ -336,7 +336,8 @@ def test_overlap_failure_names_the_tolerance():
     res = simulate(x, v, np.zeros((2, 3)), r, m, np.zeros(2, int), Box(0.03, 0.03, 0.03),
                    np.tile([0.9, 0.1, 0.3], (1, 1, 1)), t_end=0.01)
     assert res.status == "overlap"
-    assert "overlap_fail_factor" in res.message and res.stats["failure_knob"] == "overlap_tolerance"
+    # the pair touched before the run started: reported as a persistent contact, not a time-step problem
+    assert "already in contact" in res.message and res.stats["failure_knob"] == "overlap_fail_factor"
 
 
 def test_escape_and_collapse_and_speed_are_detected():
