@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from wrapper.cases import load_case
+from wrapper.contact import TYPE_KEYS
 from wrapper.engines.liggghts import run_impacts
 
 pytestmark = pytest.mark.liggghts
@@ -59,3 +60,25 @@ def test_stl_rods_as_in_the_window(name, tmp_path):
         assert sel[0]["e"] == pytest.approx(sel[0]["e_target"], rel=0.01)
         betas = np.array([r["beta"] for r in sel[1:]])
         assert abs(betas.mean() - sel[0]["beta0_target"]) < 0.03, (a, b, betas)
+
+
+def test_replay_matches_liggghts_impact_by_impact(impacts):
+    """`contact.simulate_hooke_impact`, the replay the calibration root-finds on, reproduces each real LIGGGHTS
+    impact (same step phase) -- the basis of trusting the calibrated numbers. Exact for the flat walls at every
+    incidence; for curved contacts (spheres, rods) the contact normal turns by about v_t tc / (r1 + r2), which the
+    1-D replay ignores, so those are compared nearly head-on only."""
+    import math
+    from wrapper.contact import simulate_hooke_impact
+    case, res, params = impacts
+    for r in res:
+        if r["b"] not in ("camera_side", "far_side") and r["psi1"] > 0.05:
+            continue
+        i, j = TYPE_KEYS.index(r["a"]), TYPE_KEYS.index(r["b"])
+        w0 = math.sqrt(params.kn[i, j] / params.meff[i, j])
+        # the impact deck starts at a gap of half a contact time at the impact speed
+        phase = 0.5 * (params.tc[i, j] - math.pi / w0) / params.dt
+        e, beta, _ = simulate_hooke_impact(params.kn[i, j], params.kt[i, j], params.gamman[i, j],
+                                           params.gammat[i, j], params.mu[i, j], params.meff[i, j], params.v_ref,
+                                           r["psi1"] * params.v_ref, params.dt, phase)
+        assert r["e"] == pytest.approx(e, abs=2e-3), (r["a"], r["b"], r["psi1"])
+        assert r["beta"] == pytest.approx(beta, abs=0.01), (r["a"], r["b"], r["psi1"])

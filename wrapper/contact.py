@@ -11,8 +11,10 @@ matrices of LIGGGHTS' `pair_style gran model hooke/stiffness tangential history`
   smaller sphere radius at 2U) or a prescribed contact time tc;
 * gamman from e (damped linear oscillator);
 * kt = (2/7) kn, so the tangential oscillator (mass (2/7) meff for solid spheres) has the normal frequency;
-* gammat root-found so that the sticking-regime tangential restitution equals beta0 (and gamman refined so e is
-  exact), both on a replay of LIGGGHTS' own integration of one impact (`simulate_hooke_impact`);
+* gammat root-found so that the sticking-regime tangential restitution equals beta0, gamman refined so e is
+  exact, and the friction given to LIGGGHTS fitted so the sliding branch is Walton's -- all on a replay of
+  LIGGGHTS' own integration of one impact (`simulate_hooke_impact`, checked impact by impact against real runs in
+  tests/test_liggghts_impacts.py);
 * dt = min(tc) / steps_per_contact.
 
 Atom/wall types shared by every LIGGGHTS deck (`TYPE_KEYS`, 1-based in LIGGGHTS):
@@ -184,7 +186,8 @@ def simulate_hooke_impact(kn, kt, gamman, gammat, mu, meff, vn, vt, dt, phase=0.
     ends when the overlap vanishes. kn, kt [N/m]; gamman, gammat [1/s]; meff [kg]; vn, vt [m/s] (vn > 0,
     approaching); dt [s]; phase [steps] shifts where the contact falls between steps.
 
-    The replay reproduces real LIGGGHTS impacts to about 0.003 in beta (tests/test_contact.py); its value is that
+    The replay reproduces real LIGGGHTS impacts on flat walls to within 0.01 in beta and 0.002 in e
+    (tests/test_liggghts_impacts.py); its value is that
     the spring-dashpot loses the tangential spring energy where Fn crosses zero at the end of a damped contact
     (the Coulomb cap vanishes there), which the analytic `sticking_beta` ignores (0.10 instead of 0.14 for
     ceramic on aluminium, e = 0.61). That loss happens in the last step or two, so beta of strongly damped
