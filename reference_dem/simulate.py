@@ -7,12 +7,15 @@ Each step (paper, section 3):
 2. ballistic flight of every sphere (plus an optional residual gravity), periodic wrap;
 3. every pair of the Verlet list that overlaps and approaches collides with Walton's operator
    (collision.py); then every sphere against the walls and rods (walls.py). Pairs and walls are visited in a
-   fixed order, so a run is deterministic.
+   fixed order, so a run is deterministic;
+4. with backtrack (default) each impact is resolved as at first touch, traced back along the ballistic flight,
+   and the spheres are moved on as an event-driven simulation would have them (walls.py explains).
 The Verlet list (grid.py) is rebuilt only when the next step could bring an unlisted pair into contact (a
 displacement criterion relative to the mean shear, see advance); dt is also capped by the skin.
 
 Failure detection (status codes, each message names the knob to change):
-overlap past overlap_fail_factor x tol, a centre leaving the gap (escape), a speed above speed_limit
+overlap past min(overlap_fail_factor x tol, 0.5) (told apart: a time-step problem, or clustering/jamming when
+many impacts are between spheres already in contact), a centre leaving the gap (escape), a speed above speed_limit
 (energy growing without a source), a collision rate above collapse_rate per sphere per step (inelastic
 collapse), non-finite values, and (fully periodic box, no gravity) kinetic energy rising.
 
@@ -52,7 +55,8 @@ def approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
     While the Verlet list is valid only listed pairs can touch, and their approach speed is at most
     |v_i - v_j|; only spheres within skin of a boundary can reach it, with approach speed at most
     |v - u_wall| (in the xy plane for the rods and base planes, |v_z| for a side wall). This is about 1.5-2x
-    tighter than 2 max|v| (or max|v| + U) and keeps every overlap below tol r_small.
+    tighter than 2 max|v| (or max|v| + U); dt = tol r_small / bound keeps the overlap closed in one step below
+    tol r_small.
     """
     g2 = 0.0
     for k in range(npairs):
@@ -138,8 +142,7 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     lo, L (3,) [m] and periodic (3,) int64 describe the domain (grid.py); for the window (is_window = 1) also
     Y, Z [m], rod_r [m], pitches p_s, p_c [m], phases x0_s, x0_c [m] (chain axis at x0_c + U t), U [m/s].
     disp (N, 3) [m] is the displacement since the last list build, y0 (N,) [m] the y at the build; pairs/npairs the
-    Verlet list; vmax [m/s]
-    an upper bound of the current speeds; overlap_fail [-] the largest allowed overlap / smaller radius;
+    Verlet list; vmax [m/s] an upper bound of the current speeds; overlap_fail [-] the largest allowed overlap / smaller radius;
     collapse_rate [collisions per sphere per step]; speed_limit [m/s]; backtrack (1/0): resolve impacts as at
     first touch (see walls.py) or at the detected overlap. stats (N_STATS,) is accumulated.
     Returns (t, vmax, pairs, npairs, status, culprit index, culprit value).
