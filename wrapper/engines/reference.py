@@ -182,9 +182,11 @@ class ReferenceEngine(Engine):
                     time_scale=case.time_scale, **geom)
         run.update(reference=info)
         return path
+
     def execute(self, run, progress=True):
         """Run the simulation in-process; frames (and VTK) are written as the run goes."""
         from reference_dem import Window, simulate
+        from ..rundir import Frame
         info = run.record.get("reference")
         if not info:
             raise EngineError(f"{run.path}: no reference DEM input recorded; run write_input first")
@@ -203,13 +205,12 @@ class ReferenceEngine(Engine):
             from tqdm import tqdm
             bar = tqdm(total=round(duration / ts, 3), unit="t+", desc="reference", mininterval=0.5,
                        bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} t+ [{elapsed}<{remaining}{postfix}]")
-        frames = [0]
+        sp8 = species.astype(np.int8)
 
         def on_output(t, x, v, w, st):
-            i = run.write_frame(t, x, v, w, species.astype(np.int8), radius, ids)
+            i = run.write_frame(t, x, v, w, sp8, radius, ids)
             if k["vtk"] and i % every == 0:
-                run.write_vtk_particles(i, run.frame(i))
-            frames[0] += 1
+                run.write_vtk_particles(i, Frame(t, x, v, w, sp8, radius, ids))
             return False
 
         def on_progress(t, st):
