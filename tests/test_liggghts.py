@@ -231,3 +231,23 @@ def test_cli_deck_renders_without_running(tmp_path, capsys):
     assert main(["deck", "test-I", "--engine", "liggghts", "--out", str(tmp_path / "bad"),
                  "--set", "overlap_fraction=0.5"]) == 2
     assert "overlap_fraction" in capsys.readouterr().err
+
+
+@pytest.mark.liggghts
+@pytest.mark.parametrize("knobs, dv", [
+    ({"residual_accel": "50 0 0"}, lambda t: 50.0 * t),
+    ({"residual_jitter": 50.0, "residual_jitter_period": 0.004, "residual_jitter_dir": "1 0 0"},
+     lambda t: 50.0 * 0.004 / (2 * np.pi) * (1 - np.cos(2 * np.pi * t / 0.004))),
+])
+def test_residual_acceleration_accelerates_the_bed(case, tmp_path, knobs, dv):
+    """Grains at rest gain the mean velocity the residual acceleration (constant or sinusoidal g-jitter, here
+    exaggerated and along the periodic x) gives them before they touch the (static) rods."""
+    from wrapper.geometry import window_scene
+    from wrapper.initial import make_initial_state
+    from wrapper.runner import run
+    state = make_initial_state(case, window_scene(case), seed=10007)
+    state = dataclasses.replace(state, v=np.zeros_like(state.v), omega=np.zeros_like(state.omega))
+    rd = run(case, "liggghts", "window", t_dagger=0.025, out=tmp_path / "acc", seed=10007, state=state,
+             progress=False, knobs=dict(knobs, window_chain="static", vtk=False))
+    f = rd.frame(-1)
+    assert f.v[:, 0].mean() == pytest.approx(dv(f.t), rel=0.01)

@@ -453,7 +453,10 @@ WINDOW_KNOBS = {
     "vtk": True,                # write LIGGGHTS .vtu/.vtk dumps of grains and meshes
     "vtk_every_frames": 10,     # one VTK dump every this many frames
     "restart_every_frames": 20,  # one restart file every this many frames
-    "residual_accel": "0 0 0",  # residual acceleration ax ay az [m/s^2] (KC-135 jitter ~ 0.1), off by default
+    "residual_accel": "0 0 0",  # constant residual acceleration ax ay az [m/s^2] (KC-135 ~ 0.1), off by default
+    "residual_jitter": 0.0,     # amplitude of a sinusoidal g-jitter [m/s^2] (KC-135: +-0.1), off by default
+    "residual_jitter_period": 1.0,   # its period [s]
+    "residual_jitter_dir": "0 1 0",  # its direction (normalised), default across the gap
     "skin": 0.5,                # neighbour skin in units of the larger radius [-]
     "timeout": None,            # wall-clock limit of one LIGGGHTS run [s]
     "mesh_n_arc": 8,            # facets per rod half circle (wrapper.geometry.mesh)
@@ -504,6 +507,18 @@ def resolve_window_knobs(knobs=None):
     if isinstance(k["vtk"], str):
         k["vtk"] = k["vtk"].lower() in ("1", "true", "yes", "on")
     k["residual_accel"] = _vector3(k["residual_accel"], "residual_accel")
+    k["residual_jitter_dir"] = _vector3(k["residual_jitter_dir"], "residual_jitter_dir")
+    try:
+        k["residual_jitter"] = float(k["residual_jitter"])
+    except (TypeError, ValueError):
+        raise GransegError(f"knob 'residual_jitter' = {k['residual_jitter']!r} must be an amplitude in m/s^2; "
+                           "fix: e.g. --set residual_jitter=0.1") from None
+    if k["residual_jitter"] < 0:
+        raise GransegError("knob 'residual_jitter' must be >= 0 (an amplitude); fix: e.g. --set residual_jitter=0.1")
+    k["residual_jitter_period"] = _pos_number(k, "residual_jitter_period")
+    if k["residual_jitter"] > 0 and not np.linalg.norm(k["residual_jitter_dir"]) > 0:
+        raise GransegError("knob 'residual_jitter_dir' must be a non-zero vector; fix: e.g. --set "
+                           "residual_jitter_dir='0 1 0'")
     if k["window_chain"] not in ("moving", "static"):
         raise GransegError(f"knob 'window_chain' = {k['window_chain']!r}; fix: use 'moving' (default) or 'static' "
                            "(benchmark baseline only)")
@@ -607,6 +622,9 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
         skin=knobs["skin"] * rmax, chain_stl=str(chain_stl), stationary_stl=str(stat_stl),
         T_CHAIN=type_index("chain"), T_BUMPS=type_index("bumps"), T_CAMERA=type_index("camera_side"),
         T_FAR=type_index("far_side"), accel_mag=gmag, accel_dir=tuple(g / gmag) if gmag > 0 else (0.0, 0.0, 0.0),
+        jitter_amp=knobs["residual_jitter"], jitter_period=knobs["residual_jitter_period"],
+        jitter_dir=tuple(np.array(knobs["residual_jitter_dir"]) / (np.linalg.norm(knobs["residual_jitter_dir"])
+                                                                   or 1.0)),
         thermo_every=thermo_every, chain_moving=knobs["window_chain"] == "moving", dump_dir=str(dump_dir),
         vtk_dir=str(vtk_dir), restart_dir=str(restart_dir))
     deck = out_dir / ("window.in" if restart_file is None else f"window_continue_{start_step}.in")
