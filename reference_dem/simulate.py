@@ -461,9 +461,10 @@ def _failure_message(status, culprit, value, knobs, persistent=0.0):
         return (f"overlap reached {value:.3g} of the smaller radius, past min(overlap_fail_factor x tolerance, "
                 f"{MAX_OVERLAP}) = {min(knobs['overlap_fail_factor'] * tol, MAX_OVERLAP):.3g} (sphere {culprit}), "
                 f"with {100 * persistent:.0f} % of the sphere impacts between spheres already in contact: the "
-                "packing is clustering (inelastic collapse) or jammed, and a smaller time step will not cure it",
-                "overlap_fail_factor", "raise e or lower the volume fraction of the case; raising overlap_fail_factor "
-                "only lets the overlaps grow further")
+                "packing is clustering (inelastic collapse) or jammed, not a time-step error",
+                "overlap_tolerance", "it and overlap_fail_factor set the overlap limit; raising either only lets "
+                "the overlaps grow further and lowering it does not cure clustering: raise e or lower the volume "
+                "fraction of the case")
     if status == FAIL_OVERLAP:
         return (f"overlap reached {value:.3g} of the smaller radius, past min(overlap_fail_factor x tolerance, "
                 f"{MAX_OVERLAP}) = {min(knobs['overlap_fail_factor'] * tol, MAX_OVERLAP):.3g} (sphere {culprit})",

@@ -337,7 +337,8 @@ def test_overlap_failure_names_the_knob():
                    np.tile([0.9, 0.1, 0.3], (1, 1, 1)), t_end=0.01)
     assert res.status == "overlap"
     # the pair touched before the run started: reported as a persistent contact, not a time-step problem
-    assert "already in contact" in res.message and res.stats["failure_knob"] == "overlap_fail_factor"
+    assert "already in contact" in res.message and res.stats["failure_knob"] == "overlap_tolerance"
+    assert "volume fraction" in res.stats["failure_advice"]
 
 
 def test_escape_and_collapse_and_speed_are_detected():
