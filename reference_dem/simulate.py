@@ -276,7 +276,8 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             ov = (rs - dist) / rmin
             # time s since touch: |d - u s| = r_i + r_j (ballistic flight traced back)
             a = u0 * u0 + u1 * u1 + u2 * u2
-            s_back = (b + math.sqrt(max(b * b - a * (dd - rs * rs), 0.0))) / a
+            # positive root of a s^2 - 2 b s + c = 0 (c < 0, b < 0), in the form free of cancellation
+            s_back = (dd - rs * rs) / (b - math.sqrt(max(b * b - a * (dd - rs * rs), 0.0)))
             if s_back > dt:              # touched before this step: a persistent (multi-body) contact
                 s_back = 0.0
                 stats[S_PERSIST] += 1.0

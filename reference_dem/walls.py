@@ -87,7 +87,7 @@ def _rods(i, x, v, w, disp, radius, mass, inertia, species, y_axis, x_first, pit
             a = qx * qx + qy * qy
             b = qx * dx + qy * dy
             c = d2 - rc * rc
-            s_back = (b + math.sqrt(max(b * b - a * c, 0.0))) / a
+            s_back = c / (b - math.sqrt(max(b * b - a * c, 0.0)))   # positive root, no cancellation
             if s_back > dt:
                 s_back = 0.0
             else:
