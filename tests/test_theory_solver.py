@@ -169,3 +169,14 @@ def test_cli_theory(tmp_path, capsys):
     df = pd.read_csv(out)
     assert {"y_over_Y", "u_over_U", "sqrtT_over_U", "phi_A", "phi_B"} <= set(df.columns)
     assert main(["theory", "test-II", "--option", "nonsense", "--out", str(out)]) == 2
+
+
+def test_hemispherical_bumps_option():
+    case = load_case("test-II")
+    rods = solve_window(case, options=TheoryOptions(bump_friction="effective_restitution")).summary
+    hemi = solve_window(case, options=TheoryOptions(bump_friction="effective_restitution",
+                                                    bump_shape="hemispheres")).summary
+    assert hemi["converged"] and hemi["options"]["bump_shape"] == "hemispheres"
+    assert abs(hemi["slip_Y_over_U"] - rods["slip_Y_over_U"]) > 1e-3
+    with pytest.raises(TheoryError, match="hemispheres"):
+        solve_window(case, options=TheoryOptions(bump_friction="sliding", bump_shape="hemispheres"))

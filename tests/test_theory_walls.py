@@ -142,3 +142,41 @@ def test_smooth_rod_tractions_and_energy_from_simulated_impacts():
     sn, qn = W.rod_nonlinear(xs, THETA, e)
     assert S / N == pytest.approx(sn, rel=0.01)
     assert (S * xs - D) / N == pytest.approx(qn, abs=0.02 * abs(qn) + 0.005)
+
+
+@pytest.mark.parametrize("theta", [np.radians(30), np.radians(55), np.radians(85)])
+def test_hemisphere_integrals_closed_forms(theta):
+    x = np.array([0.0, 0.3, 1.0, 2.5])
+    Nh, Sh, Dh = W.hemisphere_integrals(x, theta)
+    assert np.allclose(Nh, 0.5 * (1 + np.sin(theta) ** 2 / 4 * x ** 2), rtol=1e-10)
+    h = 1e-6
+    slope = W.hemisphere_nonlinear(h, theta, 1.0)[0] / h
+    assert slope == pytest.approx(np.sqrt(2 / np.pi) * W.phi_s(theta), rel=1e-8)
+    for e in (1.0, 0.8):
+        assert W.hemisphere_linear(0.0, theta, e)[1] == pytest.approx(W.hemisphere_nonlinear(0.0, theta, e)[1],
+                                                                      rel=1e-10, abs=1e-14)
+        sn, qn = W.hemisphere_nonlinear(0.02, theta, e)
+        sl, ql = W.hemisphere_linear(0.02, theta, e)
+        assert sl == pytest.approx(sn, rel=1e-3) and abs(ql - qn) < (1 - e + 1e-3) * 0.02 ** 2
+
+
+def test_hemisphere_integrals_vs_monte_carlo_impacts():
+    # spheres hitting smooth hemispherical caps: contact points uniform in area on the cap (weight sin psi), rate
+    # proportional to the approach speed; impulses and energy loss as in the rod test
+    rng = np.random.default_rng(5)
+    n, xs, e, theta = 500_000, 1.1, 0.85, np.radians(50)
+    cos_psi = rng.uniform(np.cos(theta), 1.0, n)           # uniform in area on the cap
+    sin_psi = np.sqrt(1 - cos_psi ** 2)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    k = np.stack([sin_psi * np.cos(phi), cos_psi, sin_psi * np.sin(phi)], axis=1)
+    c = rng.normal(size=(n, 3)) + np.array([xs, 0.0, 0.0])
+    xn = -(c * k).sum(axis=1)
+    rate = np.maximum(xn, 0.0)
+    c_after = c + ((1 + e) * rate)[:, None] * k
+    imp = c - c_after
+    N = np.mean(rate * -imp[:, 1])
+    S = np.mean(rate * imp[:, 0])
+    D = np.mean(rate * 0.5 * ((c ** 2).sum(axis=1) - (c_after ** 2).sum(axis=1)))
+    sn, qn = W.hemisphere_nonlinear(xs, theta, e)
+    assert S / N == pytest.approx(sn, rel=0.015)
+    assert (S * xs - D) / N == pytest.approx(qn, abs=0.02 * abs(qn) + 0.005)

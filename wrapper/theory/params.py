@@ -151,6 +151,8 @@ class TheoryOptions:
     """Modelling options; each [G] choice of theory_notes.md is one named field.
 
     wall_form: "nonlinear" (full rod integrals, default) | "linear" (small-slip forms).
+    bump_shape [G]: "rods" (hemi-cylinders, the cell's bumps; default) | "hemispheres" (sphere bumps at both walls;
+        with "sliding_moving" the moving wall falls back to effective restitution, there is no sliding form).
     bump_friction [G]: "sliding_moving" (default: b at the moving wall, a at the stationary one, where slips are
         small; fits the reference-DEM Test II window best, docs/theory.md) | "effective_restitution" (a:
         e_w - (pi/2) mu_w at both walls) | "sliding" (b at both walls) | "frictionless".
@@ -166,6 +168,7 @@ class TheoryOptions:
     tol: solve_bvp relative residual tolerance; max_nodes: mesh limit; n_out: rows of the output profile.
     """
     wall_form: str = "nonlinear"
+    bump_shape: str = "rods"
     bump_friction: str = "sliding_moving"
     side_walls: str = "sliding"
     side_flux: str = "mfix"
@@ -178,7 +181,7 @@ class TheoryOptions:
     max_nodes: int = 20000
     n_out: int = 101
 
-    CHOICES = {"wall_form": W.WALL_FORMS, "bump_friction": W.BUMP_FRICTION, "side_walls": W.SIDE_WALLS,
+    CHOICES = {"wall_form": W.WALL_FORMS, "bump_shape": W.BUMP_SHAPES, "bump_friction": W.BUMP_FRICTION, "side_walls": W.SIDE_WALLS,
                "side_flux": W.SIDE_FLUX, "grain_friction": ("effective_restitution", "none"),
                "mixing": ("local", "mean"), "number_density": ("paper", "exact"),
                "nu_domain": ("as_given", "rescale")}

@@ -101,11 +101,11 @@ class _Problem:
         imp, theta = (p.bump_0, p.theta_0) if which == 0 else (p.bump_Y, p.theta_Y)
         fr = o.bump_friction
         if fr == "sliding_moving":
-            fr = "sliding" if which == 1 else "effective_restitution"
+            fr = "sliding" if which == 1 and o.bump_shape == "rods" else "effective_restitution"
         wA, wB = self.weights(f)
         sn = qn = 0.0
         for k, wk in enumerate((wA, wB)):
-            a, b = W.bump_wall(x, theta, imp.e[k], imp.mu[k], fr, o.wall_form)
+            a, b = W.bump_wall(x, theta, imp.e[k], imp.mu[k], fr, o.wall_form, shape=o.bump_shape)
             sn, qn = sn + wk * a, qn + wk * b
         return sn, qn
 

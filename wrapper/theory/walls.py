@@ -28,6 +28,7 @@ BUMP_FRICTION = ("effective_restitution", "sliding", "sliding_moving", "friction
 WALL_FORMS = ("nonlinear", "linear")
 SIDE_WALLS = ("sliding", "rolling", "auto", "none")
 SIDE_FLUX = ("mfix", "maxwellian")
+BUMP_SHAPES = ("rods", "hemispheres")
 
 
 # --------------------------------------------------------------------------- Gaussian moments [D]
@@ -119,7 +120,49 @@ def rod_sliding(x, theta, e_w, mu_w, n_gauss=32):
     return (Sh + m * Nh) / den, (Sh * x - 0.5 * (1.0 - e_w) * Dh + 1.75 * mu_w ** 2 * (1.0 + e_w) * Dh) / den
 
 
-def bump_wall(x, theta, e_w, mu_w, friction="effective_restitution", form="nonlinear", n_gauss=32):
+# --------------------------------------------------------------------------- hemispherical bumps [D]
+def hemisphere_integrals(x, theta, n_gauss=24, n_phi=32):
+    """Nh, Sh, Dh of a wall of smooth hemispherical bumps [D] (theory_notes.md): contact normal
+    k = (sin psi cos phi, cos psi, sin psi sin phi), psi in [0, theta], weight sin psi dpsi dphi / (pi sin^2 theta),
+    alpha = -x sin(psi) cos(phi) / sqrt 2; same integrands as the rods. Gauss-Legendre in psi, trapezoid in phi
+    (periodic). x any shape, theta scalar [rad]."""
+    x = np.asarray(x, dtype=float)
+    t, w = _gauss_legendre(n_gauss)
+    psi = 0.5 * theta * (t + 1.0)
+    wpsi = 0.5 * theta * w * np.sin(psi)
+    phi = 2.0 * np.pi * np.arange(n_phi) / n_phi
+    wgt = (wpsi[:, None] * (2.0 * np.pi / n_phi)) / (np.pi * np.sin(theta) ** 2)       # (n_gauss, n_phi)
+    sp, cp = np.sin(psi)[:, None], np.cos(psi)[:, None]
+    alpha = -x[..., None, None] * sp * np.cos(phi) / np.sqrt(2.0)
+    e2 = E2(alpha)
+    Nh = np.sum(wgt * cp * e2, axis=(-2, -1))
+    Sh = -np.sum(wgt * sp * np.cos(phi) * e2, axis=(-2, -1))
+    Dh = np.sum(wgt * E3(alpha), axis=(-2, -1))
+    return Nh, Sh, Dh
+
+
+def phi_s(theta):
+    """Phi_s = (2/3)(1 - cos theta)(2 + cos theta)/(1 + cos theta), small-slip traction factor of hemispheres [D]."""
+    c = np.cos(theta)
+    return 2.0 / 3.0 * (1.0 - c) * (2.0 + c) / (1.0 + c)
+
+
+def hemisphere_nonlinear(x, theta, e_w):
+    """Smooth hemispherical bumps, full forms [D]: SN = Sh/Nh, QN = [Sh x - (1 - e_w) Dh/2]/Nh."""
+    Nh, Sh, Dh = hemisphere_integrals(x, theta)
+    return Sh / Nh, (Sh * x - 0.5 * (1.0 - e_w) * Dh) / Nh
+
+
+def hemisphere_linear(x, theta, e_w):
+    """Smooth hemispherical bumps, small-slip forms [D] (the rods' expansion repeated for the cap weight):
+    SN = sqrt(2/pi) Phi_s x, QN = sqrt(2/pi) [Phi_s (1 - 3/4 (1 - e_w)) x^2 - 2 (1 - e_w)/(1 + cos theta)]."""
+    x = np.asarray(x, dtype=float)
+    ps = phi_s(theta)
+    return (SQRT_2_PI * ps * x,
+            SQRT_2_PI * (ps * (1.0 - 0.75 * (1.0 - e_w)) * x * x - 2.0 * (1.0 - e_w) / (1.0 + np.cos(theta))))
+
+
+def bump_wall(x, theta, e_w, mu_w, friction="effective_restitution", form="nonlinear", n_gauss=32, shape="rods"):
     """SN, QN of one bumpy rod wall for sphere-rod impacts (e_w, mu_w) (Table 1).
 
     friction [G]:
@@ -127,7 +170,20 @@ def bump_wall(x, theta, e_w, mu_w, friction="effective_restitution", form="nonli
       "sliding" (b): rod_sliding (valid for x >> 1 only);
       "frictionless": smooth-rod forms with e_w (friction ignored).
     form: "nonlinear" (full integrals, default) or "linear" (small-slip limit; not defined with "sliding").
+    shape [G]: "rods" (hemi-cylinders along z, the cell's bumps) or "hemispheres" (sphere bumps).
     """
+    if shape == "hemispheres":
+        if friction == "sliding":
+            raise TheoryError("option bump_shape='hemispheres' has no sliding form -- fix: use "
+                              "bump_friction=effective_restitution or frictionless with hemispheres")
+        e = e_w - 0.5 * np.pi * mu_w if friction == "effective_restitution" else e_w
+        if friction not in ("effective_restitution", "frictionless"):
+            raise TheoryError(f"unknown bump_friction {friction!r}; use one of {BUMP_FRICTION}")
+        if form not in WALL_FORMS:
+            raise TheoryError(f"unknown wall_form {form!r}; use one of {WALL_FORMS}")
+        return hemisphere_nonlinear(x, theta, e) if form == "nonlinear" else hemisphere_linear(x, theta, e)
+    if shape != "rods":
+        raise TheoryError(f"unknown bump_shape {shape!r}; use one of {BUMP_SHAPES}")
     if friction == "sliding":
         if form != "nonlinear":
             raise TheoryError("option bump_friction='sliding' needs wall_form='nonlinear' (the sliding forms are "
