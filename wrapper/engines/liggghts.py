@@ -692,8 +692,8 @@ class LiggghtsEngine(Engine):
 
     @property
     def default_knobs(self):
-        from . import liggghts_track as lt
-        k = dict(lt.DEFAULT_KNOBS)
+        lt = _track_module()
+        k = dict(lt.DEFAULT_KNOBS) if lt else {}
         k.update(WINDOW_KNOBS)
         k.update(CONTACT_KNOBS)
         return k
@@ -708,8 +708,9 @@ class LiggghtsEngine(Engine):
         resolve_window_knobs(k)
         from ..contact import resolve_knobs as resolve_contact
         resolve_contact(_contact_knobs(k))
-        from .liggghts_track import resolve_track_knobs
-        resolve_track_knobs(k)
+        lt = _track_module()
+        if lt:
+            lt.resolve_track_knobs(k)
         return k
 
     def version(self):
@@ -722,6 +723,9 @@ class LiggghtsEngine(Engine):
         wk = resolve_window_knobs(knobs)
         dump_dir = run.path / "dump"
         if scene.kind == "track":
+            if _track_module() is None:
+                raise GransegError("the LIGGGHTS track deck (wrapper/engines/liggghts_track.py) is not available in "
+                                   "this build; use --scene window")
             from .liggghts_track import render_track_deck, track_deck_info
             tk = dict(knobs or {})
             tk.update(duration_s=duration_s, dump_dir=str(dump_dir))
@@ -863,6 +867,16 @@ class LiggghtsEngine(Engine):
             raise
         run.finish("complete", "", {"extend_wall_s": time.perf_counter() - t0})
         return run
+
+
+def _track_module():
+    """wrapper.engines.liggghts_track (the full-track deck), or None if it cannot be imported: the window scene must
+    not depend on it."""
+    try:
+        from . import liggghts_track
+    except ImportError:
+        return None
+    return liggghts_track
 
 
 def _contact_knobs(knobs):
