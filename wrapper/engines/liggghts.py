@@ -874,7 +874,7 @@ def _track_module():
     not depend on it."""
     try:
         from . import liggghts_track
-    except ImportError:
+    except Exception:   # noqa: BLE001 -- a broken track module must not stop window runs
         return None
     return liggghts_track
 
