@@ -1,7 +1,8 @@
 """Throughput of the YADE backend on the Test II window: particle-steps per second with 1 and 2 threads.
 
 With --impacts, instead measure single impacts (every sphere-body pair of both cases, psi_1 from 0.1 to 3 times
-Walton's sticking/sliding crossover) and write benchmarks/results/yade_impacts.json: the calibration chart data.
+Walton's sticking/sliding crossover; rods after their YADE-side correction, hit at azimuth pi/2,
+on the edge between two facet strips) and write benchmarks/results/yade_impacts.json: the calibration chart data.
 
 Runs the real adapter (`granseg run --engine yade --scene window`) for a short duration from the same initial
 state, reads the steps and wall time YADE measured around `O.run` (start-up and output conversion excluded) and
@@ -73,7 +74,7 @@ def main(argv=None):
 def impacts(out):
     """Single impacts of every pair of both paper cases; prints e and beta against Walton's targets."""
     from wrapper import contact
-    from wrapper.engines.yade import run_impacts
+    from wrapper.engines.yade import calibrate_rod_pairs, run_impacts
     fractions = (0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.5, 3.0)
     rows = []
     for name in ("test-I", "test-II"):
@@ -86,7 +87,8 @@ def impacts(out):
                     specs.append(dict(sphere=s, target=t, box=True,
                                       psi1=f * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)))
         with tempfile.TemporaryDirectory() as tmp:
-            res = run_impacts(case, specs, tmp)
+            offsets, _ = calibrate_rod_pairs(case, {}, Path(tmp) / "rods")   # as write_input does before a run
+            res = run_impacts(case, specs, tmp, rod_offsets=offsets)
         for spec, r in zip(specs, res):
             imp = case.impact(spec["sphere"], spec["target"])
             beta_w = float(contact.walton_beta(r["psi1"], imp.e, imp.mu_f, imp.beta0))

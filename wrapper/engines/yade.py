@@ -483,7 +483,8 @@ class YadeEngine(Engine):
         "n_frames": 100,          # output frames over the run (ignored if output_interval is set)
         "output_interval": None,  # time between frames [s]
         "rod_strips": 16,         # facet strips per rod half-circle (edges on the cylinder)
-        "rod_calibration": True,  # correct rod-pair settings on YADE impacts before the run (about 10 s)
+        "rod_calibration": True,  # correct rod-pair settings on YADE impacts before the run (about 12 s)
+        "verlet_fraction": 0.1,   # collider bound enlargement / smallest radius (YADE's default 0.5 is 5x slower)
         "panel_fraction": 0.45,   # wall panel length / Lx (must stay below 0.5: YADE's periodic collider)
         "vtk": True,              # write vtk/particles_NNNNNN.vtu for each frame
         "max_overlap_fraction": 0.2,  # abort if any overlap exceeds this fraction of the smaller radius
@@ -521,6 +522,9 @@ class YadeEngine(Engine):
         if not 0.0 < frac < 0.5:
             raise GransegError(f"setting 'panel_fraction' = {frac}: wall panels must be shorter than half the "
                                "periodic length (YADE's periodic collider); fix: use a value in (0, 0.5), e.g. 0.25")
+        if not 0.0 < float(k["verlet_fraction"]) <= 1.0:
+            raise GransegError(f"setting 'verlet_fraction' = {k['verlet_fraction']}: needs a value in (0, 1] "
+                               "(collider bound enlargement / smallest radius); fix: use 0.1")
         rod_offsets, rod_history = {}, []
         if k["rod_calibration"]:
             rod_offsets, rod_history = calibrate_rod_pairs(case, k, run.input_dir / "rod_calibration")
@@ -560,6 +564,7 @@ class YadeEngine(Engine):
             frame_every=frame_every, out_dir="yade_out", max_overlap=float(k["max_overlap_fraction"]) * r_min,
             stationary_x=[float(v) for v in scene.stationary_x], chain_x0=[float(v) for v in scene.chain_x0],
             n_panels=int(math.ceil(1.0 / frac)), spheres_file="input/spheres.npy", rod_strips=int(k["rod_strips"]),
+            verlet_fraction=float(k["verlet_fraction"]),
             **ctx)
         (inp / "window.py").write_text(script)
         (inp / "contacts.json").write_text(json.dumps(
