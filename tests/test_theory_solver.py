@@ -180,3 +180,16 @@ def test_hemispherical_bumps_option():
     assert abs(hemi["slip_Y_over_U"] - rods["slip_Y_over_U"]) > 1e-3
     with pytest.raises(TheoryError, match="hemispheres"):
         solve_window(case, options=TheoryOptions(bump_friction="sliding", bump_shape="hemispheres"))
+
+
+def test_cli_nu_from_run(tmp_path, capsys):
+    # a real (short) reference-DEM window run provides the measured volume fractions
+    from wrapper.runner import run as run_engine
+    rd = tmp_path / "run"
+    run_engine(load_case("test-II"), "reference", "window", t_dagger=1.0, out=str(rd), seed=1, progress=False)
+    out = tmp_path / "t.csv"
+    assert main(["theory", "test-II", "--nu-from", str(rd), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "volume fractions measured in" in text
+    assert pd.read_csv(out).nu.gt(0).all()
+    assert main(["theory", "test-II", "--nu-from", str(rd), "--nu", "0.2", "0.05", "--out", str(out)]) == 2

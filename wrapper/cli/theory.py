@@ -1,8 +1,9 @@
-"""`granseg theory CASE [--option KEY=VALUE ...] [--nu NU_A NU_B] --out FILE`: kinetic-theory profiles of the
+"""`granseg theory CASE [--option KEY=VALUE ...] [--nu NU_A NU_B | --nu-from RUN_DIR] --out FILE`: kinetic-theory profiles of the
 fully developed window (paper section 2) as a tidy CSV, with the wall summary printed and saved beside it."""
 from __future__ import annotations
 
 from ..cases import load_case
+from ..errors import GransegError
 from ..theory import TheoryOptions, solve_window
 from ._common import add_case_argument
 
@@ -38,6 +39,11 @@ def register(sub):
     p.add_argument("--nu", nargs=2, type=float, metavar=("NU_A", "NU_B"),
                    help="species volume fractions (e.g. measured from a run), as fractions; default the case's "
                         "window values (nu_window)")
+    p.add_argument("--nu-from", metavar="RUN_DIR",
+                   help="take the species volume fractions measured in a run directory (mean over the averaged "
+                        "frames, fractions of the Y x Z box; see --option nu_domain)")
+    p.add_argument("--t-from", type=float, metavar="T_DAGGER",
+                   help="with --nu-from: average frames from this t-dagger on (default: the analysis default)")
     p.add_argument("--out", required=True, help="output CSV path")
     p.set_defaults(func=_run)
 
@@ -45,7 +51,20 @@ def register(sub):
 def _run(args):
     opts = TheoryOptions.from_strings(args.option)
     case = load_case(args.case)
-    res = solve_window(case, nu=tuple(args.nu) if args.nu else None, options=opts)
+    nu = tuple(args.nu) if args.nu else None
+    if args.nu_from:
+        if nu is not None:
+            raise GransegError("give either --nu or --nu-from, not both")
+        from ..analysis import run_profiles          # only needed here; keeps `granseg theory` light otherwise
+        meta = run_profiles(args.nu_from, t_from_dagger=args.t_from).meta
+        nu = (float(meta["nubar_A"]), float(meta["nubar_B"]))
+        print(f"volume fractions measured in {args.nu_from}: nu_A = {nu[0]:.4f}, nu_B = {nu[1]:.4f}")
+        from ..rundir import RunDir
+        run_case = RunDir.open(args.nu_from).case
+        if run_case.digest() != case.digest():
+            print(f"note: the run was made with case '{run_case.name}' ({run_case.digest()}), which differs from "
+                  f"'{case.name}' ({case.digest()}); the theory uses '{case.name}'")
+    res = solve_window(case, nu=nu, options=opts)
     csv, js = res.to_csv(args.out)
     s = res.summary
     print(f"kinetic theory, case {case.name}: nu_A, nu_B = {s['nu_species'][0]:.4f}, {s['nu_species'][1]:.4f}")

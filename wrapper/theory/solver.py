@@ -191,7 +191,7 @@ class _Problem:
         y[0] = sq * (e["x0"] + e["K"] * self.lam * s)
         y[1] = math.log(e["th"])
         y[2] = 0.0
-        y[3] = self.ratio_easy * self.P_ref / self.P_ref
+        y[3] = self.ratio_easy          # S / P_ref, and P = P_ref in the homogeneous state
         y[4] = p.fbar_A
         y[5] = p.nu_bar
         y[6] = p.nu_bar * s
