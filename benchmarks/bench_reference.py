@@ -104,6 +104,25 @@ def main(argv=None):
         out["full_tdagger_250"] = r
         print(f"t+ = 250 window run: wall {r['wall_s']:.1f} s, cpu {r['cpu_s']:.1f} s, "
               f"{r['particle_steps_per_s_wall']:.3g} p-steps/s (wall)")
+    # same window in serial LIGGGHTS (moving chain), if its benchmark has been run on this machine
+    lig_path = Path(__file__).parent / "results" / "liggghts_window.json"
+    if lig_path.exists():
+        rows = [r for r in json.loads(lig_path.read_text()).get("rows", [])
+                if r.get("case") == case.name and r.get("ranks") == 1 and r.get("chain") == "moving"]
+        if rows:
+            lig = rows[0]
+            a = out["sizes"][0]
+            ref_sim_per_hour = 3600.0 * t_end / a["wall_s"]
+            out["vs_liggghts"] = dict(
+                liggghts_particle_steps_per_s=lig["particle_steps_per_s"], liggghts_dt_s=lig["dt_s"],
+                liggghts_simulated_s_per_wall_hour=lig["simulated_s_per_wall_hour"],
+                reference_simulated_s_per_wall_hour=ref_sim_per_hour,
+                particle_steps_ratio_wall=a["particle_steps_per_s_wall"] / lig["particle_steps_per_s"],
+                dt_ratio=a["dt_mean"] / lig["dt_s"],
+                time_to_solution_ratio=ref_sim_per_hour / lig["simulated_s_per_wall_hour"])
+            v = out["vs_liggghts"]
+            print(f"vs serial LIGGGHTS ({lig_path.name}): p-steps/s x{v['particle_steps_ratio_wall']:.2f} (wall), "
+                  f"dt x{v['dt_ratio']:.0f}, simulated time per wall hour x{v['time_to_solution_ratio']:.0f}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1))
     print(f"wrote {args.out}")
