@@ -17,9 +17,11 @@ form of theory_notes.md: b = r_AB Q / (2 kappa T), f = SN sqrt(pi Tt / 2)).
 
 Continuation starts from an exact homogeneous simple shear (theory_notes.md, "An exact solution"): both rod walls
 are given the restitution that makes their energy flux vanish at the homogeneous slip, no segregation and no side
-walls. Three stages then move to the target, each a homotopy parameter c in [0, 1] with adaptive steps:
-"bump walls" (wall functions blended from the zero-flux walls to the target ones), "segregation" (the bracket of
-eq 24 scaled by c), "side walls" (the side-wall terms scaled by c).
+walls; if the rods cannot carry the homogeneous stress ratio S/P of the target grains, the grain dissipation
+(1 - e) starts lower. Four stages then move to the target, each a homotopy parameter c in [0, 1] with adaptive
+steps (halved on failure down to 1/512): "grain dissipation" (1 - e raised to the target), "bump walls" (wall
+functions blended from the zero-flux walls to the target ones), "segregation" (the bracket of eq 24 scaled by c),
+"side walls" (the side-wall terms scaled by c). Intermediate steps use tol max(tol, 1e-4), the target tol.
 """
 from __future__ import annotations
 
