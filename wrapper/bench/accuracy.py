@@ -159,8 +159,8 @@ def accuracy_sweep(case, out_dir, points=DEFAULT_POINTS, t_dagger=3.0, t_from=1.
         if impacts:
             try:
                 row["impact_e_err"], row["impact_beta_err"] = _impact_errors(case, p, out_dir / "impacts" / f"p{k:02d}")
-            except GransegError as exc:
-                row["message"] = f"impacts: {exc}"
+            except Exception as exc:     # an auxiliary measurement: record why, keep the sweep's runs
+                row["message"] = f"impacts failed: {type(exc).__name__}: {exc}"
     df = pd.DataFrame(rows)
     df["pareto"] = pareto_front(df)
     return df
