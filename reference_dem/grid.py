@@ -1,9 +1,8 @@
 """Neighbour search: a cell list that builds a Verlet pair list with a skin (numba kernels).
 
-The pair list holds every unordered pair whose centre distance is below r_i + r_j + skin. It stays valid until some
-sphere has moved more than skin/2 since the build (then two spheres may have closed the skin between them), so
-the stepping loop rebuilds it only then (hard_sphere_facts.md: about every 40 steps at skin = 0.2 r_small, and
-3-6x faster than a cell list rebuilt every step).
+The pair list holds every unordered pair whose centre distance is below r_i + r_j + skin. It stays valid until two
+spheres may have closed the skin between them; the stepping loop (simulate.advance) decides when to rebuild, from
+the displacements since the build (a cell list rebuilt every step is 3-6x slower, hard_sphere_facts.md).
 
 Domain: lo (3,) [m] lower corner, L (3,) [m] edge lengths, periodic (3,) int64 flags (1 = periodic). Positions of
 periodic coordinates are kept wrapped into [lo, lo + L); distances use the minimum image.
