@@ -75,7 +75,7 @@ def test_single_impacts_reproduce_walton(name, tmp_path):
 
 
 @pytest.mark.yade
-@pytest.mark.parametrize("name", ["test-I", "test-II"])
+@pytest.mark.parametrize("name", [pytest.param("test-I", marks=pytest.mark.slow), "test-II"])
 def test_rod_impacts_after_calibration(name, tmp_path):
     """Faceted rods: after the YADE-side correction, e averaged over impact positions is within 1 % of Table 1
     and beta within 0.03; single impacts scatter (two facets touched at once) but stay within 6 % / 0.08."""
@@ -126,8 +126,8 @@ def test_short_window_run_shears_the_bed(tmp_path):
     scene = build_scene(case, "window")
     st = make_initial_state(case, scene, seed=7)
     st.v[:] = 0.0
-    rd = run(case, "yade", "window", t_dagger=0.2, out=tmp_path / "run", knobs={"n_frames": 2}, state=st,
-             progress=False)
+    rd = run(case, "yade", "window", t_dagger=0.2, out=tmp_path / "run", state=st, progress=False,
+             knobs={"n_frames": 2, "rod_calibration": False})
     assert rd.status == "complete" and rd.n_frames == 3
     assert len(list(rd.vtk_dir.glob("particles_*.vtu"))) == 3
     assert len(list(rd.vtk_dir.glob("boundaries_*.vtu"))) == 3
@@ -171,7 +171,8 @@ def test_overlap_guard_stops_run_and_keeps_frames(tmp_path):
     case = load_case("test-II")
     with pytest.raises(InstabilityError, match="steps_per_contact"):
         run(case, "yade", "window", t_dagger=0.05, out=tmp_path / "run",
-            knobs={"max_overlap_fraction": 1e-4, "n_frames": 20, "vtk": False}, progress=False)
+            knobs={"max_overlap_fraction": 1e-4, "n_frames": 20, "vtk": False, "rod_calibration": False},
+            progress=False)
     rd = RunDir.open(tmp_path / "run")
     assert rd.status == "failed" and rd.n_frames >= 1
 
@@ -179,6 +180,21 @@ def test_overlap_guard_stops_run_and_keeps_frames(tmp_path):
 def test_coarse_step_is_rejected_before_running():
     with pytest.raises(GransegError, match="steps_per_contact"):
         yade_contact_table(load_case("test-II"), {"steps_per_contact": 2})
+
+
+@pytest.mark.yade
+def test_deck_renders_script_with_rod_correction(tmp_path):
+    """`granseg deck --engine yade` goes through write_input: script, inputs and the rod correction on record."""
+    import json
+    from wrapper.cli.deck import render_deck
+    rd, deck = render_deck(load_case("test-II"), "yade", "window", tmp_path / "deck", t_dagger=0.1)
+    assert deck.name == "window.py" and deck.exists()
+    compile(deck.read_text(), str(deck), "exec")          # valid Python for YADE's interpreter
+    rec = json.loads((rd.input_dir / "contacts.json").read_text())
+    assert set(rec["rod_offsets"]) == {f"{a}-{b}" for a in "AB" for b in contact.ROD_KEYS}
+    final = rec["rod_calibration_history"][-1]
+    assert abs(final["A-bumps"][0] - 0.97) < 0.01 * 0.97
+    assert (rd.input_dir / "spheres.npy").exists() and (rd.input_dir / "initial.npz").exists()
 
 
 def test_track_scene_is_refused_clearly():
