@@ -197,6 +197,32 @@ def test_deck_renders_script_with_rod_correction(tmp_path):
     assert (rd.input_dir / "spheres.npy").exists() and (rd.input_dir / "initial.npz").exists()
 
 
+@pytest.mark.yade
+def test_window_is_invariant_to_whole_cell_shifts_of_the_chain(tmp_path):
+    """Rod contacts must not depend on which periodic image a rod is in (YADE's GridConnection failed this; the
+    chain moves through many images in a long run): the chain started one and three cells further on gives the
+    same spheres to round-off, while a real change (chain shifted by 1 um) does not."""
+    from wrapper.cli.deck import render_deck
+    rd, deck = render_deck(load_case("test-II"), "yade", "window", tmp_path / "deck", t_dagger=0.015,
+                           knobs={"rod_calibration": False, "n_frames": 1, "vtk": False})
+    text = deck.read_text()
+    line = 'ROD_IDS += add_rod(x, Y, "chain", moving, -1)'
+    assert line in text
+    finals = {}
+    for name, shift in (("ref", None), ("k1", "x + LX"), ("k3", "x + 3 * LX"), ("um", "x + 1e-6")):
+        out = f"out_{name}"
+        (rd.path / out).mkdir()
+        t = text.replace('OUT_DIR = "yade_out"', f'OUT_DIR = "{out}"')
+        if shift:
+            t = t.replace(line, line.replace("add_rod(x,", f"add_rod({shift},"))
+        (rd.input_dir / f"{name}.py").write_text(t)
+        run_yade_script(rd.input_dir / f"{name}.py", rd.path)
+        finals[name] = np.load(sorted((rd.path / out).glob("frame_*[0-9].npy"))[-1])
+    for name in ("k1", "k3"):
+        assert np.abs(finals[name][:, :3] - finals["ref"][:, :3]).max() < 1e-9
+    assert np.abs(finals["um"][:, :3] - finals["ref"][:, :3]).max() > 1e-7
+
+
 def test_track_scene_is_refused_clearly():
     with pytest.raises(GransegError, match="not available in YADE"):
         get_engine("yade").check_scene("track")
