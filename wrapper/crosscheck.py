@@ -94,6 +94,9 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
         else:
             verdict.append(f"{e} vs {ref}: {n_ok}/{n_q} quantities agree (rms z < 2); beyond {Z_LIMIT:g} standard "
                            f"errors: " + ("; ".join(bad) if bad else "none"))
+    for e in engines:
+        for note in profiles[e].notes:   # e.g. too few frames for the error blocks: z-scores are then inflated
+            verdict.append(f"caution ({e}): {note}")
     detail = pd.concat(details, ignore_index=True)
     summary = pd.concat(summaries, ignore_index=True)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -48,9 +48,9 @@ def engine_speed(rd):
                                                                                              float("nan")))}
 
 
-def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None, reuse=True):
+def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None, reuse=True, durations=None):
     """Run the demo and write out_dir/report.html. engines: cross-check engines (default reference, liggghts, and
-    yade if its binary is present)."""
+    yade if its binary is present); durations: (reference t-dagger, cross-check t-dagger), default DURATIONS."""
     from .analysis.compare import rms_vs_theory
     from .analysis.run import run_profiles, write_result
     from .cases import load_case
@@ -60,7 +60,7 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
     from .runner import run
     from .theory import solve_window
 
-    t_ref, t_cross = DURATIONS["quick" if quick else "full"]
+    t_ref, t_cross = durations or DURATIONS["quick" if quick else "full"]
     case = load_case(case_name)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -133,7 +133,7 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
               float_format="{:.5g}")
     rep.heading("Engines cross-check")
     for line in cc.verdict:
-        rep.text(line, "pass" if "agrees" in line else "fail")
+        rep.text(line, "pass" if "agrees" in line else ("note" if line.startswith("caution") else "fail"))
     rep.figure(cc.figure, "Profiles of every engine from the same initial state")
     rep.table(cc.summary, "Per quantity: rms difference and rms z (difference / combined standard error)")
     rep.heading("Speed of each engine")
