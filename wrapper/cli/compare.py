@@ -2,7 +2,6 @@
 a CSV of RMS differences over the gap per quantity and run."""
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 from ..errors import GransegError
@@ -26,26 +25,6 @@ def register(sub):
     p.set_defaults(func=_compare)
 
 
-def theory_options(items):
-    """['key=value', ...] -> wrapper.theory TheoryOptions, values converted to the field's type."""
-    from ..theory import TheoryOptions
-    opts = TheoryOptions()
-    fields = {f.name: f for f in dataclasses.fields(TheoryOptions)}
-    changes = {}
-    for item in items or []:
-        if "=" not in item:
-            raise GransegError(f"--theory-option expects KEY=VALUE, got {item!r}")
-        k, v = (s.strip() for s in item.split("=", 1))
-        if k not in fields:
-            raise GransegError(f"--theory-option: unknown option '{k}' -- fix: use one of {sorted(fields)}")
-        typ = type(getattr(opts, k))
-        try:
-            changes[k] = typ(v)
-        except ValueError:
-            raise GransegError(f"--theory-option {k}={v!r}: not a {typ.__name__}") from None
-    return dataclasses.replace(opts, **changes).validate()
-
-
 def _compare(args):
     import pandas as pd
     from ..analysis.compare import compare_profiles, rms_vs_theory, summarize_comparison
@@ -61,7 +40,7 @@ def _compare(args):
     theory = None
     rows = []
     if args.theory:
-        from ..theory import solve_window
+        from ..theory import TheoryOptions, solve_window
         cases = {res.meta["case"] for res in results}
         if len(cases) > 1:
             raise GransegError(f"--theory needs runs of one case, got {sorted(cases)} -- fix: compare runs of the "
@@ -69,7 +48,7 @@ def _compare(args):
         run, _ = open_run(args.run_dirs[0])
         nu = (sum(r.meta["nubar_A"] for r in results) / len(results),
               sum(r.meta["nubar_B"] for r in results) / len(results))
-        th = solve_window(run.case, nu=nu, options=theory_options(args.theory_option))
+        th = solve_window(run.case, nu=nu, options=TheoryOptions.from_strings(args.theory_option))
         theory = th.profiles
         print(f"theory at the runs' mean volume fractions nu_A = {nu[0]:.4f}, nu_B = {nu[1]:.4f}")
         for res in results:
