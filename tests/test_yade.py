@@ -183,10 +183,12 @@ def test_coarse_step_is_rejected_before_running():
 
 
 @pytest.mark.yade
-def test_deck_renders_script_with_rod_correction(tmp_path):
-    """`granseg deck --engine yade` goes through write_input: script, inputs and the rod correction on record."""
+def test_deck_renders_script_with_rod_correction(tmp_path, monkeypatch):
+    """`granseg deck --engine yade` goes through write_input: script, inputs and the rod correction on record; a
+    second deck takes the correction from the cache."""
     import json
     from wrapper.cli.deck import render_deck
+    monkeypatch.setenv("GRANSEG_CACHE", str(tmp_path / "cache"))
     rd, deck = render_deck(load_case("test-II"), "yade", "window", tmp_path / "deck", t_dagger=0.1)
     assert deck.name == "window.py" and deck.exists()
     compile(deck.read_text(), str(deck), "exec")          # valid Python for YADE's interpreter
@@ -195,6 +197,12 @@ def test_deck_renders_script_with_rod_correction(tmp_path):
     final = rec["rod_calibration_history"][-1]
     assert abs(final["A-bumps"][0] - 0.97) < 0.01 * 0.97
     assert (rd.input_dir / "spheres.npy").exists() and (rd.input_dir / "initial.npz").exists()
+    assert rec["rod_cache_hit"] is False
+    rd2, _ = render_deck(load_case("test-II"), "yade", "window", tmp_path / "deck2", t_dagger=0.1)
+    rec2 = json.loads((rd2.input_dir / "contacts.json").read_text())
+    assert rec2["rod_cache_hit"] is True and set(rec2["rod_offsets"]) == set(rec["rod_offsets"])
+    for key, v in rec["rod_offsets"].items():
+        np.testing.assert_allclose(rec2["rod_offsets"][key], v, rtol=1e-12)
 
 
 @pytest.mark.yade

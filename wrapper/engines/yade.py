@@ -472,6 +472,34 @@ def calibrate_rod_pairs(case, knobs, workdir, iterations=2):
     return offsets, history
 
 
+def cached_rod_offsets(case, knobs, workdir, version=""):
+    """`calibrate_rod_pairs` through a small on-disk cache (rod corrections take about 12 s of YADE runs and depend
+    only on the case, the contact knobs, rod_strips and the YADE version). Folder: $GRANSEG_CACHE or
+    ~/.cache/granseg. Returns (offsets, history, cache_hit: bool)."""
+    import hashlib
+    k = YadeEngine().resolve_knobs(knobs)
+    key_d = {"case": case.digest(), "version": version, "rod_strips": k["rod_strips"],
+             "contact": {n: k[n] for n in _contact.DEFAULT_KNOBS}, "psi_cal": PSI_CAL_FRACTION, "format": 1}
+    key = hashlib.sha256(json.dumps(key_d, sort_keys=True, default=str).encode()).hexdigest()[:20]
+    folder = Path(os.environ.get("GRANSEG_CACHE") or Path.home() / ".cache" / "granseg")
+    path = folder / f"yade_rods_{key}.json"
+    if path.is_file():
+        try:
+            d = json.loads(path.read_text())
+            return {tuple(p.split("-", 1)): tuple(v) for p, v in d["offsets"].items()}, d["history"], True
+        except (ValueError, KeyError):
+            pass                      # unreadable entry: recompute and overwrite
+    offsets, history = calibrate_rod_pairs(case, k, workdir)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        from ..rundir import atomic_write_text
+        atomic_write_text(path, json.dumps({"key": key_d, "offsets": {f"{a}-{b}": v for (a, b), v in offsets.items()},
+                                            "history": history}, default=str))
+    except OSError:
+        pass                          # a read-only home only costs the recomputation next time
+    return offsets, history, False
+
+
 # ---------------------------------------------------------------- the engine adapter
 class YadeEngine(Engine):
     """YADE backend of `granseg run --engine yade --scene window` (the full track is not available in YADE)."""
@@ -528,9 +556,10 @@ class YadeEngine(Engine):
         if not 0.0 < float(k["verlet_fraction"]) <= 1.0:
             raise GransegError(f"setting 'verlet_fraction' = {k['verlet_fraction']}: needs a value in (0, 1] "
                                "(collider bound enlargement / smallest radius); fix: use 0.1")
-        rod_offsets, rod_history = {}, []
+        rod_offsets, rod_history, cache_hit = {}, [], False
         if k["rod_calibration"]:
-            rod_offsets, rod_history = calibrate_rod_pairs(case, k, run.input_dir / "rod_calibration")
+            rod_offsets, rod_history, cache_hit = cached_rod_offsets(case, k, run.input_dir / "rod_calibration",
+                                                                     self.version())
         pairs, dt, notes = yade_contact_table(case, k, rod_offsets=rod_offsets)
         n_steps = max(1, int(round(duration_s / dt)))
         if k["output_interval"]:
@@ -573,7 +602,7 @@ class YadeEngine(Engine):
         (inp / "contacts.json").write_text(json.dumps(
             {"dt": dt, "notes": notes, "pairs": [asdict(p) for p in pairs],
              "psi_cal_fraction": PSI_CAL_FRACTION,
-             "rod_offsets": {f"{a}-{b}": v for (a, b), v in rod_offsets.items()},
+             "rod_offsets": {f"{a}-{b}": v for (a, b), v in rod_offsets.items()}, "rod_cache_hit": cache_hit,
              "rod_calibration_history": rod_history}, indent=1))
         run.update(yade={"dt": dt, "n_steps": n_steps, "frame_every": frame_every, "threads": threads,
                          "notes": notes, "script": "input/window.py"})
