@@ -669,6 +669,8 @@ class YadeEngine(Engine):
         # the frames now live in frames/; the raw YADE output is a duplicate
         for f in out_dir.glob("frame_*"):
             f.unlink()
+        if not any(out_dir.iterdir()):
+            out_dir.rmdir()
 
     @staticmethod
     def _scene_of(run):
