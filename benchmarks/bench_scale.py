@@ -1,7 +1,7 @@
-"""Cost against number of spheres (issue 9): the periodic window 1x..16x one common rod period per engine, exponent
+"""Cost against number of spheres (issue 9): the periodic window 2..32 common rod periods per engine, exponent
 of cost ~ N^a fitted (wrapper.bench.scale).
 
-    .venv/bin/python benchmarks/bench_scale.py [--engine reference,liggghts,yade] [--periods 1,2,4,8,16] [--np N]
+    .venv/bin/python benchmarks/bench_scale.py [--engine reference,liggghts,yade] [--periods 2,4,8,16,32] [--np N]
 
 Writes benchmarks/results/scale.json, scale.csv and scale.png.
 """
@@ -24,7 +24,7 @@ def plot(rows, fits, path):
         er = [r for r in rows if r["engine"] == eng]
         ax.loglog([r["n_spheres"] for r in er], [r["wall_per_tdagger"] for r in er], "o-",
                   label=f"{eng} (wall, a = {fits[eng]['exponent_wall']:.2f}; loop a = {fits[eng]['exponent_loop']:.2f})")
-    ax.set_xlabel("number of spheres N (window 1x..16x one rod period)")
+    ax.set_xlabel("number of spheres N (window 2..32 rod periods)")
     ax.set_ylabel("wall seconds per unit t-dagger")
     ax.legend(fontsize=7)
     ax.set_title("Test II window: cost vs N (2-core shared VM)", fontsize=9)
@@ -37,7 +37,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", default="test-II")
     ap.add_argument("--engine", default="reference,liggghts,yade")
-    ap.add_argument("--periods", default="1,2,4,8,16")
+    ap.add_argument("--periods", default="2,4,8,16,32")
     ap.add_argument("--np", type=int, default=None, help="MPI ranks / threads for every run")
     ap.add_argument("--work", default="/tmp/granseg_bench_scale")
     ap.add_argument("--tag", default="", help="suffix of the result files (e.g. _np2)")

@@ -1,4 +1,4 @@
-"""Cost against number of spheres: the periodic window 1x..16x one common rod period, per engine, exponent fitted.
+"""Cost against number of spheres: the periodic window 2..32 common rod periods (1x..16x the shortest the reference DEM accepts), per engine, exponent fitted.
 
 Each point is a real `wrapper.runner.run` of the window with n_periods common rod periods (Lx = n x lcm of the
 two rod pitches; the default window is 4 periods), all frames/VTK output kept minimal, for a fixed t-dagger per
@@ -18,7 +18,7 @@ from ..errors import GransegError
 
 __all__ = ["DEFAULT_PERIODS", "DEFAULT_TDAGGER", "scale_point", "fit_exponent", "scale_sweep"]
 
-DEFAULT_PERIODS = (1, 2, 4, 8, 16)
+DEFAULT_PERIODS = (2, 4, 8, 16, 32)
 #: simulated t-dagger per engine: enough steps that the loop dominates, short enough for the 16x window
 DEFAULT_TDAGGER = {"reference": 1.0, "liggghts": 0.05, "yade": 0.02}
 
