@@ -212,3 +212,43 @@ def test_track_run_through_the_runner(case, scene, loop, small_state, tmp_path):
     rho, _ = spine_distance(f.x[:, :2], scene.L)
     assert rho.min() > loop.Rc and rho.max() < loop.Rc + scene.Y
     assert rd.record["liggghts"]["track"]["chain"] == "spheres"
+
+
+def _grains_in_valleys(case, loop, heights=2.85e-3):
+    """Three grains of species A at rest, each in a valley between two chain rods (the lower straight, the curve
+    about (L, 0), the upper straight), clear of the rods by ~0.07 mm: the moving rods must hit and carry them."""
+    from wrapper.initial import State
+    r = case.species[0].radius
+    reach = 0.5 * case.cell.d + r
+    rods = loop.positions(0.0)
+    pts, dirs = [], []
+    for s_valley in (60 * loop.pitch, loop.bounds[1] + 0.5 * math.pi * loop.Rc, loop.bounds[2] + 60 * loop.pitch):
+        s_valley = loop.pitch * round(s_valley / loop.pitch)          # rods sit at (k + 1/2) p: valleys at k p
+        base = loop.xy(np.array([s_valley]))[0]
+        nrm = loop.outward(np.array([s_valley]))[0]
+        h = heights
+        while np.linalg.norm(rods - (base + h * nrm), axis=1).min() < reach + 5e-5:
+            h += 1e-5
+        pts.append([*(base + h * nrm), 0.0])
+        dirs.append([-nrm[1], nrm[0]])                                 # direction of motion (counter-clockwise)
+    n = len(pts)
+    state = State(x=np.array(pts), v=np.zeros((n, 3)), omega=np.zeros((n, 3)), species=np.zeros(n, np.int8),
+                  radius=np.full(n, r), id=np.arange(1, n + 1))
+    return state, np.array(dirs)
+
+
+@pytest.mark.liggghts
+@pytest.mark.parametrize("design", ["spheres", "sections"])
+def test_moving_rods_carry_grains_along_the_loop(case, scene, loop, design, tmp_path):
+    state, dirs = _grains_in_valleys(case, loop)
+    knobs = {"chain": design, "duration_s": 2 * loop.tau, "steps_per_contact": 5, "vtk": False,
+             "output_interval": 2 * loop.tau}
+    info = _run(case, scene, state, knobs, tmp_path)
+    from pathlib import Path
+    last = max(Path(info["dump_dir"]).glob("grains_*.dump"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+    step, cols = lt.read_dump(last)
+    assert step == 2 * info["steps_per_pitch"] and len(cols["id"]) == 3
+    v = np.column_stack([cols["vx"], cols["vy"]])
+    along = np.sum(v * dirs, axis=1)
+    # each grain was struck by the rod behind it and now moves with the chain (straight, curve, straight)
+    assert (along > 0.2 * case.U).all(), along / case.U
