@@ -252,3 +252,25 @@ def test_moving_rods_carry_grains_along_the_loop(case, scene, loop, design, tmp_
     along = np.sum(v * dirs, axis=1)
     # each grain was struck by the rod behind it and now moves with the chain (straight, curve, straight)
     assert (along > 0.2 * case.U).all(), along / case.U
+
+
+@pytest.mark.liggghts
+def test_track_run_continues_from_its_restart_file(case, scene, loop, small_state, tmp_path):
+    knobs = {"chain": "spheres", "duration_s": loop.tau, "steps_per_contact": 5, "vtk": False,
+             "output_interval": loop.tau, "chain_dump_interval": 0.5 * loop.tau}
+    info = _run(case, scene, small_state, knobs, tmp_path / "a")
+    from pathlib import Path
+    rst = Path(info["dump_dir"]) / f"track_{info['steps_per_pitch']}.restart"
+    assert rst.is_file()
+    knobs2 = dict(knobs, duration_s=2.5 * loop.tau, restart_from=str(rst), dump_dir=info["dump_dir"])
+    info2 = _run(case, scene, small_state, knobs2, tmp_path / "a2")
+    assert info2["start_cycle"] == 1 and info2["n_cycles"] == 2
+    snaps = lt.chain_snapshots(tmp_path / "a2" / "input")
+    assert [round(t / loop.tau, 3) for t, _ in snaps] == [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+    for t, xy in snaps:
+        # the continuation re-writes the dump of its first step after renewing the chain: exact positions there
+        ref = loop.positions(t) if round(t / loop.tau, 6) == 1.0 else loop.driven_positions(t)
+        assert np.abs(xy - ref).max() < 1e-6
+    _check_no_grain_lost(dict(info2, n_cycles=3), small_state.n)
+    with pytest.raises(GransegError, match="longer duration"):
+        lt.render_track_deck(case, scene, small_state, None, dict(knobs2, duration_s=0.5 * loop.tau), tmp_path / "x")

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -68,6 +69,8 @@ DEFAULT_KNOBS = {
     "skin": 0.5,                  # neighbour skin, in radii of the larger species [-]
     "lost": "error",              # what LIGGGHTS does with a grain that leaves the box: "error" | "warn"
     "thermo_every": 1000,         # thermo output every N steps [-]
+    "restart_every_pitches": 200,  # restart file every this many pitch times (0: only at the end) [-]
+    "restart_from": None,         # restart file track_<step>.restart to continue from (written by this deck)
 }
 
 # LIGGGHTS types (1-based), as in wrapper.contact.TYPE_KEYS
@@ -243,11 +246,11 @@ def resolve_track_knobs(knobs=None):
     if isinstance(sp, bool) or not isinstance(sp, (int, float)) or not 0.0 < sp <= 0.5:
         raise GransegError(f"knob 'sphere_spacing' = {sp!r} must be in (0, 0.5] rod diameters (ridges grow as "
                            "spacing^2, the number of chain spheres as 1/spacing); fix: e.g. --knob sphere_spacing=0.25")
-    for key in ("mesh_n_arc", "vtk_every_frames", "thermo_every"):
+    for key in ("mesh_n_arc", "vtk_every_frames", "thermo_every", "restart_every_pitches"):
         v = k[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v or v < (2 if key == "mesh_n_arc"
-                                                                                         else 1):
-            raise GransegError(f"knob '{key}' = {v!r} must be a whole number (>= 2 for mesh_n_arc, else >= 1); "
+        lo = {"mesh_n_arc": 2, "restart_every_pitches": 0}.get(key, 1)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v or v < lo:
+            raise GransegError(f"knob '{key}' = {v!r} must be a whole number >= {lo}; "
                                f"fix: e.g. --knob {key}={DEFAULT_KNOBS[key]}")
         k[key] = int(v)
     g = k["residual_accel"]
@@ -410,9 +413,11 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     case: wrapper.cases.Case; scene: wrapper.geometry.TrackScene; state: wrapper.initial.State in track coordinates
     (x, v, omega (N, 3) [m, m/s, rad/s], species (N,), radius (N,) [m]); params: wrapper.contact.HookeParams (None:
     computed from the case and the contact knobs); knobs: track knobs (DEFAULT_KNOBS) plus ``duration_s`` (simulated
-    time [s], rounded up to whole pitch times; default t_dagger Y / U) and ``start_cycle`` (pitch cycles already
-    done, for continuing a run; default 0). Writes track.in, track.data, meshes/*.stl, with every path relative to
-    out_dir: run LIGGGHTS with out_dir as the working directory. The deck's dumps go to
+    time [s] from t = 0, rounded up to whole pitch times; default t_dagger Y / U). With knob ``restart_from`` (a
+    dump/track_<step>.restart file of an earlier run with the same settings) the deck continues that run from its
+    pitch cycle to ``duration_s`` (pass the run's initial state again: it fixes the atom ids); restart files are
+    written every ``restart_every_pitches`` pitches and at the end. Writes track.in, track.data, meshes/*.stl, with
+    every path relative to out_dir: run LIGGGHTS with out_dir as the working directory. The deck's dumps go to
     ``knobs['dump_dir']`` (default: a ``dump`` folder beside an ``input`` folder, else inside out_dir).
     Grain i of the state is LIGGGHTS atom i + 1. The derived numbers are returned by `track_deck_info(out_dir)`.
     """
@@ -435,7 +440,24 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     if not duration > 0:
         raise GransegError(f"track run duration must be positive, got {duration} s; fix: --duration TDAGGER > 0")
     start_cycle = int(knobs.get("start_cycle") or 0)
-    n_cycles = max(1, int(math.ceil(duration / loop.tau - 1e-9)))
+    restart_from = k["restart_from"]
+    if restart_from:
+        restart_from = Path(restart_from).resolve()
+        m_ = re.fullmatch(r"track_(\d+)\.restart", restart_from.name)
+        if not restart_from.is_file() or not m_:
+            raise GransegError(f"knob 'restart_from' = {k['restart_from']!r}: not a track restart file "
+                               "(dump/track_<step>.restart written by a track deck); fix: give one of those")
+        step0 = int(m_.group(1))
+        if step0 % steps_per_pitch:
+            raise GransegError(f"restart file {restart_from.name} is at step {step0}, not at the end of a pitch of "
+                               f"{steps_per_pitch} steps: it was written with other contact settings (dt); fix: "
+                               "continue with the knobs of the original run")
+        start_cycle = step0 // steps_per_pitch
+    total_cycles = max(1, int(math.ceil(duration / loop.tau - 1e-9)))
+    n_cycles = total_cycles - start_cycle if restart_from else total_cycles
+    if n_cycles < 1:
+        raise GransegError(f"the run already covers {start_cycle} pitch times ({start_cycle * loop.tau:.6g} s) >= the "
+                           f"requested duration {duration:.6g} s; fix: ask for a longer duration")
 
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -551,7 +573,9 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
         slot_lo=[int(v) for v in loop.slot_ranges()[:, 0]], slot_len=[int(v) for v in loop.slot_ranges()[:, 1]],
         rot_period=2.0 * math.pi * loop.Rc / loop.U, thermo_every=int(k["thermo_every"]), lost=k["lost"],
         dump_every=dump_every, chain_dump_every=chain_dump_every, dump_dir=rel(dump_dir), vtk=bool(k["vtk"]), vtk_every=vtk_every,
-        vtk_dir=rel(vtk_dir) if vtk_dir else "", restart_file=rel(dump_dir / "track.restart"),
+        vtk_dir=rel(vtk_dir) if vtk_dir else "",
+        restart_from=rel(restart_from) if restart_from else "",
+        restart_every=steps_per_pitch * k["restart_every_pitches"],
     )
     deck = out_dir / "track.in"
     deck.write_text(env.get_template("track.j2").render(**ctx))
