@@ -311,26 +311,6 @@ class TrackDeckInfo:
                 "ridge": self.ridge, "meshes": list(self.meshes)}
 
 
-def _contact_context(params):
-    """The `contact` mapping read by templates/liggghts/_contacts.j2, from a wrapper.contact.HookeParams."""
-    from .. import contact as C
-    lines = []
-    for p in params.pairs:
-        i, j = p.i, p.j
-        lines.append(f"{p.a}-{p.b}: e={p.impact.e} mu_f={p.impact.mu_f} beta0={p.impact.beta0} "
-                     f"meff={params.meff[i, j]:.6g} kg kn={params.kn[i, j]:.6g} N/m tc={params.tc[i, j]:.6g} s "
-                     f"gamman={params.gamman[i, j]:.6g} gammat={params.gammat[i, j]:.6g} 1/s "
-                     f"max overlap={params.max_overlap[i, j]:.3g} m")
-    k = params.knobs
-    rule = (f"a contact time of {k['contact_time']} s" if k.get("contact_time") else
-            f"overlap <= {k['overlap_fraction']} r_min at v_ref = {params.v_ref:.4g} m/s")
-    return {"types": list(C.TYPE_KEYS), "kn_rule": rule, "pair_lines": lines, "notes": list(params.notes),
-            "tc_min": params.tc_min, "steps_per_contact": k["steps_per_contact"], "dt": params.dt,
-            "n": params.n_types, "kn": params.matrix_string("kn"), "kt": params.matrix_string("kt"),
-            "gamman": params.matrix_string("gamman"), "gammat": params.matrix_string("gammat"),
-            "mu": params.matrix_string("mu")}
-
-
 def _check_state(case, scene, state):
     x = np.asarray(state.x, float)
     n = len(x)
@@ -421,10 +401,9 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     ``knobs['dump_dir']`` (default: a ``dump`` folder beside an ``input`` folder, else inside out_dir).
     Grain i of the state is LIGGGHTS atom i + 1. The derived numbers are returned by `track_deck_info(out_dir)`.
     """
-    import jinja2
     from .. import contact as C
     from ..geometry import mesh as gmesh
-    from templates import template_dir
+    from .liggghts import contact_context, render_template   # shared Jinja set-up and _contacts.j2 context
 
     knobs = dict(knobs or {})
     k = resolve_track_knobs(knobs)
@@ -556,13 +535,11 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     g = np.array(k["residual_accel"], float)
     gmag = float(np.linalg.norm(g))
 
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir() / "liggghts")),
-                             undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
     ctx = dict(
-        title=f"full race track, chain '{k['chain']}'", template="track.j2", case_name=case.name,
+        title=f"full race track, chain '{k['chain']}'", case_name=case.name,
         case_digest=case.digest(),
         header_lines=[scene.notes] if getattr(scene, "notes", "") else [],
-        contact=_contact_context(params), chain=k["chain"], cl=loop, R_nominal=float(scene.R_inner),
+        contact=contact_context(params), chain=k["chain"], cl=loop, R_nominal=float(scene.R_inner),
         bounds=[float(b) for b in loop.bounds], steps_per_pitch=steps_per_pitch, dt=dt, n_cycles=n_cycles,
         start_cycle=start_cycle, n_grains=n_grains, n_chain_atoms=nc, spheres_per_rod=m, sphere_dz=dz, ridge=ridge,
         chain_id0=chain_id0, mid_sphere=m // 2, processors=_processors(knobs.get("processors")), data_file=rel(data_file),
@@ -578,7 +555,7 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
         restart_every=steps_per_pitch * k["restart_every_pitches"],
     )
     deck = out_dir / "track.in"
-    deck.write_text(env.get_template("track.j2").render(**ctx))
+    deck.write_text(render_template("track.j2", **ctx))
     info = TrackDeckInfo(deck=deck, dump_dir=dump_dir, loop=loop, chain=k["chain"], dt=dt,
                          steps_per_pitch=steps_per_pitch, n_cycles=n_cycles, start_cycle=start_cycle,
                          n_grains=n_grains, n_chain_atoms=nc, spheres_per_rod=m, chain_id0=chain_id0,
