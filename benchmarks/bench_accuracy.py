@@ -22,23 +22,33 @@ def main():
     ap.add_argument("--from", dest="t_from", type=float, default=1.0)
     ap.add_argument("--engine", default="liggghts,yade,reference")
     ap.add_argument("--work", default="/tmp/granseg_bench_accuracy")
+    ap.add_argument("--point", action="append", metavar="ENGINE:KEY=VAL,KEY=VAL",
+                    help="sweep these points instead of the default sweep (repeatable)")
+    ap.add_argument("--no-impacts", action="store_true")
+    ap.add_argument("--tag", default="", help="suffix of the result files")
     args = ap.parse_args()
-    from wrapper.bench.accuracy import DEFAULT_POINTS, accuracy_sweep, plot_chart
+    from wrapper.bench.accuracy import DEFAULT_POINTS, Point, accuracy_sweep, plot_chart
     from wrapper.cases import load_case
     case = load_case(args.case)
     engines = args.engine.split(",")
     t0 = time.time()
-    df = accuracy_sweep(case, args.work, [p for p in DEFAULT_POINTS if p.engine in engines], t_dagger=args.duration,
-                        t_from=args.t_from, progress=lambda m: print(m, flush=True))
+    points = [p for p in DEFAULT_POINTS if p.engine in engines]
+    if args.point:
+        points = []
+        for item in args.point:
+            eng, _, kv = item.partition(":")
+            points.append(Point(eng, {k: float(v) for k, v in (x.split("=") for x in kv.split(",") if x)}))
+    df = accuracy_sweep(case, args.work, points, t_dagger=args.duration, t_from=args.t_from,
+                        impacts=not args.no_impacts, progress=lambda m: print(m, flush=True))
     RESULTS.mkdir(exist_ok=True)
-    df.assign(knobs=df.knobs.map(json.dumps)).to_csv(RESULTS / f"accuracy_{case.name}.csv", index=False)
-    plot_chart(df, RESULTS / f"accuracy_{case.name}.png",
+    df.assign(knobs=df.knobs.map(json.dumps)).to_csv(RESULTS / f"accuracy_{case.name}{args.tag}.csv", index=False)
+    plot_chart(df, RESULTS / f"accuracy_{case.name}{args.tag}.png",
                f"{case.name} window, t+ = {args.duration:g} (profiles from {args.t_from:g}), one initial state")
     summary = dict(benchmark="speed-accuracy", case=case.name, t_dagger=args.duration, t_from=args.t_from,
                    host=platform.node(), cpus=os.cpu_count(), total_wall_s=time.time() - t0,
                    date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                    rows=json.loads(df.to_json(orient="records")))
-    (RESULTS / f"accuracy_{case.name}.json").write_text(json.dumps(summary, indent=1))
+    (RESULTS / f"accuracy_{case.name}{args.tag}.json").write_text(json.dumps(summary, indent=1))
     cols = ["label", "wall_s_per_tdagger", "rmsz", "mean_overlap", "multi_contact_fraction", "impact_e_err",
             "impact_beta_err", "pareto"]
     print(df[[c for c in cols if c in df]].to_string(index=False, float_format=lambda v: f"{v:.4g}"))

@@ -6,7 +6,7 @@ the mean standard error of u/U, sqrt(T)/U and phi over the slices (noise), and t
 longest window (bias: a short periodic window constrains the flow). The noise x sqrt(cost) product says whether
 a longer window or a longer run buys precision more cheaply.
 
-    .venv/bin/python benchmarks/bench_scene.py [--periods 1,2,4,8,16] [--duration 60] [--from 20]
+    .venv/bin/python benchmarks/bench_scene.py [--periods 2,4,8,16] [--duration 60] [--from 20]
 
 Writes benchmarks/results/scene_window_length.json/.csv. Not measured here (see docs/benchmarks.md): window vs
 full track, and side walls on/off (no engine has a switch for the side walls).
@@ -24,7 +24,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", default="test-II")
-    ap.add_argument("--periods", default="1,2,4,8,16")
+    ap.add_argument("--periods", default="2,4,8,16")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--from", dest="t_from", type=float, default=20.0)
     ap.add_argument("--slices", type=int, default=12)

@@ -100,7 +100,8 @@ def _one_run(case, point, state, t_dagger, out, seed, progress):
     from ..runner import run
     from .metrics import output_knobs
     knobs = dict(point.knobs)
-    knobs.update(output_knobs(point.engine, case, t_dagger, int(round(t_dagger / 0.05))))
+    # frames every 0.05 t+, but at most 500 per run (a t+ = 250 run would otherwise write 5000 frames)
+    knobs.update(output_knobs(point.engine, case, t_dagger, min(500, int(round(t_dagger / 0.05)))))
     t0 = time.perf_counter()
     rd = run(case, point.engine, "window", t_dagger, out, knobs=knobs, seed=seed, state=state, reuse=True,
              progress=progress)
