@@ -23,7 +23,7 @@ def register(sub):
     a.set_defaults(func=_accuracy)
 
     s = bsub.add_parser("stability", help="run the stability probes; table of which detection fired (CSV)")
-    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--out", default=None, help="output folder (required unless --list)")
     s.add_argument("--probe", action="append", metavar="NAME", help="run only these probes (repeatable)")
     s.add_argument("--list", action="store_true", help="list the probes and exit")
     s.set_defaults(func=_stability)
@@ -62,6 +62,8 @@ def _stability(args):
             print(f"{p.name:24s} {p.engine:9s} {p.case:8s} knobs={p.knobs} changes={p.changes} "
                   f"t+={p.t_dagger:g}  probes: {p.expect}")
         return 0
+    if not args.out:
+        raise GransegError("granseg bench stability needs --out DIR (or --list to see the probes)")
     names = set(args.probe or [])
     unknown = names - {p.name for p in DEFAULT_PROBES}
     if unknown:
