@@ -14,12 +14,17 @@ Incidence: psi_1 = |g_t| / |n.g| before impact (walton_model.md), the tangent of
 The sweep is given as fractions of each pair's Walton crossover psi_c = (7/2) mu_f (1 + e) / (1 + beta0), so
 every pair is sampled in its sticking regime, across the crossover and far into sliding (grazing).
 
-Checks (issue 9): e within 1 % (relative, every incidence); beta = -psi_2/psi_1 within 0.03 of beta0 for
-psi_1 <= STICK_MAX psi_c; in sliding (psi_1 >= SLIDE_MIN psi_c) the tangential impulse psi_1 - psi_2 within 5 %
-of Walton's (7/2) mu_f (1 + e) (the friction actually applied -- psi_2 itself tends to psi_1 at grazing and would
-hide a friction error). The crossover band in between is not pass/fail: its departure
-max |psi_2 - psi_2,Walton| / psi_c is reported, because a spring-dashpot contact slides gradually (partial slip
-within one contact) where Walton's operator switches sharply.
+All impacts start with the bodies meeting on the first-touch line of centres n (the tangential drift before
+touching is compensated), and e, psi_2 are measured along that n and the incoming tangent. A soft contact turns
+the line of centres while the spheres slide past each other, so oblique sphere-sphere / sphere-rod impacts depart
+from Walton's instantaneous operator as psi_1^2 x (contact time): that departure is measured, not hidden.
+
+Checks (issue 9): e within 1 % (relative) for psi_1 <= GRAZE_MIN psi_c; beta = -psi_2/psi_1 within 0.03 of
+beta0 for psi_1 <= STICK_MAX psi_c; in sliding (SLIDE_MIN..GRAZE_MIN psi_c) the tangential impulse psi_1 - psi_2
+within 5 % of Walton's (7/2) mu_f (1 + e) (the friction actually applied -- psi_2 itself tends to psi_1 at grazing
+and would hide a friction error). Reported, not pass/fail: the crossover departure max |psi_2 - psi_2,Walton| /
+psi_c between STICK_MAX and SLIDE_MIN psi_c (a spring-dashpot contact slides gradually, partial slip within one
+contact, where Walton's operator switches sharply) and the grazing errors beyond GRAZE_MIN psi_c.
 """
 from __future__ import annotations
 
