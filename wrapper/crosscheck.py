@@ -97,6 +97,13 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
     for e in engines:
         for note in profiles[e].notes:   # e.g. too few frames for the error blocks: z-scores are then inflated
             verdict.append(f"caution ({e}): {note}")
+        st = profiles[e].steadiness
+        drifting = st[~st.steady] if len(st) else st
+        if len(drifting):   # drift between halves: correlation outlasts the blocks, so standard errors are too small
+            items = ", ".join(f"{q} [{sp}]" for q, sp in zip(drifting.quantity, drifting.species))
+            verdict.append(f"caution ({e}): still drifting over the averaging window ({items}); their standard "
+                           "errors are underestimated and their z-scores overstate disagreement -- run longer "
+                           "(--duration) to settle them")
     detail = pd.concat(details, ignore_index=True)
     summary = pd.concat(summaries, ignore_index=True)
     out_dir.mkdir(parents=True, exist_ok=True)
