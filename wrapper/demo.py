@@ -37,15 +37,17 @@ def _say(step, n, text):
 
 
 def engine_speed(rd):
-    """Speed figures of a finished run: dict engine, spheres, t_dagger, wall_s, wall_s per t_dagger, particle-steps/s."""
+    """Speed figures of a finished run, computed the same way for every engine from its step count: dict of
+    engine, spheres, t_dagger, wall_s, wall_s_per_tdagger, steps, mean dt [s], particle-steps per wall second."""
     rec = rd.record
     st = rec.get("stats", {})
     n = rd.frame(0).n if rd.n_frames else 0
     wall = float(st.get("wall_time_s", float("nan")))
     td = float(rec.get("t_dagger") or float("nan"))
+    steps = next((float(st[k]) for k in ("steps", f"{rec['engine']}_steps") if k in st), float("nan"))
     return {"engine": rec["engine"], "spheres": n, "t_dagger": td, "wall_s": wall, "wall_s_per_tdagger": wall / td,
-            "particle_steps_per_s": st.get("particle_steps_per_s", float("nan")), "dt_s": st.get("dt", st.get("dt_s",
-                                                                                             float("nan")))}
+            "steps": steps, "dt_mean_s": float(rec.get("duration_s") or float("nan")) / steps,
+            "particle_steps_per_s": steps * n / wall}
 
 
 def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None, reuse=True, durations=None):
