@@ -102,7 +102,9 @@ def output_times(duration_s, interval):
     """Frame times [s]: 0, interval, 2 interval, ... and the end time (always the last frame)."""
     n = int(math.floor(duration_s / interval * (1 + 1e-12)))
     times = [k * interval for k in range(n + 1)]
-    if duration_s - times[-1] > 1e-9 * interval:
+    if abs(duration_s - times[-1]) <= 1e-9 * interval:
+        times[-1] = duration_s   # k * interval may round past the end time, which the run never reaches
+    else:
         times.append(duration_s)
     return np.array(times)
 
