@@ -195,7 +195,7 @@ def plot_chart(df, path, title=""):
             ax.annotate(r.label.split(" ", 1)[1], (r.wall_s_per_tdagger, r.rmsz), fontsize=6,
                         xytext=(4, 3), textcoords="offset points")
     front = df[df.pareto].sort_values("wall_s_per_tdagger")
-    ax.plot(front.wall_s_per_tdagger, front.rmsz, "k--", lw=1, label="Pareto front")
+    ax.plot(front.wall_s_per_tdagger, front.rmsz, "k--", lw=1, marker="o", ms=13, mfc="none", label="Pareto front")
     noise = df[df.kind == "noise"]
     if len(noise):
         nz = float(noise.rmsz.iloc[0])
