@@ -14,7 +14,7 @@ The Verlet list (grid.py) is rebuilt only when the next step could bring an unli
 displacement criterion relative to the mean shear, see advance); dt is also capped by the skin.
 
 Failure detection (status codes, each message names the knob to change):
-overlap past min(overlap_fail_factor x tol, 0.5) (told apart: a time-step problem, or clustering/jamming when
+overlap past min(overlap_fail_factor x tol, overlap_limit) (told apart: a time-step problem, or clustering/jamming when
 many impacts are between spheres already in contact), a centre leaving the gap (escape), a speed above speed_limit
 (energy growing without a source), a collision rate above collapse_rate per sphere per step (inelastic
 collapse), non-finite values, and (fully periodic box, no gravity) kinetic energy rising.
@@ -44,7 +44,8 @@ OK, FAIL_OVERLAP, FAIL_ESCAPE, FAIL_SPEED, FAIL_COLLAPSE, FAIL_NONFINITE, FAIL_E
 STATUS_NAMES = {OK: "ok", FAIL_OVERLAP: "overlap", FAIL_ESCAPE: "escape", FAIL_SPEED: "speed",
                 FAIL_COLLAPSE: "collapse", FAIL_NONFINITE: "nonfinite", FAIL_ENERGY: "energy"}
 
-MAX_OVERLAP = 0.5     # absolute cap of the failure threshold, overlap / smaller radius
+OVERLAP_LIMIT = 0.1   # default absolute cap of the failure threshold, overlap / smaller radius: past a few % the
+                      # spheres are no longer hard (enduring multi-contacts), whatever the tolerance
 _COLLAPSE_BLOCK = 2000  # steps over which the collision rate is averaged for the collapse test
 
 
@@ -460,7 +461,7 @@ def _failure_message(status, culprit, value, knobs, persistent=0.0):
     tol = knobs["overlap_tolerance"]
     if status == FAIL_OVERLAP and persistent > 0.05:
         return (f"overlap reached {value:.3g} of the smaller radius, past min(overlap_fail_factor x tolerance, "
-                f"{MAX_OVERLAP}) = {min(knobs['overlap_fail_factor'] * tol, MAX_OVERLAP):.3g} (sphere {culprit}), "
+                f"overlap_limit) = {min(knobs['overlap_fail_factor'] * tol, knobs['overlap_limit']):.3g} (sphere {culprit}), "
                 f"with {100 * persistent:.0f} % of the sphere impacts between spheres already in contact: the "
                 "packing is clustering (inelastic collapse) or jammed, not a time-step error",
                 "overlap_tolerance", "it and overlap_fail_factor set the overlap limit; raising either only lets "
@@ -468,7 +469,7 @@ def _failure_message(status, culprit, value, knobs, persistent=0.0):
                 "fraction of the case")
     if status == FAIL_OVERLAP:
         return (f"overlap reached {value:.3g} of the smaller radius, past min(overlap_fail_factor x tolerance, "
-                f"{MAX_OVERLAP}) = {min(knobs['overlap_fail_factor'] * tol, MAX_OVERLAP):.3g} (sphere {culprit})",
+                f"overlap_limit) = {min(knobs['overlap_fail_factor'] * tol, knobs['overlap_limit']):.3g} (sphere {culprit})",
                 "overlap_tolerance",
                 "lower it so the time step shrinks, or raise overlap_fail_factor if the packing is jammed")
     if status == FAIL_ESCAPE:
@@ -504,14 +505,15 @@ def _check_table(name, tab, shape):
 def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_impact=None, t_end=0.0,
              output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=0.005, skin=1.0,
              gravity=(0.0, 0.0, 0.0), overlap_fail_factor=10.0, collapse_rate=0.3, speed_limit=None,
-             max_chunk=None, max_steps=None, backtrack=True):
+             max_chunk=None, max_steps=None, backtrack=True, overlap_limit=OVERLAP_LIMIT):
     """Run the hard-sphere simulation from t0 to t_end [s].
 
     x, v, omega (N, 3) [m, m/s, rad/s] (copied, not modified); radius, mass (N,) [m, kg]; species (N,) int in
     [0, S). geometry: Window or Box. pair_impact (S, S, 3), wall_impact (S, 4, 3) (window only) of
     (e, mu_f, beta_0). overlap_tolerance: largest overlap per step as a fraction of the smallest radius (sets dt).
     skin: Verlet skin as a fraction of the smallest radius. gravity (3,) [m/s^2], residual, off by default.
-    overlap_fail_factor: fail when an overlap exceeds this multiple of the tolerance (capped at 0.5).
+    overlap_fail_factor: fail when an overlap exceeds this multiple of the tolerance, capped at overlap_limit
+    (default 0.1 of the smaller radius: beyond it the hard-sphere model no longer holds).
     collapse_rate: fail above this many collisions per sphere per step. speed_limit [m/s]: fail above it (default 20 max(U, v_rms0)).
     output_times [s]: callback(t, x, v, omega, stats) is called at each one (exactly at that time); a truthy
     return stops the run. progress(t, stats) is called after every chunk (at most max_chunk [s] of simulated
@@ -579,9 +581,10 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     if speed_limit is None:
         vrms = float(np.sqrt(np.mean(speeds ** 2)))
         speed_limit = 20.0 * max(abs(U), vrms, 1e-12) + 5.0 * float(np.linalg.norm(gravity)) * max(t_end - t0, 0)
-    # an overlap beyond half the smaller radius is a failure whatever the tolerance
-    overlap_fail = min(overlap_fail_factor * overlap_tolerance, MAX_OVERLAP)
-    knobs = dict(overlap_tolerance=overlap_tolerance, overlap_fail_factor=overlap_fail_factor,
+    if not 0 < overlap_limit:
+        raise ValueError(f"overlap_limit must be > 0, got {overlap_limit}")
+    overlap_fail = min(overlap_fail_factor * overlap_tolerance, overlap_limit)
+    knobs = dict(overlap_tolerance=overlap_tolerance, overlap_fail_factor=overlap_fail_factor, overlap_limit=overlap_limit,
                  collapse_rate=collapse_rate, speed_limit=speed_limit)
     inertia = 0.4 * mass * radius ** 2
     disp = np.zeros((N, 3))

@@ -190,3 +190,12 @@ def test_fit_exponent_recovers_power_law():
     a, c = fit_exponent(n, 3e-4 * n ** 1.1)
     assert a == pytest.approx(1.1) and c == pytest.approx(3e-4)
     assert np.isnan(fit_exponent([100], [1.0])[0])
+
+
+def test_reference_coarse_tolerance_collapse_is_detected(tmp_path):
+    """The stability map's former miss: tolerance 0.1, nu = 0.47, e = 0.3 completed with ~30 % overlaps and 60 %
+    multi-contacts. The absolute overlap_limit (0.1 of the smaller radius) now stops it, naming the knob."""
+    row = _probe(tmp_path, name="refc", engine="reference", knobs={"overlap_tolerance": 0.1},
+                 changes={"nu_scale": 1.6, "e": 0.3}, t_dagger=2.0)
+    assert row["status"] == "failed" and row["error"] == "InstabilityError", row["message"]
+    assert row["knob"] == "overlap_tolerance" and not row["undetected"]

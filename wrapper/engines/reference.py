@@ -32,6 +32,7 @@ DEFAULT_KNOBS = {
     "gravity_y": 0.0,
     "gravity_z": 0.0,
     "overlap_fail_factor": 10.0,  # stop when an overlap exceeds this multiple of overlap_tolerance
+    "overlap_limit": 0.1,         # ... or this fraction of the smaller radius, whatever the tolerance (hard spheres)
     "collapse_rate": 0.3,         # stop above this many collisions per sphere per step (inelastic collapse)
     "speed_limit_U": 20.0,        # stop when a sphere is faster than this multiple of U (energy without source)
     "backtrack": True,            # resolve impacts as at first touch (exact binary impacts); false: at the overlap
@@ -85,7 +86,7 @@ def check_knobs(knobs):
     if tol >= 0.5:
         raise GransegError(f"reference setting 'overlap_tolerance' = {tol} is too large: it is a fraction of the "
                            f"smaller radius (overlap per step); use e.g. {DEFAULT_KNOBS['overlap_tolerance']}")
-    for k in ("skin", "output_dtdagger", "overlap_fail_factor", "collapse_rate", "speed_limit_U"):
+    for k in ("skin", "output_dtdagger", "overlap_fail_factor", "overlap_limit", "collapse_rate", "speed_limit_U"):
         out[k] = _knob_number(out, k)
     for k in ("output_interval", "gravity_x", "gravity_y", "gravity_z"):
         out[k] = _knob_number(out, k, positive=False)
@@ -233,9 +234,13 @@ class ReferenceEngine(Engine):
                                overlap_tolerance=k["overlap_tolerance"], skin=k["skin"],
                                gravity=(k["gravity_x"], k["gravity_y"], k["gravity_z"]),
                                overlap_fail_factor=k["overlap_fail_factor"], collapse_rate=k["collapse_rate"],
+                               overlap_limit=k["overlap_limit"],
                                speed_limit=k["speed_limit_U"] * abs(info["U"]) if info["U"] else None,
                                backtrack=bool(k.get("backtrack", True)),
                                max_chunk=min(info["output_interval_s"], 0.1 * ts))
+            except ValueError as exc:   # the kernel's input checks (e.g. a window too short for the cell list)
+                raise GransegError(f"reference DEM cannot run this input: {exc} -- fix: use a longer window "
+                                   "(--periods) or a smaller 'skin'") from None
             finally:
                 if bar is not None:
                     bar.close()
