@@ -373,6 +373,8 @@ class Window:
     stationary_pitch: float
     chain_x0: float = None
     stationary_x0: float = None
+    #: False: no side walls, z periodic with period Z (the z-averaged theory's "no side walls" limit)
+    side_walls: bool = True
 
     def __post_init__(self):
         for name in ("Lx", "Y", "Z", "d", "chain_pitch", "stationary_pitch"):
@@ -404,7 +406,7 @@ class Window:
 
     @property
     def periodic(self):
-        return np.array([1, 0, 0], np.int64)
+        return np.array([1, 0, 0 if self.side_walls else 1], np.int64)
 
 
 @dataclass(frozen=True)
@@ -551,6 +553,8 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
             raise ValueError("wall_impact (S, 4, 3) is required for a Window")
         wall_tab = _check_table("wall_impact", wall_impact, (S, 4, 3))
         Y, Z, rod_r = geometry.Y, geometry.Z, 0.5 * geometry.d
+        if not geometry.side_walls:
+            Z = math.inf  # side walls at infinity: the kernels never reach them; z wraps with period geometry.Z
         p_s, x0_s, p_c, x0_c, U = (geometry.stationary_pitch, geometry.stationary_x0, geometry.chain_pitch,
                                    geometry.chain_x0, geometry.U)
     else:

@@ -36,6 +36,7 @@ DEFAULT_KNOBS = {
     "collapse_rate": 0.3,         # stop above this many collisions per sphere per step (inelastic collapse)
     "speed_limit_U": 20.0,        # stop when a sphere is faster than this multiple of U (energy without source)
     "backtrack": True,            # resolve impacts as at first touch (exact binary impacts); false: at the overlap
+    "side_walls": True,           # false: no flat walls at z = +-Z/2, z periodic with period Z (theory's no-side-wall limit)
 }
 
 
@@ -198,7 +199,8 @@ class ReferenceEngine(Engine):
             a = {n: z[n] for n in z.files}
         geom = Window(Lx=info["Lx"], Y=info["Y"], Z=info["Z"], d=info["d"], U=info["U"],
                       chain_pitch=info["chain_pitch"], stationary_pitch=info["stationary_pitch"],
-                      chain_x0=info["chain_x0"], stationary_x0=info["stationary_x0"])
+                      chain_x0=info["chain_x0"], stationary_x0=info["stationary_x0"],
+                      side_walls=bool(k.get("side_walls", True)))
         ts = info["time_scale"]
         duration = info["duration_s"]
         ids, species, radius = a["id"], a["species"], a["radius"]
