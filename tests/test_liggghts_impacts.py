@@ -82,3 +82,72 @@ def test_replay_matches_liggghts_impact_by_impact(impacts):
                                            r["psi1"] * params.v_ref, params.dt, phase)
         assert r["e"] == pytest.approx(e, abs=2e-3), (r["a"], r["b"], r["psi1"])
         assert r["beta"] == pytest.approx(beta, abs=0.01), (r["a"], r["b"], r["psi1"])
+
+
+def _first_touch(snaps, imp, r_rod):
+    """Contact normal and incidence psi1 at first touch, from the dump of an impact deck written every step.
+
+    The last snapshot before any velocity changes is ballistic up to the touch, so the relative position is
+    advanced exactly to |d| = contact distance. Returns (n (3,), psi1 = |g_t| / |g_n|, step of the first change)."""
+    def body(cols, i):
+        k = int(np.nonzero(cols["id"] == i)[0][0])
+        return (np.array([cols[c][k] for c in ("x", "y", "z")]), np.array([cols[c][k] for c in ("vx", "vy", "vz")]),
+                cols["radius"][k])
+
+    def rel(cols):
+        p1, v1, r1 = body(cols, imp["id1"])
+        if imp["id2"] is not None:
+            p2, v2, r2 = body(cols, imp["id2"])
+            return p1 - p2, v1 - v2, r1 + r2, None
+        if imp["b"] in ("bumps", "chain"):          # zcylinder of radius r_rod about the z axis
+            return p1 * np.array([1, 1, 0]), v1, r1 + r_rod, None
+        return p1, v1, r1, "plane"                  # plane y = 0
+
+    v_start = rel(snaps[0][1])[1]
+    k = next(k for k, (_, c) in enumerate(snaps) if np.abs(rel(c)[1] - v_start).max() > 1e-9 * np.abs(v_start).max())
+    d, g, dist, plane = rel(snaps[k - 1][1])
+    if plane:
+        n = np.array([0.0, 1.0, 0.0])
+    else:
+        if imp["b"] in ("bumps", "chain"):
+            g = g * np.array([1, 1, 0])
+        # smallest tau >= 0 with |d + g tau| = dist
+        a, b, c = g @ g, 2 * d @ g, d @ d - dist ** 2
+        tau = (-b - np.sqrt(b * b - 4 * a * c)) / (2 * a)
+        assert tau >= 0
+        n = (d + g * tau) / dist
+    g = rel(snaps[0][1])[1]
+    gn = g @ n
+    return n, float(np.linalg.norm(g - gn * n) / abs(gn)), snaps[k][0]
+
+
+@pytest.mark.parametrize("b", ["A", "bumps", "far_side"])   # A: the sphere-sphere pair A-B
+def test_grazing_impact_touches_on_the_line_of_centres(b, tmp_path):
+    """Grazing incidence (psi1 = 10, about 20-80 psi_c): the sphere starts behind by its drift psi1 x gap, so it
+    first touches with the contact normal along +y and the incidence is the requested one. (Started on the line
+    of centres it touched ~0.04 rad off-normal on a sphere or rod, psi1 ~ 6.) Pairs with B alone also exercise the
+    resting type-1 filler sphere the deck then needs, which must touch nothing (on the plane LIGGGHTS segfaulted)."""
+    from wrapper.contact import hooke_parameters
+    from wrapper.engines.liggghts import read_dump_series, render_impact_deck, run_liggghts
+    case = load_case("test-II")
+    params = hooke_parameters(case)
+    psi1 = 10.0
+    pairs = [("A", "B")] if b == "A" else [("B", b)]
+    wall = None if b == "A" else b
+    deck, impacts, dump = render_impact_deck(case, params, pairs, [psi1], params.v_ref, tmp_path, wall_key=wall,
+                                             dump_every=1)
+    run_liggghts(deck, tmp_path, tmp_path / "screen.txt", tmp_path / "log.lammps", timeout=120)
+    snaps = read_dump_series(dump)
+    n, psi_meas, step = _first_touch(snaps, impacts[0], 0.5 * case.cell.d)
+    assert abs(n[0]) < 2e-4 and n[1] > 0.9999, n
+    assert psi_meas == pytest.approx(psi1, rel=3e-3)
+    # the touch happens after half a contact time (the start gap), to within a step
+    i, j = (TYPE_KEYS.index(k) for k in pairs[0])
+    assert abs(step - 0.5 * params.tc[i, j] / params.dt) <= 1.5
+    if wall is None:
+        return
+    # the filler sphere (type 1) never moves: it touches nothing
+    first, last = snaps[0][1], snaps[-1][1]
+    filler = first["type"] == 1
+    assert filler.sum() == 1
+    assert np.allclose(first["y"][filler], last["y"][filler]) and np.all(last["vy"][filler] == 0)

@@ -28,7 +28,6 @@ contact, where Walton's operator switches sharply) and the grazing errors beyond
 """
 from __future__ import annotations
 
-import contextlib
 import csv
 import math
 from dataclasses import dataclass, asdict
@@ -79,52 +78,6 @@ def _row(case, engine, a, b, frac, psi1, e, psi2):
 
 
 # ---------------------------------------------------------------- engines
-@contextlib.contextmanager
-def _drift_compensated_layout():
-    """Temporarily wrap `wrapper.engines.liggghts.impact_layout` so each sphere starts behind its contact point by
-    its tangential drift until first touch (psi_1 x gap along x).
-
-    The engine's layout puts the bodies on the line of centres at t = 0, so at grazing incidence the sphere moves
-    sideways by psi_1 x gap before it touches and hits off-centre (sphere-sphere, sphere-rod: tilted normal, e off
-    by up to 200 % at psi_1 = 14). The deck and its contact matrices stay the engine's own; only start positions
-    move. (Needed change reported for liggghts.py: a drift offset in impact_layout.)
-    """
-    from ..engines import liggghts as lg
-    orig = lg.impact_layout
-
-    def layout(case, params, pairs, psi1_values, speed, wall_key=None, relative=False):
-        atoms, impacts, box, spacing, steps = orig(case, params, pairs, psi1_values, speed, wall_key, relative)
-        by_id = {a["id"]: a for a in atoms}
-        r_rod = 0.5 * case.cell.d
-        for imp in impacts:
-            a1 = by_id[imp["id1"]]
-            if imp["id2"] is not None:
-                a2 = by_id[imp["id2"]]
-                gap = a1["x"][1] - a2["x"][1] - a1["radius"] - a2["radius"]
-            elif wall_key in ("bumps", "chain"):
-                gap = a1["x"][1] - r_rod - a1["radius"]
-            else:
-                continue           # flat plane: drift along the plane changes nothing
-            x = list(a1["x"])
-            # first touch on the line of centres (n = +y), as in the YADE and reference impacts
-            x[0] -= imp["psi1"] * gap
-            a1["x"] = tuple(x)
-        # the layout's resting type-1 filler atom sits at y = 0, i.e. centred on a flat wall (LIGGGHTS segfaults):
-        # lift it clear of every wall (reported for liggghts.py)
-        used = {imp["id1"] for imp in impacts} | {imp["id2"] for imp in impacts if imp["id2"] is not None}
-        for a in atoms:
-            if a["id"] not in used:
-                a["x"] = (a["x"][0], 0.5 * (box[2] + box[3]) + 0.5 * spacing, a["x"][2])
-        box[0] = min(box[0], min(a["x"][0] for a in atoms) - spacing)
-        return atoms, impacts, box, spacing, steps
-
-    lg.impact_layout = layout
-    try:
-        yield
-    finally:
-        lg.impact_layout = orig
-
-
 def _liggghts(case, pairs, fractions, workdir, knobs):
     from ..engines.liggghts import run_impacts
     rows = []
@@ -135,9 +88,9 @@ def _liggghts(case, pairs, fractions, workdir, knobs):
         ip = case.impact(a, b)
         groups.setdefault(round(psi1_crossover(ip.e, ip.mu_f, ip.beta0), 12), []).append((a, b))
     for k, (psi_c, grp) in enumerate(sorted(groups.items())):
-        with _drift_compensated_layout():
-            res, _ = run_impacts(case, psi1_values=[f * psi_c for f in fractions], knobs=knobs,
-                                 workdir=Path(workdir) / f"group{k}", pairs=grp, relative=False)
+        # impact_layout starts each sphere behind by its drift psi_1 x gap: first touch on the line of centres
+        res, _ = run_impacts(case, psi1_values=[f * psi_c for f in fractions], knobs=knobs,
+                             workdir=Path(workdir) / f"group{k}", pairs=grp, relative=False)
         per = {}
         for r in res:
             per.setdefault((r["a"], r["b"]), []).append(r)

@@ -289,8 +289,13 @@ def impact_layout(case, params, pairs, psi1_values, speed, wall_key=None, relati
     pairs: list of (a, b) body keys; for a wall deck every b must equal wall_key. Collision normal n = +y (from
     body 2 to body 1); relative contact velocity before impact g = (psi1 * speed, -speed, 0) [m/s].
     relative: psi1_values are fractions of each pair's Walton crossover psi_c (sticking below 1).
-    Returns (atoms, impacts, box, spacing, steps): atoms list of dicts (id, type, x, radius, density, v),
-    impacts list of dicts (a, b, psi1, id1, id2 or None), box [xlo xhi ylo yhi zlo zhi] [m], steps.
+    The bodies are `gap` = speed tc / 2 apart along n at t = 0 and body 1 starts psi1 x gap behind along -x, so
+    that after its tangential drift it first touches on the line of centres x1 = x2 (n = +y exactly); otherwise a
+    grazing impact on a sphere or rod hits off-centre with a tilted normal. When no impact uses type 1, a resting
+    type-1 filler sphere (LIGGGHTS needs one) is put beyond the last impact, clear of every body and wall.
+    Returns (atoms, impacts, box, spacing, steps): atoms list of dicts (id, type, x [m], radius [m], density
+    [kg/m3], v [m/s]), impacts list of dicts (a, b, psi1, id1, id2 or None, gap [m]), box [xlo xhi ylo yhi zlo zhi]
+    [m], spacing [m] between impacts along z, steps (run length, 2.5 longest contact times).
     """
     sp = {s.name: s for s in case.species}
     rmax = max(s.radius for s in case.species)
@@ -310,6 +315,8 @@ def impact_layout(case, params, pairs, psi1_values, speed, wall_key=None, relati
         scale = psi1_crossover(ip.e, ip.mu_f, ip.beta0) if relative else 1.0
         for psi1 in (scale * f for f in psi1_values):
             g = np.array([psi1 * speed, -speed, 0.0])
+            # body 1 drifts psi1 * gap along +x relative to body 2 before it touches (time gap / speed)
+            x1 = -psi1 * gap
             s1 = sp[a]
             if b in sp:
                 s2 = sp[b]
@@ -319,33 +326,42 @@ def impact_layout(case, params, pairs, psi1_values, speed, wall_key=None, relati
                 # centre of mass at rest: v1 - v2 = g
                 v1, v2 = g * m2 / (m1 + m2), -g * m1 / (m1 + m2)
                 id1, id2 = len(atoms) + 1, len(atoms) + 2
-                atoms.append(dict(id=id1, type=i + 1, x=(0.0, y1, z), radius=s1.radius, density=s1.density,
+                atoms.append(dict(id=id1, type=i + 1, x=(x1, y1, z), radius=s1.radius, density=s1.density,
                                   v=tuple(v1)))
                 atoms.append(dict(id=id2, type=j + 1, x=(0.0, y2, z), radius=s2.radius, density=s2.density,
                                   v=tuple(v2)))
             else:
                 surface = r_rod if b in ("bumps", "chain") else 0.0
                 id1, id2 = len(atoms) + 1, None
-                atoms.append(dict(id=id1, type=i + 1, x=(0.0, surface + s1.radius + gap, z), radius=s1.radius,
+                atoms.append(dict(id=id1, type=i + 1, x=(x1, surface + s1.radius + gap, z), radius=s1.radius,
                                   density=s1.density, v=tuple(g)))
-            impacts.append(dict(a=a, b=b, psi1=float(psi1), id1=id1, id2=id2))
+            impacts.append(dict(a=a, b=b, psi1=float(psi1), id1=id1, id2=id2, gap=float(gap)))
             z += spacing
     if not any(a["type"] == 1 for a in atoms):
-        # LIGGGHTS needs an atom of type 1 in granular runs: a resting sphere A far from every impact
+        # LIGGGHTS needs an atom of type 1 in granular runs: a resting sphere A half a spacing beyond the last
+        # impact along z and above the wall (flat plane y = 0 or rod x^2 + y^2 = r_rod^2, both infinite along z), so
+        # it touches nothing; centred on the plane it made LIGGGHTS segfault
         sa = sp["A"]
-        atoms.append(dict(id=len(atoms) + 1, type=1, x=(0.0, 0.0, z + 0.5 * spacing), radius=sa.radius,
-                          density=sa.density, v=(0.0, 0.0, 0.0)))
+        atoms.append(dict(id=len(atoms) + 1, type=1, x=(0.0, r_rod + sa.radius + 0.5 * spacing, z + 0.5 * spacing),
+                          radius=sa.radius, density=sa.density, v=(0.0, 0.0, 0.0)))
         z += spacing
-    box = [-spacing, spacing, -r_rod - spacing, 2 * rmax + spacing + speed * tc_max * 5,
-           -spacing, z + spacing]
     steps = int(math.ceil(2.5 * tc_max / params.dt))
+    # box: the wall and every body with a spacing of room, plus the distance the fastest body travels in the run
+    travel = max(float(np.linalg.norm(a["v"])) for a in atoms) * steps * params.dt
+    xyz = np.array([a["x"] for a in atoms])
+    lo = xyz.min(axis=0) - spacing - travel
+    hi = xyz.max(axis=0) + spacing + travel
+    box = [min(-spacing, lo[0]), max(spacing, hi[0]), min(-r_rod - spacing, lo[1]),
+           max(2 * rmax + spacing + speed * tc_max * 5, hi[1]), min(-spacing, lo[2]), max(z + spacing, hi[2])]
     return atoms, impacts, box, spacing, steps
 
 
 def render_impact_deck(case, params, pairs, psi1_values, speed, out_dir, wall_key=None, relative=False,
-                       mesh_rods=False, n_arc=8):
+                       mesh_rods=False, n_arc=8, dump_every=None):
     """Write an impact deck (templates/liggghts/impact.j2) into out_dir; returns (deck path, impacts, dump path).
 
+    dump_every: steps between snapshots in the dump (default: only the first and the last step; 1 resolves the
+    moment of first touch).
     mesh_rods: a rod wall is an STL hemi-cylinder with n_arc facets per half circle (as in the window decks; a
     head-on impact then hits the edge between the two apex facets) instead of LIGGGHTS' exact `zcylinder`."""
     out_dir = Path(out_dir)
@@ -374,7 +390,8 @@ def render_impact_deck(case, params, pairs, psi1_values, speed, out_dir, wall_ke
                                [f"normal impact speed {speed:.6g} m/s, psi1 values {list(psi1_values)}",
                                 f"{steps} steps of dt = {params.dt:.6g} s (2.5 longest contact times)"]),
         contact=contact_context(params), impacts=impacts, atoms=atoms, box=[f"{v:.10g}" for v in box],
-        spacing=spacing, skin=0.2 * min(s.radius for s in case.species), wall=wall, steps=steps, dump_file=dump)
+        spacing=spacing, skin=0.2 * min(s.radius for s in case.species), wall=wall, steps=steps, dump_file=dump,
+        dump_every=int(dump_every) if dump_every else steps)
     deck = out_dir / "impact.in"
     deck.write_text(text)
     return deck, impacts, out_dir / dump
