@@ -4,6 +4,12 @@ of cost ~ N^a fitted (wrapper.bench.scale).
     .venv/bin/python benchmarks/bench_scale.py [--engine reference,liggghts,yade] [--periods 2,4,8,16,32] [--np N]
 
 Writes benchmarks/results/scale.json, scale.csv and scale.png.
+
+    .venv/bin/python benchmarks/bench_scale.py --track-ranks 1,2 [--repeats 2] [--steps 500] [--warmup 50]
+
+Full track instead (LIGGGHTS, Test II bed of make_initial_state): short runs on each rank count, interleaved
+(1, 2, 1, 2, ...) in one invocation so both see the same machine load (wrapper.bench.scale.track_rank_point);
+writes benchmarks/results/scale_track_liggghts.json/.csv. Nothing is fitted.
 """
 import argparse
 import json
@@ -41,7 +47,14 @@ def main():
     ap.add_argument("--np", type=int, default=None, help="MPI ranks / threads for every run")
     ap.add_argument("--work", default="/tmp/granseg_bench_scale")
     ap.add_argument("--tag", default="", help="suffix of the result files (e.g. _np2)")
+    ap.add_argument("--track-ranks", default=None, help="e.g. 1,2: LIGGGHTS full track on these MPI rank counts")
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--warmup", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=10007)
     args = ap.parse_args()
+    if args.track_ranks:
+        return track_ranks(args)
     from wrapper.bench.calibrate import write_csv
     from wrapper.bench.scale import scale_sweep
     from wrapper.cases import load_case
@@ -60,6 +73,44 @@ def main():
         print(f"{r['engine']:9s} {r['n_periods']:3d} periods N={r['n_spheres']:5d} wall/t+={r['wall_per_tdagger']:.4g} s "
               f"loop/t+={r['loop_per_tdagger']:.4g} s")
     print("exponents:", json.dumps(fits))
+
+
+def track_ranks(args):
+    """LIGGGHTS full track on 1..n ranks, interleaved repeats; medians per rank count and the speed-up."""
+    import statistics
+    from wrapper.bench.calibrate import write_csv
+    from wrapper.bench.scale import track_rank_point
+    from wrapper.cases import load_case
+    from wrapper.contact import hooke_parameters
+    from wrapper.engines.liggghts import liggghts_version
+    from wrapper.geometry import track_scene
+    from wrapper.initial import make_initial_state
+    case = load_case(args.case)
+    scene = track_scene(case)
+    state = make_initial_state(case, scene, seed=args.seed)
+    params = hooke_parameters(case, None)
+    ranks = [int(r) for r in args.track_ranks.split(",")]
+    rows = []
+    t0 = time.time()
+    for rep in range(args.repeats):
+        for n in ranks:
+            print(f"LIGGGHTS track, {n} rank(s), repeat {rep + 1}: {args.warmup} + {args.steps} steps", flush=True)
+            r = track_rank_point(case, scene, state, params, n, Path(args.work) / f"track_np{n}_r{rep}",
+                                 warmup_steps=args.warmup, steps=args.steps)
+            r.update(repeat=rep + 1, load_avg_1min=os.getloadavg()[0])
+            rows.append(r)
+            print(f"  {r['ms_per_step']:.3f} ms/step, {r['grain_steps_per_s']:.4g} grain-steps/s, "
+                  f"process {r['process_wall_s']:.1f} s, load {r['load_avg_1min']:.2f}", flush=True)
+    med = {n: statistics.median(r["grain_steps_per_s"] for r in rows if r["np"] == n) for n in ranks}
+    summary = dict(median_grain_steps_per_s={str(n): v for n, v in med.items()},
+                   speedup_vs_1={str(n): med[n] / med[ranks[0]] for n in ranks})
+    RESULTS.mkdir(exist_ok=True)
+    write_csv(RESULTS / "scale_track_liggghts.csv", rows)
+    (RESULTS / "scale_track_liggghts.json").write_text(json.dumps(
+        dict(benchmark="LIGGGHTS full track, MPI ranks", case=case.name, host=platform.node(), cpus=os.cpu_count(),
+             liggghts=liggghts_version(), seed=args.seed, total_wall_s=time.time() - t0,
+             date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), summary=summary, rows=rows), indent=1))
+    print(json.dumps(summary, indent=1))
 
 
 if __name__ == "__main__":

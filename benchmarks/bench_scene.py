@@ -8,8 +8,17 @@ a longer window or a longer run buys precision more cheaply.
 
     .venv/bin/python benchmarks/bench_scene.py [--periods 2,4,8,16] [--duration 60] [--from 20]
 
-Writes benchmarks/results/scene_window_length.json/.csv. Not measured here (see docs/benchmarks.md): window vs
-full track, and side walls on/off (no engine has a switch for the side walls).
+Writes benchmarks/results/scene_window_length.json/.csv.
+
+    .venv/bin/python benchmarks/bench_scene.py --side-walls [--periods 4] [--duration 250] [--from 100]
+
+Side walls on/off instead: window runs of --periods[0] periods with the flat side walls (seeds --seed and
+--seed2, the second giving the seed-to-seed noise floor) and without them (reference knob side_walls=false: z
+periodic with period Z, same seed and initial state as the first), profiles averaged from --from; the difference
+in units of the combined standard error per slice (rms z over u/U, sqrt(T)/U, nu and phi of A and B); and the
+kinetic theory at each run's measured mean fractions with its side-wall terms (eqs 17-18, side_walls=sliding)
+and without them (side_walls=none), compared with both runs (rms_vs_theory). Writes
+benchmarks/results/scene_side_walls.json/.csv. Not measured here: window vs full track.
 """
 import argparse
 import json
@@ -29,7 +38,12 @@ def main():
     ap.add_argument("--from", dest="t_from", type=float, default=20.0)
     ap.add_argument("--slices", type=int, default=12)
     ap.add_argument("--work", default="/tmp/granseg_bench_scene")
+    ap.add_argument("--side-walls", action="store_true", help="measure side walls on/off instead of window length")
+    ap.add_argument("--seed", type=int, default=12345)
+    ap.add_argument("--seed2", type=int, default=777)
     args = ap.parse_args()
+    if args.side_walls:
+        return side_walls(args)
     from wrapper.analysis.compare import compare_profiles
     from wrapper.analysis.run import run_profiles
     from wrapper.bench.calibrate import write_csv
@@ -71,6 +85,87 @@ def main():
         print(f"{r['n_periods']:3d} periods N={r['n_spheres']:5d} wall={r['wall_s']:.3g} s se(u/U)={r['se_u']:.3g} "
               f"se(phi)={r['se_phi']:.3g} rms z vs {longest} periods={r['rmsz_vs_longest']:.3g} "
               f"se_u*sqrt(cost)={r['se_u_x_sqrt_cost']:.3g}")
+
+
+SW_QUANTITIES = ("u_over_U", "sqrtT_over_U", "nu", "phi")
+
+
+def _rms_z(cmp):
+    """rms z (NaN-free) overall and per quantity/species of a compare_profiles table (mixture u, T, nu; A/B phi, nu)."""
+    keep = (((cmp.quantity == "phi") & cmp.species.isin(["A", "B"])) |
+            ((cmp.quantity == "nu") & cmp.species.isin(["A", "B", "mixture"])) |
+            (cmp.quantity.isin(["u_over_U", "sqrtT_over_U"]) & (cmp.species == "mixture")))
+    cmp = cmp[keep]
+
+    def rms(z):
+        z = np.asarray(z, float)
+        z = z[np.isfinite(z)]
+        return float(np.sqrt(np.mean(z ** 2))) if z.size else float("nan")
+    name = lambda q, sp: f"{q}_{sp}" if sp != "mixture" else q  # noqa: E731
+    per = {f"z_{name(q, sp)}": rms(g.z) for (q, sp), g in cmp.groupby(["quantity", "species"])}
+    per.update({f"rmsdiff_{name(q, sp)}": rms(g["diff"]) for (q, sp), g in cmp.groupby(["quantity", "species"])})
+    return rms(cmp.z), per, float(np.nanmax(np.abs(cmp.z.values)))
+
+
+def side_walls(args):
+    """Side walls on/off (issue 9, "model no more than a scene needs"): DEM runs and theory, see the module doc."""
+    from wrapper.analysis.compare import compare_profiles, rms_vs_theory
+    from wrapper.analysis.run import run_profiles
+    from wrapper.bench.calibrate import write_csv
+    from wrapper.bench.metrics import output_knobs
+    from wrapper.cases import load_case
+    from wrapper.runner import run
+    from wrapper.theory import TheoryOptions, solve_window
+    case = load_case(args.case)
+    n = int(args.periods.split(",")[0])
+    variants = [("walls", True, args.seed), ("walls_seed2", True, args.seed2), ("no_walls", False, args.seed)]
+    profs, meta, runs = {}, {}, []
+    for tag, walls, seed in variants:
+        print(f"reference window {n} periods, side walls {'on' if walls else 'off'}, seed {seed}, "
+              f"t+ = {args.duration}", flush=True)
+        knobs = output_knobs("reference", case, args.duration, int(round(args.duration / 0.25)))
+        if not walls:
+            knobs["side_walls"] = False
+        # the with-walls seed-12345 run is the window-length benchmark's p4 run (same knobs): reuse it
+        name = f"p{n}" if (walls and seed == 12345) else f"p{n}_{tag}_s{seed}"
+        t0 = time.perf_counter()
+        rd = run(case, "reference", "window", args.duration, Path(args.work) / name, n_periods=n, knobs=knobs,
+                 seed=seed, reuse=True, progress=False)
+        wall = rd.record.get("stats", {}).get("wall_time_s") or time.perf_counter() - t0
+        res = run_profiles(rd.path, t_from_dagger=args.t_from, n_slices=args.slices)
+        profs[tag], meta[tag] = res.table, res.meta
+        runs.append(dict(run=tag, side_walls=walls, seed=seed, n_spheres=int(rd.frame(0).x.shape[0]),
+                         wall_s=float(wall), nubar_A=float(res.meta["nubar_A"]), nubar_B=float(res.meta["nubar_B"])))
+    rows = []
+    for a, b in (("no_walls", "walls"), ("walls_seed2", "walls")):
+        z, per, zmax = _rms_z(compare_profiles(profs[a], profs[b], quantities=SW_QUANTITIES))
+        rows.append(dict(comparison=f"DEM {a} vs {b}", rms_z=z, max_abs_z=zmax, **per))
+    # theory with and without its side-wall terms, at each run's own mean fractions
+    theory = {}
+    for tag in ("walls", "no_walls"):
+        nu = (meta[tag]["nubar_A"], meta[tag]["nubar_B"])
+        for opt in ("sliding", "none"):
+            theory[tag, opt] = solve_window(case, nu=nu, options=TheoryOptions(side_walls=opt)).profiles
+    cols = ("u_over_U", "sqrtT_over_U", "nu", "phi_A", "phi_B")
+    for tag in ("walls", "no_walls"):
+        a, b = theory[tag, "sliding"], theory[tag, "none"]
+        rows.append(dict(comparison=f"theory sliding vs none (nu of {tag})",
+                         **{f"maxdiff_{c}": float(np.max(np.abs(a[c].values - b[c].values))) for c in cols}))
+        for opt in ("sliding", "none"):
+            r = rms_vs_theory(profs[tag], theory[tag, opt])
+            rows.append(dict(comparison=f"DEM {tag} vs theory side_walls={opt}",
+                             **{f"rmsdiff_{q}": float(d) for q, d in zip(r.quantity, r.rms_diff)},
+                             **{f"rmsz_{q}": float(d) for q, d in zip(r.quantity, r.rms_z)}))
+    RESULTS.mkdir(exist_ok=True)
+    write_csv(RESULTS / "scene_side_walls.csv", rows)
+    (RESULTS / "scene_side_walls.json").write_text(json.dumps(
+        dict(benchmark="side walls on/off (reference DEM window, kinetic theory)", case=case.name, n_periods=n,
+             t_dagger=args.duration, t_from=args.t_from, slices=args.slices,
+             date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), runs=runs, rows=rows), indent=1))
+    for r in runs:
+        print(r)
+    for r in rows:
+        print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()})
 
 
 if __name__ == "__main__":

@@ -72,3 +72,59 @@ def scale_sweep(case, engines, out_dir, periods=DEFAULT_PERIODS, t_dagger=None, 
         fits[eng] = dict(exponent_wall=fit_exponent([r["n_spheres"] for r in er], [r["wall_s"] for r in er])[0],
                          exponent_loop=fit_exponent([r["n_spheres"] for r in er], [r["loop_s"] for r in er])[0])
     return rows, fits
+
+
+_LOOP_RE = None
+
+
+def parse_loop_times(screen_text):
+    """[(loop wall s, procs, steps, atoms)] of every `Loop time of X on P procs for S steps with N atoms` line."""
+    import re
+    global _LOOP_RE
+    if _LOOP_RE is None:
+        _LOOP_RE = re.compile(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")
+    return [(float(a), int(b), int(c), int(d)) for a, b, c, d in _LOOP_RE.findall(screen_text)]
+
+
+def track_rank_point(case, scene, state, params, np_ranks, out, warmup_steps=50, steps=500):
+    """One short LIGGGHTS full-track run on np_ranks MPI ranks; returns a dict of measured cost figures.
+
+    The production deck (`render_track_deck`, the processors grid the adapter picks for --np, default chain of
+    frozen sphere columns) is rendered for one pitch cycle; its single `run <steps_per_pitch>` is replaced by
+    `run warmup_steps` (set-up, first neighbour lists, load balance) and `run steps`, which is timed. Both stay
+    inside the first pitch, where the chain's moves are exactly those of a full run. Figures: LIGGGHTS' own loop
+    wall time of the timed run [s], ms per step, grain-steps per wall second (grains only, the frozen chain atoms
+    excluded; `atoms` counts both), and the process wall time [s] (start-up and set-up included).
+    """
+    from pathlib import Path
+    from ..engines import liggghts_track as lt
+    from ..engines.liggghts import processors_grid, run_liggghts
+    out = Path(out)
+    loop = lt.chain_loop(case, scene)
+    knobs = {"duration_s": loop.tau, "vtk": False, "output_interval": loop.tau, "chain_dump_interval": loop.tau,
+             "dump_dir": str(out / "dump")}
+    if np_ranks > 1:
+        knobs["processors"] = list(processors_grid(np_ranks, (2 * case.cell.L, case.cell.L, case.cell.Z),
+                                                   prefer=(0, 1, 2)))
+    deck = Path(lt.render_track_deck(case, scene, state, params, knobs, out / "input"))
+    info = lt.track_deck_info(out / "input")
+    text = deck.read_text()
+    line = f"run {info['steps_per_pitch']} post no"
+    if text.count(line) != 1 or not 0 < warmup_steps + steps <= info["steps_per_pitch"]:
+        raise GransegError(f"bench track ranks: deck has {text.count(line)} '{line}' lines (expected 1) or "
+                           f"warmup+steps > {info['steps_per_pitch']} steps per pitch; fix: fewer steps")
+    bench = deck.with_name("bench_" + deck.name)
+    bench.write_text(text.replace(line, f"run {int(warmup_steps)} post no\nrun {int(steps)} post no"))
+    t0 = time.perf_counter()
+    run_liggghts(bench, out / "input", out / "screen.txt", out / "log.lammps", np_ranks=np_ranks)
+    wall = time.perf_counter() - t0
+    loops = parse_loop_times((out / "screen.txt").read_text())
+    if len(loops) < 2 or loops[-1][2] != steps:
+        raise GransegError(f"bench track ranks: expected two 'Loop time' lines, the last for {steps} steps, in "
+                           f"{out / 'screen.txt'}; found {loops}")
+    t_loop, procs, n_steps, atoms = loops[-1]
+    n = int(info["n_grains"])
+    return dict(np=int(np_ranks), procs=procs, processors=knobs.get("processors"), n_grains=n, atoms=atoms,
+                dt=float(info["dt"]), warmup_steps=int(warmup_steps), steps=n_steps, loop_s=t_loop,
+                ms_per_step=1e3 * t_loop / n_steps, grain_steps_per_s=n * n_steps / t_loop, process_wall_s=wall,
+                warmup_loop_s=loops[-2][0])
