@@ -274,3 +274,42 @@ def test_track_run_continues_from_its_restart_file(case, scene, loop, small_stat
     _check_no_grain_lost(dict(info2, n_cycles=3), small_state.n)
     with pytest.raises(GransegError, match="longer duration"):
         lt.render_track_deck(case, scene, small_state, None, dict(knobs2, duration_s=0.5 * loop.tau), tmp_path / "x")
+
+
+@pytest.mark.liggghts
+def test_granseg_extend_continues_a_track_run_at_its_pitch_cycle(case, scene, loop, small_state, tmp_path):
+    """`granseg extend RUN --duration T` on a track run: continues from the run's last restart file (end of pitch
+    1) to 3 pitches, the chain resuming at cycle 1 (rods where the movers put them at the absolute times), grains
+    continuing from where they stopped, frames appended."""
+    from pathlib import Path
+    from wrapper.cli import main
+    from wrapper.rundir import RunDir
+    from wrapper.runner import run
+    t1 = loop.tau * case.U / case.cell.Y                    # one pitch time in t-dagger
+    rd = run(case, "liggghts", "track", t_dagger=t1, out=tmp_path / "run", state=small_state, progress=False,
+             knobs={"steps_per_contact": 5, "vtk": False, "output_interval": loop.tau,
+                    "chain_dump_interval": 0.5 * loop.tau})
+    assert rd.n_frames == 2
+    x_stop = rd.frame(1).x
+    assert main(["extend", str(rd.path), "--duration", str(2.5 * t1)]) == 0
+    rd = RunDir.open(rd.path)
+    assert rd.record["status"] == "complete" and rd.record["t_dagger"] == pytest.approx(2.5 * t1)
+    info = rd.record["liggghts"]
+    spp = info["track"]["steps_per_pitch"]
+    assert info["track"]["start_cycle"] == 1 and info["track"]["n_cycles"] == 2
+    assert info["start_step"] == spp and info["end_step"] == 3 * spp and rd.record["stats"]["steps"] == 3 * spp
+    assert np.allclose(rd.times, loop.tau * np.arange(4), rtol=1e-9)
+    # chain phase: every dumped rod of both runs (one dump folder) is where the movers put it at its absolute time
+    snaps = lt.chain_snapshots(Path(info["workdir"]))
+    assert [round(t / loop.tau, 3) for t, _ in snaps] == [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+    for t, xy in snaps:
+        ref = loop.positions(t) if round(t / loop.tau, 6) == 1.0 else loop.driven_positions(t)
+        assert np.abs(xy - ref).max() < 1e-6, t
+    # the continuation starts from the grains as the first run left them (its dump at step spp re-writes them)
+    dump = next(p for p in Path(info["dump_dir"]).glob("grains_*.dump") if lt.read_dump(p)[0] == spp)
+    _, cols = lt.read_dump(dump)
+    assert np.allclose(np.column_stack([cols["x"], cols["y"], cols["z"]]), x_stop, rtol=0, atol=1e-9)
+    f = rd.frame(rd.n_frames - 1)
+    assert len(f.x) == small_state.n and np.array_equal(np.sort(f.id), np.arange(small_state.n))
+    # asking for a duration the run already covers is refused with the fix
+    assert main(["extend", str(rd.path), "--duration", str(2 * t1)]) == 2

@@ -4,7 +4,8 @@
 `deck` dispatches by engine through the adapter protocol (`engine.write_input`), so every engine that implements
 it (LIGGGHTS, YADE, ...) gets the command for free. DIR becomes a run directory whose record says it was only
 rendered; `input/` holds the deck, data file, meshes and initial.npz. `extend` works for engines whose adapter
-has `extend(run, t_dagger)` (LIGGGHTS window runs).
+has `extend(run, t_dagger)`: LIGGGHTS window runs (from restart/window_<step>.restart) and track runs (from
+dump/track_<step>.restart, resuming the chain at that pitch cycle; the deck goes to input/continue_<step>/).
 """
 from __future__ import annotations
 

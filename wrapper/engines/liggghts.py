@@ -744,19 +744,10 @@ class LiggghtsEngine(Engine):
             if _track_module() is None:
                 raise GransegError("the LIGGGHTS track deck (wrapper/engines/liggghts_track.py) is not available in "
                                    "this build; use --scene window")
-            from .liggghts_track import render_track_deck, track_deck_info
             tk = dict(knobs or {})
             tk.update(duration_s=duration_s, dump_dir=str(dump_dir))
-            if wk["np"] > 1 and not tk.get("processors"):
-                tk["processors"] = list(processors_grid(wk["np"], (2 * case.cell.L, case.cell.L, case.cell.Z),
-                                                        prefer=(0, 1, 2)))
-            deck = render_track_deck(case, scene, state, params, tk, run.input_dir)
-            ti = track_deck_info(run.input_dir)
-            info = dict(deck=str(deck), scene="track", dt=ti["dt"], start_step=0, dump_every=ti["dump_every"],
-                        dump_dir=str(dump_dir), vtk_dir=str(run.vtk_dir), n_grains=ti["n_grains"], np=wk["np"],
-                        end_step=ti["steps_per_pitch"] * ti["n_cycles"], t_start=0.0,
-                        t_end=ti["dt"] * ti["steps_per_pitch"] * ti["n_cycles"], track=ti,
-                        done_marker="granseg: track run complete")
+            info = self._render_track(run, case, scene, state, params, tk, wk, run.input_dir)
+            deck = Path(info["deck"])
         else:
             deck, info = render_window_deck(case, scene, state, params, wk, run.input_dir, duration_s, dump_dir,
                                             run.vtk_dir, run.path / "restart")
@@ -764,6 +755,24 @@ class LiggghtsEngine(Engine):
         info["timeout"] = wk["timeout"]
         run.update(liggghts=info)
         return deck
+
+    @staticmethod
+    def _render_track(run, case, scene, state, params, tk, wk, out_dir):
+        """Render the track deck (liggghts_track.render_track_deck) into out_dir, LIGGGHTS' working directory, and
+        return the adapter's record of it (steps, times [s], folders)."""
+        from .liggghts_track import render_track_deck, track_deck_info
+        tk = dict(tk, vtk_dir=str(run.vtk_dir))
+        if wk["np"] > 1 and not tk.get("processors"):
+            tk["processors"] = list(processors_grid(wk["np"], (2 * case.cell.L, case.cell.L, case.cell.Z),
+                                                    prefer=(0, 1, 2)))
+        deck = render_track_deck(case, scene, state, params, tk, out_dir)
+        ti = track_deck_info(out_dir)
+        spp, c0, nc = ti["steps_per_pitch"], ti["start_cycle"], ti["n_cycles"]
+        return dict(deck=str(deck), workdir=str(Path(out_dir).resolve()), scene="track", dt=ti["dt"],
+                    start_step=spp * c0, end_step=spp * (c0 + nc), t_start=ti["dt"] * spp * c0,
+                    t_end=ti["dt"] * spp * (c0 + nc), dump_every=ti["dump_every"], dump_dir=tk["dump_dir"],
+                    vtk_dir=str(run.vtk_dir), n_grains=ti["n_grains"], np=wk["np"], track=ti,
+                    done_marker="granseg: track run complete")
 
     def execute(self, run, progress=True):
         """Run the deck recorded by write_input; engine screen output goes to run.log_path (log.txt)."""
@@ -773,7 +782,9 @@ class LiggghtsEngine(Engine):
         case = run.case
         bar = _Progress(progress, info["dt"], case.time_scale, info["t_start"], info["t_end"], case.U)
         try:
-            elapsed = run_liggghts(info["deck"], run.input_dir, run.log_path, run.path / "liggghts.log",
+            # the deck's paths are relative to its folder (input/, or input/continue_<step>/ for a track extension)
+            elapsed = run_liggghts(info["deck"], Path(info.get("workdir") or run.input_dir), run.log_path,
+                                   run.path / "liggghts.log",
                                    np_ranks=info.get("np"), timeout=info.get("timeout"), on_line=bar,
                                    done_marker=info.get("done_marker", DONE_MARKER))
         except BaseException:
@@ -843,15 +854,21 @@ class LiggghtsEngine(Engine):
 
     # ---- continuation
     def extend(self, run, t_dagger, progress=True):
-        """Continue a window run from its last restart file to a longer duration t_dagger (t U / Y, from t = 0).
+        """Continue a window or track run from its last restart file to a longer duration t_dagger (t U / Y, from
+        t = 0).
 
-        Writes input/window_continue_<step>.in, runs it, appends the new frames and marks the run complete.
-        Grain-wall tangential history is re-started (meshes are re-read); grain-grain history is kept.
+        Window: writes input/window_continue_<step>.in. Track: renders the track deck into
+        input/continue_<step>/ with `restart_from` = dump/track_<step>.restart, so the chain resumes at the pitch
+        cycle step / steps_per_pitch where the run stopped (its phase on the loop is kept). Either way the deck is
+        run, the new frames are appended and the run is marked complete. Grain-wall tangential history restarts
+        (meshes are re-read); grain-grain history is kept by the restart file.
         """
         info = dict(run.record.get("liggghts") or {})
+        if info.get("scene") == "track":
+            return self._extend_track(run, t_dagger, info, progress)
         if info.get("scene") != "window":
-            raise GransegError(f"{run.path}: only LIGGGHTS window runs can be continued (this is "
-                               f"{info.get('scene') or 'not a LIGGGHTS run'})")
+            raise GransegError(f"{run.path}: not a LIGGGHTS window or track run (no 'liggghts' deck record); "
+                               "fix: continue runs written by `granseg run --engine liggghts`")
         restarts = sorted((run.path / "restart").glob("window_*.restart"),
                           key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
         if not restarts:
@@ -875,6 +892,10 @@ class LiggghtsEngine(Engine):
         new["n_grains"] = info["n_grains"]
         new["contact"] = info.get("contact")
         new["timeout"] = wk["timeout"]
+        return self._run_extension(run, new, t_dagger, duration_s, progress)
+
+    def _run_extension(self, run, new, t_dagger, duration_s, progress):
+        """Record the continuation deck `new`, run it, append its frames and finish the run."""
         run.update(liggghts=new, status="running", t_dagger=float(t_dagger), duration_s=duration_s)
         t0 = time.perf_counter()
         try:
@@ -885,6 +906,39 @@ class LiggghtsEngine(Engine):
             raise
         run.finish("complete", "", {"extend_wall_s": time.perf_counter() - t0})
         return run
+
+    def _extend_track(self, run, t_dagger, info, progress):
+        """Track branch of `extend`: continue from the last dump/track_<step>.restart (always at a pitch end)."""
+        lt = _track_module()
+        if lt is None:
+            raise GransegError("the LIGGGHTS track deck (wrapper/engines/liggghts_track.py) is not available in this "
+                               "build, so a track run cannot be continued")
+        from ..geometry import track_scene
+        from ..initial import State
+        dump_dir = Path(info["dump_dir"])
+        restarts = sorted(dump_dir.glob("track_*.restart"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+        if not restarts:
+            raise GransegError(f"{dump_dir} holds no track_<step>.restart file; the run cannot be continued -- fix: "
+                               "start a new run with the longer --duration (and knob restart_every_pitches > 0)")
+        last = restarts[-1]
+        case = run.case
+        scene = track_scene(case)
+        knobs = dict(run.record.get("knobs") or {})
+        params = hooke_parameters(case, _contact_knobs(knobs))
+        _, dt = lt.pitch_steps(lt.chain_loop(case, scene).tau, params.dt)
+        if abs(dt - info["dt"]) > 1e-12 * info["dt"]:
+            raise GransegError(f"{run.path}: the contact parameters changed since the run started (dt "
+                               f"{info['dt']:g} -> {dt:g} s); continue with the same granseg version and knobs")
+        # the initial state fixes the grain ids (atom i + 1 = grain i); positions come from the restart file
+        state = State.load(run.input_dir / "initial.npz")
+        duration_s = float(t_dagger) * case.time_scale
+        step = int(re.findall(r"\d+", last.name)[-1])
+        tk = dict(knobs, duration_s=duration_s, dump_dir=str(dump_dir), restart_from=str(last))
+        new = self._render_track(run, case, scene, state, params, tk, resolve_window_knobs(knobs),
+                                 run.input_dir / f"continue_{step}")
+        new["contact"] = info.get("contact")
+        new["timeout"] = resolve_window_knobs(knobs)["timeout"]
+        return self._run_extension(run, new, t_dagger, duration_s, progress)
 
 
 def _track_module():

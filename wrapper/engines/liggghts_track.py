@@ -398,7 +398,8 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     pitch cycle to ``duration_s`` (pass the run's initial state again: it fixes the atom ids); restart files are
     written every ``restart_every_pitches`` pitches and at the end. Writes track.in, track.data, meshes/*.stl, with
     every path relative to out_dir: run LIGGGHTS with out_dir as the working directory. The deck's dumps go to
-    ``knobs['dump_dir']`` (default: a ``dump`` folder beside an ``input`` folder, else inside out_dir).
+    ``knobs['dump_dir']`` (default: a ``dump`` folder beside an ``input`` folder, else inside out_dir), its VTK files
+    to ``knobs['vtk_dir']`` (default: ``vtk`` beside ``input``, else inside out_dir).
     Grain i of the state is LIGGGHTS atom i + 1. The derived numbers are returned by `track_deck_info(out_dir)`.
     """
     from .. import contact as C
@@ -448,7 +449,9 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     dump_dir = dump_dir.resolve()
     dump_dir.mkdir(parents=True, exist_ok=True)
     if k["vtk"]:
-        vtk_dir = (out_dir.parent / "vtk" if out_dir.name == "input" else out_dir / "vtk").resolve()
+        vtk_dir = knobs.get("vtk_dir")
+        vtk_dir = Path(vtk_dir) if vtk_dir else (out_dir.parent / "vtk" if out_dir.name == "input" else out_dir / "vtk")
+        vtk_dir = vtk_dir.resolve()
         vtk_dir.mkdir(parents=True, exist_ok=True)
     else:
         vtk_dir = None
