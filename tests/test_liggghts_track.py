@@ -287,7 +287,7 @@ def test_granseg_extend_continues_a_track_run_at_its_pitch_cycle(case, scene, lo
     from wrapper.runner import run
     t1 = loop.tau * case.U / case.cell.Y                    # one pitch time in t-dagger
     rd = run(case, "liggghts", "track", t_dagger=t1, out=tmp_path / "run", state=small_state, progress=False,
-             knobs={"steps_per_contact": 5, "vtk": False, "output_interval": loop.tau,
+             knobs={"steps_per_contact": 5, "vtk": True, "vtk_every_frames": 1, "output_interval": loop.tau,
                     "chain_dump_interval": 0.5 * loop.tau})
     assert rd.n_frames == 2
     x_stop = rd.frame(1).x
@@ -311,5 +311,7 @@ def test_granseg_extend_continues_a_track_run_at_its_pitch_cycle(case, scene, lo
     assert np.allclose(np.column_stack([cols["x"], cols["y"], cols["z"]]), x_stop, rtol=0, atol=1e-9)
     f = rd.frame(rd.n_frames - 1)
     assert len(f.x) == small_state.n and np.array_equal(np.sort(f.id), np.arange(small_state.n))
+    # one VTK file per frame, named by frame (the continuation's re-written first snapshot is not duplicated)
+    assert sorted(p.name for p in rd.vtk_dir.glob("*.vtu")) == [f"particles_{i:06d}.vtu" for i in range(4)]
     # asking for a duration the run already covers is refused with the fix
     assert main(["extend", str(rd.path), "--duration", str(2 * t1)]) == 2

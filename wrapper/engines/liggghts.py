@@ -825,6 +825,15 @@ class LiggghtsEngine(Engine):
                     break
                 raise
             if step in done_steps:
+                # a continuation re-writes the snapshot (and VTK) of its first step, whose frame exists already:
+                # drop the duplicate VTK, or name it after the frame if that frame has none yet
+                vtu = Path(info["vtk_dir"]) / f"liggghts_particles_{step}.vtu"
+                if vtu.exists():
+                    target = Path(info["vtk_dir"]) / f"particles_{sorted(done_steps).index(step):06d}.vtu"
+                    if target.exists():
+                        vtu.unlink()
+                    else:
+                        vtu.rename(target)
                 continue
             keep = cols["type"] <= 2          # grains only (the track's chain spheres have their own type)
             ids = cols["id"][keep].astype(np.int64)
