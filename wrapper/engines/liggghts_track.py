@@ -490,7 +490,8 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     Ro = scene.Rc + scene.Y
     box = (-Ro - margin, scene.L + Ro + margin, -Ro - margin, Ro + margin, -0.5 * Z - margin, 0.5 * Z + margin)
     data_file = out_dir / "track.data"
-    _write_data(data_file, box, grains, chain_atoms)
+    if not restart_from:       # a continuation reads every atom from the restart file (MBs saved per extension)
+        _write_data(data_file, box, grains, chain_atoms)
 
     # ---- meshes (wrapper.geometry.mesh; normals face the grains)
     n_arc = k["mesh_n_arc"]
