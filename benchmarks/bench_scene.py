@@ -18,7 +18,7 @@ periodic with period Z, same seed and initial state as the first), profiles aver
 in units of the combined standard error per slice (rms z over u/U, sqrt(T)/U, nu and phi of A and B); and the
 kinetic theory at each run's measured mean fractions with its side-wall terms (eqs 17-18, side_walls=sliding)
 and without them (side_walls=none), compared with both runs (rms_vs_theory). Writes
-benchmarks/results/scene_side_walls.json/.csv. Not measured here: window vs full track.
+benchmarks/results/scene_side_walls<tag>.json/.csv. Not measured here: window vs full track.
 """
 import argparse
 import json
@@ -41,6 +41,7 @@ def main():
     ap.add_argument("--side-walls", action="store_true", help="measure side walls on/off instead of window length")
     ap.add_argument("--seed", type=int, default=12345)
     ap.add_argument("--seed2", type=int, default=777)
+    ap.add_argument("--tag", default="", help="suffix of the side-wall result files (e.g. _test-I)")
     args = ap.parse_args()
     if args.side_walls:
         return side_walls(args)
@@ -128,6 +129,8 @@ def side_walls(args):
             knobs["side_walls"] = False
         # the with-walls seed-12345 run is the window-length benchmark's p4 run (same knobs): reuse it
         name = f"p{n}" if (walls and seed == 12345) else f"p{n}_{tag}_s{seed}"
+        if case.name != "test-II":
+            name = f"{case.name}_{name}"
         t0 = time.perf_counter()
         rd = run(case, "reference", "window", args.duration, Path(args.work) / name, n_periods=n, knobs=knobs,
                  seed=seed, reuse=True, progress=False)
@@ -157,8 +160,8 @@ def side_walls(args):
                              **{f"rmsdiff_{q}": float(d) for q, d in zip(r.quantity, r.rms_diff)},
                              **{f"rmsz_{q}": float(d) for q, d in zip(r.quantity, r.rms_z)}))
     RESULTS.mkdir(exist_ok=True)
-    write_csv(RESULTS / "scene_side_walls.csv", rows)
-    (RESULTS / "scene_side_walls.json").write_text(json.dumps(
+    write_csv(RESULTS / f"scene_side_walls{args.tag}.csv", rows)
+    (RESULTS / f"scene_side_walls{args.tag}.json").write_text(json.dumps(
         dict(benchmark="side walls on/off (reference DEM window, kinetic theory)", case=case.name, n_periods=n,
              t_dagger=args.duration, t_from=args.t_from, slices=args.slices,
              date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), runs=runs, rows=rows), indent=1))

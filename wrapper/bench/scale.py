@@ -6,17 +6,22 @@ engine. Cost = wall seconds per unit t-dagger, from the runner's wall time (star
 engine reports it, from its time-stepping loop alone (LIGGGHTS `Loop time`, the reference DEM's kernel time).
 The exponent a of cost ~ N^a is a least-squares fit in log-log over the points (a = 1: O(N), as a cell/Verlet
 list promises; start-up costs pull a below 1 for small N).
+
+`track_rank_point` measures the LIGGGHTS full track instead, one short run per MPI rank count (the parallel
+speed-up of the scene the experiments need).
 """
 from __future__ import annotations
 
 import math
+import re
 import time
 
 import numpy as np
 
 from ..errors import GransegError
 
-__all__ = ["DEFAULT_PERIODS", "DEFAULT_TDAGGER", "scale_point", "fit_exponent", "scale_sweep"]
+__all__ = ["DEFAULT_PERIODS", "DEFAULT_TDAGGER", "scale_point", "fit_exponent", "scale_sweep", "parse_loop_times",
+           "track_rank_point"]
 
 DEFAULT_PERIODS = (2, 4, 8, 16, 32)
 #: simulated t-dagger per engine: enough steps that the loop dominates, short enough for the 16x window
@@ -74,15 +79,11 @@ def scale_sweep(case, engines, out_dir, periods=DEFAULT_PERIODS, t_dagger=None, 
     return rows, fits
 
 
-_LOOP_RE = None
+_LOOP_RE = re.compile(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")
 
 
 def parse_loop_times(screen_text):
     """[(loop wall s, procs, steps, atoms)] of every `Loop time of X on P procs for S steps with N atoms` line."""
-    import re
-    global _LOOP_RE
-    if _LOOP_RE is None:
-        _LOOP_RE = re.compile(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")
     return [(float(a), int(b), int(c), int(d)) for a, b, c, d in _LOOP_RE.findall(screen_text)]
 
 
