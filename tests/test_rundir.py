@@ -59,3 +59,13 @@ def test_refuses_overwrite_and_bad_dirs(tmp_path):
     empty = RunDir.create(tmp_path / "e", case=load_case("test-I"), engine="test", scene={})
     with pytest.raises(RunDirError, match="no frames"):
         empty.frame(0)
+
+
+def test_overwrite_replaces_the_whole_run(tmp_path):
+    case = load_case("test-I")
+    rd = RunDir.create(tmp_path / "r", case=case, engine="test", scene={})
+    rd.write_frame(0.0, **_frame(3, np.random.default_rng(2)))
+    (tmp_path / "r" / "dump").mkdir()
+    (tmp_path / "r" / "dump" / "stale.dump").write_text("old engine output")
+    rd2 = RunDir.create(tmp_path / "r", case=case, engine="test", scene={}, overwrite=True)
+    assert rd2.n_frames == 0 and not (tmp_path / "r" / "dump").exists()

@@ -17,6 +17,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import shutil
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -111,12 +112,11 @@ class RunDir:
         """Start a run directory (status "running"). `case` is a Case, `scene` a scene object or dict.
         Refuses to overwrite a directory holding a record unless overwrite=True."""
         path = Path(path)
-        if (path / "record.json").exists() and not overwrite:
-            raise RunDirError(f"{path} already holds a run; choose another --out or remove it first")
-        if path.exists() and overwrite:
-            for sub in ("frames", "vtk"):
-                for f in (path / sub).glob("*") if (path / sub).exists() else []:
-                    f.unlink()
+        if (path / "record.json").exists():
+            if not overwrite:
+                raise RunDirError(f"{path} already holds a run; choose another --out or remove it first")
+            # replace the whole run: stale engine outputs (dumps, restarts) must not leak into the new one
+            shutil.rmtree(path)
         for sub in ("input", "frames", "vtk"):
             (path / sub).mkdir(parents=True, exist_ok=True)
         scene_d = scene.to_dict() if hasattr(scene, "to_dict") else dict(scene or {})
