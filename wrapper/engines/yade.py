@@ -524,8 +524,8 @@ class YadeEngine(Engine):
     def check_scene(self, scene_kind):
         if scene_kind == "track":
             raise GransegError("engine 'yade' simulates only the periodic window (--scene window); the full race "
-                               "track is not available in YADE. Fix: use --scene window, or --engine liggghts / "
-                               "reference for --scene track")
+                               "track is not available in YADE. Fix: use --scene window, or --engine liggghts for "
+                               "--scene track (the reference DEM also simulates the window only)")
         super().check_scene(scene_kind)
 
     def version(self):
