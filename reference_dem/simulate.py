@@ -134,7 +134,7 @@ def _max_remainder(disp, y0, ux_ref, tau):
     return math.sqrt(e2max)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)   # nogil: the adapter's VTK writer thread runs meanwhile
 def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
             x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, tol, r_small, skin, disp, y0, pairs, npairs, vmax,
             overlap_fail, collapse_rate, speed_limit, max_steps, backtrack, stats):

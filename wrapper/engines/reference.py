@@ -211,11 +211,18 @@ class ReferenceEngine(Engine):
             bar = tqdm(total=round(duration / ts, 3), unit="t+", desc="reference", mininterval=0.5,
                        bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} t+ [{elapsed}<{remaining}{postfix}]")
         sp8 = species.astype(np.int8)
+        # VTK files (zlib-compressed XML, ~3 ms each for 708 spheres: 12 % of a run's wall time when written
+        # inline) go to one writer thread that overlaps the kernel (advance releases the GIL). Frames stay
+        # inline: they are the run's data and their order defines the frame index.
+        from concurrent.futures import ThreadPoolExecutor
+        vtk_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="granseg-vtk")
+        vtk_jobs = []
 
         def on_output(t, x, v, w, st):
             i = run.write_frame(t, x, v, w, sp8, radius, ids)
-            if k["vtk"] and i % every == 0:
-                run.write_vtk_particles(i, Frame(t, x, v, w, sp8, radius, ids))
+            if k["vtk"] and i % every == 0:   # copies: the kernel keeps moving x, v, w
+                vtk_jobs.append(vtk_pool.submit(run.write_vtk_particles, i,
+                                                Frame(t, x.copy(), v.copy(), w.copy(), sp8, radius, ids)))
             return False
 
         def on_progress(t, st):
@@ -246,6 +253,9 @@ class ReferenceEngine(Engine):
             finally:
                 if bar is not None:
                     bar.close()
+                vtk_pool.shutdown(wait=True)
+            for job in vtk_jobs:
+                job.result()   # a failed VTK write is raised here, after the frames are safe
             st = dict(res.stats)
             st["sim_wall_s"] = time.perf_counter() - t0
             st["t_dagger_reached"] = res.t / ts
