@@ -90,6 +90,47 @@ def approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
 
 
 @njit(cache=True)
+def _pair_table(pairs, npairs, N, start, index):
+    """Sphere -> pair incidence of the Verlet list in CSR form (in place): the pairs of sphere i are
+    index[start[i]:start[i + 1]]. start (N + 1,) int64, index (>= 2 npairs,) int64."""
+    for i in range(N + 1):
+        start[i] = 0
+    for k in range(npairs):
+        start[pairs[k, 0] + 1] += 1
+        start[pairs[k, 1] + 1] += 1
+    for i in range(N):
+        start[i + 1] += start[i]
+    fill = start[:N].copy()
+    for k in range(npairs):
+        for q in (pairs[k, 0], pairs[k, 1]):
+            index[fill[q]] = k
+            fill[q] += 1
+
+
+@njit(cache=True)
+def _pair_g2(v, i, j):
+    """|v_i - v_j|^2 [m^2/s^2], the pair term of approach_bound."""
+    d0 = v[i, 0] - v[j, 0]
+    d1 = v[i, 1] - v[j, 1]
+    d2 = v[i, 2] - v[j, 2]
+    return d0 * d0 + d1 * d1 + d2 * d2
+
+
+@njit(cache=True)
+def _all_pair_g2(v, pairs, npairs, pg2):
+    """Fill pg2[k] = |v_i - v_j|^2 for every listed pair; return (max, index of the max) (0, -1 if none)."""
+    g2 = 0.0
+    kmax = -1
+    for k in range(npairs):
+        q = _pair_g2(v, pairs[k, 0], pairs[k, 1])
+        pg2[k] = q
+        if q > g2:
+            g2 = q
+            kmax = k
+    return g2, kmax
+
+
+@njit(cache=True)
 def _shift(i, c0, c1, c2, x, disp, lo, L, px, py, pz):
     """Move sphere i by (c0, c1, c2) [m] (position and list displacement), wrapping periodic axes."""
     x[i, 0] += c0
@@ -175,8 +216,21 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     span = 2.0 * rmax + skin
     tau = stats[S_TAU]
     emax = _max_remainder(disp, y0, U / Y if is_window else 0.0, tau)
+    # The pair term of approach_bound is kept up to date instead of recomputed each step (same value, bit for
+    # bit): a pair's |v_i - v_j|^2 (pg2) only changes when one of its spheres collides (without gravity, which
+    # adds g dt to every v and so changes the round-off of every difference). The pairs of a collided sphere
+    # come from a CSR table; the wall term (a cheap pass over the spheres) is still computed each step.
+    pg2 = np.empty(pairs.shape[0])
+    pstart = np.empty(N + 1, np.int64)
+    pindex = np.empty(2 * pairs.shape[0], np.int64)
+    hit = np.zeros(N, np.bool_)
+    hits = np.empty(N, np.int64)
+    nhit = 0
+    _pair_table(pairs, npairs, N, pstart, pindex)
+    pair_g2, kmax = _all_pair_g2(v, pairs, npairs, pg2)
     while t < t_stop and steps < max_steps:
-        gmax = approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
+        # = approach_bound(x, v, radius, pairs, npairs, ...); npairs = 0 gives its wall term alone
+        gmax = max(math.sqrt(pair_g2), approach_bound(x, v, radius, pairs, 0, is_window, Y, Z, rod_r, U, skin))
         dt = t_stop - t
         if gmax > 0.0 and tol * r_small / gmax < dt:
             dt = tol * r_small / gmax
@@ -195,7 +249,12 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             tau = 0.0
             emax = 0.0
             stats[S_REBUILDS] += 1.0
-            gmax = approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
+            if pg2.shape[0] < pairs.shape[0]:   # build_pairs grew the list
+                pg2 = np.empty(pairs.shape[0])
+                pindex = np.empty(2 * pairs.shape[0], np.int64)
+            _pair_table(pairs, npairs, N, pstart, pindex)
+            pair_g2, kmax = _all_pair_g2(v, pairs, npairs, pg2)
+            gmax = max(math.sqrt(pair_g2), approach_bound(x, v, radius, pairs, 0, is_window, Y, Z, rod_r, U, skin))
             dt = t_stop - t
             if gmax > 0.0 and tol * r_small / gmax < dt:
                 dt = tol * r_small / gmax
@@ -314,6 +373,11 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             if ov > overlap_fail:
                 return t, vmax, pairs, npairs, FAIL_OVERLAP, i, ov
             ncoll += 1
+            for q in (i, j):
+                if not hit[q]:
+                    hit[q] = True
+                    hits[nhit] = q
+                    nhit += 1
             # the new speeds enter the bound for the next step's dt
             for q in (i, j):
                 s2 = v[q, 0] * v[q, 0] + v[q, 1] * v[q, 1] + v[q, 2] * v[q, 2]
@@ -339,8 +403,39 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
                     s2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
                     if s2 > vmax * vmax:
                         vmax = math.sqrt(s2)
+                    if not hit[i]:
+                        hit[i] = True
+                        hits[nhit] = i
+                        nhit += 1
             if stats[S_OVL_MAX] > overlap_fail:
                 return t, vmax, pairs, npairs, FAIL_OVERLAP, -1, stats[S_OVL_MAX]
+        # pair term of the next step's bound: only the pairs of spheres whose velocity changed
+        if gnorm > 0.0:
+            pair_g2, kmax = _all_pair_g2(v, pairs, npairs, pg2)
+            for h in range(nhit):
+                hit[hits[h]] = False
+        else:
+            rescan = False
+            for h in range(nhit):
+                q = hits[h]
+                hit[q] = False
+                for m in range(pstart[q], pstart[q + 1]):
+                    k = pindex[m]
+                    g2k = _pair_g2(v, pairs[k, 0], pairs[k, 1])
+                    if k == kmax and g2k < pg2[k]:
+                        rescan = True            # the maximum itself went down
+                    pg2[k] = g2k
+                    if g2k > pair_g2:
+                        pair_g2 = g2k
+                        kmax = k
+            if rescan:
+                pair_g2 = 0.0
+                kmax = -1
+                for k in range(npairs):
+                    if pg2[k] > pair_g2:
+                        pair_g2 = pg2[k]
+                        kmax = k
+        nhit = 0
         stats[S_STEPS] += 1.0
         stats[S_BLK_COLL] += ncoll
         stats[S_BLK_STEPS] += 1.0
