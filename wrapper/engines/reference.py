@@ -211,18 +211,25 @@ class ReferenceEngine(Engine):
             bar = tqdm(total=round(duration / ts, 3), unit="t+", desc="reference", mininterval=0.5,
                        bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} t+ [{elapsed}<{remaining}{postfix}]")
         sp8 = species.astype(np.int8)
-        # VTK files (zlib-compressed XML, ~3 ms each for 708 spheres: 12 % of a run's wall time when written
-        # inline) go to one writer thread that overlaps the kernel (advance releases the GIL). Frames stay
-        # inline: they are the run's data and their order defines the frame index.
+        # Frames (npz, ~1 ms each) and VTK files (zlib-compressed XML, ~3 ms each for 708 spheres): 15 % of a
+        # run's wall time when written inline. They go, in order, to one writer thread that overlaps the kernel
+        # (advance releases the GIL); the frame index is assigned here, so numbering does not depend on timing.
         from concurrent.futures import ThreadPoolExecutor
-        vtk_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="granseg-vtk")
-        vtk_jobs = []
+        out_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="granseg-out")
+        out_jobs = []
+        next_frame = [run.n_frames]
+
+        def write_outputs(i, fr):
+            run.write_frame(fr.t, fr.x, fr.v, fr.omega, fr.species, fr.radius, fr.id, index=i)
+            if k["vtk"] and i % every == 0:
+                run.write_vtk_particles(i, fr)
 
         def on_output(t, x, v, w, st):
-            i = run.write_frame(t, x, v, w, sp8, radius, ids)
-            if k["vtk"] and i % every == 0:   # copies: the kernel keeps moving x, v, w
-                vtk_jobs.append(vtk_pool.submit(run.write_vtk_particles, i,
-                                                Frame(t, x.copy(), v.copy(), w.copy(), sp8, radius, ids)))
+            i = next_frame[0]
+            next_frame[0] += 1
+            # copies: the kernel keeps moving x, v, w
+            out_jobs.append(out_pool.submit(write_outputs, i, Frame(t, x.copy(), v.copy(), w.copy(), sp8, radius,
+                                                                    ids)))
             return False
 
         def on_progress(t, st):
@@ -253,9 +260,9 @@ class ReferenceEngine(Engine):
             finally:
                 if bar is not None:
                     bar.close()
-                vtk_pool.shutdown(wait=True)
-            for job in vtk_jobs:
-                job.result()   # a failed VTK write is raised here, after the frames are safe
+                out_pool.shutdown(wait=True)   # every frame reached so far is on disk before anything is raised
+            for job in out_jobs:
+                job.result()   # a failed write is raised here
             st = dict(res.stats)
             st["sim_wall_s"] = time.perf_counter() - t0
             st["t_dagger_reached"] = res.t / ts
