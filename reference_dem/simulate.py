@@ -700,18 +700,26 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     wall0 = time.perf_counter()
     max_steps = int(max_steps) if max_steps is not None else 2 ** 62
     stopped = False
+    # Load (or compile) the kernel before stepping: a call with max_steps = 0 only does the entry work and
+    # leaves the state untouched. Its time is start-up (numba cache load, ~0.05-0.1 s), counted in wall_time_s
+    # but kept out of the loop rates particle_steps_per_s and collisions_per_s.
+    advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c, x0_c,
+            U, pair_tab, wall_tab, gravity, t, t, overlap_tolerance, r_small, skin_m, disp, y0, pairs, npairs, vmax,
+            overlap_fail, collapse_rate, speed_limit, 0, 1 if backtrack else 0, stats)
+    startup = time.perf_counter() - wall0
 
     def stats_dict():
         st = stats
         ncol = st[S_PP] + st[S_WALL]
         wall = time.perf_counter() - wall0
+        loop = wall - startup
         return dict(steps=int(st[S_STEPS]), collisions=int(ncol), collisions_pp=int(st[S_PP]),
                     collisions_wall=int(st[S_WALL]), sliding_pp=int(st[S_SLIDING]),
                     mean_overlap=float(st[S_OVL_SUM] / ncol) if ncol else 0.0, max_overlap=float(st[S_OVL_MAX]),
-                    list_rebuilds=int(st[S_REBUILDS]), wall_time_s=wall,
+                    list_rebuilds=int(st[S_REBUILDS]), wall_time_s=wall, startup_s=startup,
                     persistent_contacts=int(st[S_PERSIST]),
-                    particle_steps_per_s=float(st[S_STEPS] * N / wall) if wall > 0 else 0.0,
-                    collisions_per_s=float(ncol / wall) if wall > 0 else 0.0, n_spheres=N, t=t,
+                    particle_steps_per_s=float(st[S_STEPS] * N / loop) if loop > 0 else 0.0,
+                    collisions_per_s=float(ncol / loop) if loop > 0 else 0.0, n_spheres=N, t=t,
                     dt_mean=float((t - t0) / st[S_STEPS]) if st[S_STEPS] else 0.0)
 
     targets = outs if (outs and outs[-1] == t_end) else outs + [t_end]
