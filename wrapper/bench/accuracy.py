@@ -213,3 +213,19 @@ def plot_chart(df, path, title=""):
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path)
+
+
+def repeat_point(case, point, out_dir, t_dagger, t_from, n_slices=12, seed=12346, progress=None):
+    """Second-seed check of one sweep point: the point and the converged reference (REFERENCE_KNOBS) both run
+    from the initial state of `seed` (the sweep's noise-floor run is reused when it matches), deviation as in the
+    sweep. Returns dict(label, seed, wall_s, rmsz, rmsz_<quantity>...)."""
+    from pathlib import Path
+    from ..geometry import window_scene
+    from ..initial import make_initial_state
+    out_dir = Path(out_dir)
+    state = make_initial_state(case, window_scene(case), seed=seed)
+    ref_point = Point("reference", dict(REFERENCE_KNOBS))
+    ref_rd, _ = _one_run(case, ref_point, state, t_dagger, out_dir / "noise_floor", seed, progress)
+    rd, wall = _one_run(case, point, state, t_dagger, out_dir / f"repeat_{point.engine}_s{seed}", seed, progress)
+    rmsz, per = _deviation(_profiles(rd.path, t_from, n_slices), _profiles(ref_rd.path, t_from, n_slices))
+    return dict(label=point.label, seed=seed, wall_s=wall, wall_s_per_tdagger=wall / t_dagger, rmsz=rmsz, **per)
