@@ -20,7 +20,7 @@ import math
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def walton_impulse(nx, ny, nz, gx, gy, gz, M, k1, e, mu, beta0):
     """Impulse on body 1 [kg m/s] for unit normal n (2 -> 1) and contact-point relative velocity g [m/s].
 
@@ -46,7 +46,7 @@ def walton_impulse(nx, ny, nz, gx, gy, gz, M, k1, e, mu, beta0):
     return (jn * nx + jt * tx, jn * ny + jt * ty, jn * nz + jt * tz, beta, sliding)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def collide_pair(i, j, nx, ny, nz, dist, v, w, radius, mass, inertia, e, mu, beta0):
     """Resolve an impact between spheres i and j in place (v, w updated); n is the unit vector j -> i.
 
@@ -93,7 +93,7 @@ def collide_pair(i, j, nx, ny, nz, dist, v, w, radius, mass, inertia, e, mu, bet
     return sliding
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def collide_wall(i, nx, ny, nz, ux, uy, uz, v, w, radius, mass, inertia, e, mu, beta0):
     """Resolve an impact of sphere i with an immovable wall or rod in place (v, w updated).
 

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def min_image(d, L, periodic):
     """Minimum-image component of a separation d [m] along an axis of length L (unchanged if not periodic)."""
     if periodic:
@@ -24,7 +24,7 @@ def min_image(d, L, periodic):
     return d
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _neighbour_cells(c, n, periodic, out):
     """Distinct neighbour cell indices (c-1, c, c+1) along one axis of n cells into out (3,); returns the count."""
     k = 0
@@ -44,7 +44,7 @@ def _neighbour_cells(c, n, periodic, out):
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def build_pairs(x, radius, lo, L, periodic, skin, pairs):
     """Build the Verlet pair list.
 
@@ -150,7 +150,7 @@ def build_pairs(x, radius, lo, L, periodic, skin, pairs):
     return pairs, npairs
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cell_index(xa, lo, L, n, periodic):
     """Cell index along one axis of n cells; out-of-range positions are clamped (walls) or wrapped (periodic)."""
     c = int(math.floor((xa - lo) / L * n))

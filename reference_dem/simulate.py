@@ -33,6 +33,9 @@ from .collision import collide_pair
 from .grid import build_pairs, min_image
 from .walls import window_walls
 
+# Kernels in reference_dem/ use error_model="numpy": divisions carry no zero-division branch (IEEE results, identical
+# for every nonzero divisor; a 0/0 would end as the non-finite failure instead of a ZeroDivisionError). ~1.5 % faster.
+
 # stats vector layout (float64)
 # S_BLK_*: collisions and steps of the current collapse-test block (carried across calls of advance)
 # S_TAU: time since the last list build [s]; S_PERSIST: sphere pairs that touched before the current step
@@ -49,7 +52,7 @@ OVERLAP_LIMIT = 0.1   # default absolute cap of the failure threshold, overlap /
 _COLLAPSE_BLOCK = 2000  # steps over which the collision rate is averaged for the collapse test
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin):
     """Upper bound [m/s] of the approach speed of every contact that can form in the next step.
 
@@ -89,7 +92,7 @@ def approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
     return math.sqrt(g2)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pair_table(pairs, npairs, N, start, index):
     """Sphere -> pair incidence of the Verlet list in CSR form (in place): the pairs of sphere i are
     index[start[i]:start[i + 1]]. start (N + 1,) int64, index (>= 2 npairs,) int64."""
@@ -107,7 +110,7 @@ def _pair_table(pairs, npairs, N, start, index):
             fill[q] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pair_g2(v, i, j):
     """|v_i - v_j|^2 [m^2/s^2], the pair term of approach_bound."""
     d0 = v[i, 0] - v[j, 0]
@@ -116,7 +119,7 @@ def _pair_g2(v, i, j):
     return d0 * d0 + d1 * d1 + d2 * d2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _all_pair_g2(v, pairs, npairs, pg2):
     """Fill pg2[k] = |v_i - v_j|^2 for every listed pair; return (max, index of the max) (0, -1 if none)."""
     g2 = 0.0
@@ -130,7 +133,7 @@ def _all_pair_g2(v, pairs, npairs, pg2):
     return g2, kmax
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _shift(i, c0, c1, c2, x, disp, lo, L, px, py, pz):
     """Move sphere i by (c0, c1, c2) [m] (position and list displacement), wrapping periodic axes."""
     x[i, 0] += c0
@@ -156,14 +159,14 @@ def _shift(i, c0, c1, c2, x, disp, lo, L, px, py, pz):
             x[i, 2] += L[2]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _remainder(i, disp, y0, ux_ref, tau):
     """|disp_i - (ux_ref y0_i tau, 0, 0)| [m] for one sphere (see _max_remainder)."""
     ex = disp[i, 0] - ux_ref * y0[i] * tau
     return math.sqrt(ex * ex + disp[i, 1] * disp[i, 1] + disp[i, 2] * disp[i, 2])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _max_remainder(disp, y0, ux_ref, tau):
     """max_i |disp_i - (ux_ref y0_i tau, 0, 0)| [m]: displacement since the build less the reference shear."""
     e2max = 0.0
@@ -175,7 +178,7 @@ def _max_remainder(disp, y0, ux_ref, tau):
     return math.sqrt(e2max)
 
 
-@njit(cache=True, nogil=True)   # nogil: the adapter's VTK writer thread runs meanwhile
+@njit(cache=True, nogil=True, error_model="numpy")   # nogil: the adapter's VTK writer thread runs meanwhile
 def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
             x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, tol, r_small, skin, disp, y0, pairs, npairs, vmax,
             overlap_fail, collapse_rate, speed_limit, max_steps, backtrack, stats):

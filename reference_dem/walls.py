@@ -31,7 +31,7 @@ WALL_FAR = 3
 WALL_KEYS = ("stationary", "chain", "camera", "far")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _impact(i, nx, ny, nz, ux, s_back, x, v, w, disp, radius, mass, inertia, e, mu, beta0, Lx, stats, overlap):
     """Walton impact of sphere i with a wall of surface velocity (ux, 0, 0) and normal n (wall -> sphere), then
     the event-driven position correction dv * s_back [m] (s_back [s] since touch; 0 for none)."""
@@ -56,7 +56,7 @@ def _impact(i, nx, ny, nz, ux, s_back, x, v, w, disp, radius, mass, inertia, e, 
     stats_contact(stats, overlap / radius[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rods(i, x, v, w, disp, radius, mass, inertia, species, y_axis, x_first, pitch, ux, key, rod_r, wall_tab,
           stats, dt, backtrack, Lx):
     """Collide sphere i with the up to three nearest rods of one boundary (axes at y = y_axis, moving at ux).
@@ -99,7 +99,7 @@ def _rods(i, x, v, w, disp, radius, mass, inertia, species, y_axis, x_first, pit
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def stats_contact(stats, rel_overlap):
     """Accumulate a wall contact into stats: [2] wall collisions, [3] sum and [4] max of overlap / radius."""
     stats[2] += 1.0
@@ -108,7 +108,7 @@ def stats_contact(stats, rel_overlap):
         stats[4] = rel_overlap
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _plane_back(overlap, vn, dt, backtrack):
     """Time [s] since a sphere approaching a plane at normal speed vn [m/s] touched it (0 if older than dt)."""
     if not backtrack:
@@ -117,7 +117,7 @@ def _plane_back(overlap, vn, dt, backtrack):
     return s_back if s_back <= dt else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def window_walls(i, x, v, w, disp, radius, mass, inertia, species, Y, Z, rod_r, p_s, x0_s, p_c, x0_c_now, U,
                  wall_tab, stats, dt, backtrack, Lx):
     """Resolve every contact of sphere i with the window's boundaries (in place: x, v, w, disp).
