@@ -36,7 +36,7 @@ DEFAULT_KNOBS = {
     "collapse_rate": 0.3,         # stop above this many collisions per sphere per step (inelastic collapse)
     "speed_limit_U": 20.0,        # stop when a sphere is faster than this multiple of U (energy without source)
     "backtrack": True,            # resolve impacts as at first touch (exact binary impacts); false: at the overlap
-    "side_walls": True,           # false: no flat walls at z = +-Z/2, z periodic with period Z (theory's no-side-wall limit)
+    "side_walls": True,           # false: no flat walls at z = +-Z/2; z periodic with period Z
 }
 
 
