@@ -10,7 +10,7 @@ a longer window or a longer run buys precision more cheaply.
 
 Writes benchmarks/results/scene_window_length.json/.csv.
 
-    .venv/bin/python benchmarks/bench_scene.py --side-walls [--periods 4] [--duration 250] [--from 100]
+    .venv/bin/python benchmarks/bench_scene.py --side-walls --periods 4 --duration 250 --from 100 [--case test-I --tag _test-I]
 
 Side walls on/off instead: window runs of --periods[0] periods with the flat side walls (seeds --seed and
 --seed2, the second giving the seed-to-seed noise floor) and without them (reference knob side_walls=false: z
