@@ -218,6 +218,8 @@ class ReferenceEngine(Engine):
         out_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="granseg-out")
         out_jobs = []
         next_frame = [run.n_frames]
+        if k["vtk"]:
+            import meshio  # noqa: F401  (start-up, ~50 ms: imported in the writer thread it holds the GIL and stalls the loop)
 
         def write_outputs(i, fr):
             run.write_frame(fr.t, fr.x, fr.v, fr.omega, fr.species, fr.radius, fr.id, index=i)
