@@ -1,6 +1,8 @@
 """`granseg run CASE --engine E --scene window|track --duration TDAGGER --out RUN_DIR`."""
 from __future__ import annotations
 
+import os
+
 from ..cases import load_case
 from ..engines import engine_names
 from ._common import add_case_argument, parse_knobs
@@ -9,7 +11,8 @@ from ._common import add_case_argument, parse_knobs
 def register(sub):
     p = sub.add_parser("run", help="simulate a case with one engine into a run directory")
     add_case_argument(p)
-    p.add_argument("--engine", default="reference", choices=engine_names(), help="simulation engine")
+    p.add_argument("--engine", default=None, choices=engine_names(),
+                   help="simulation engine (default: reference for the window, liggghts for the track)")
     p.add_argument("--scene", default="window", choices=["window", "track"],
                    help="periodic observation window (theory comparisons) or full track (experiments)")
     p.add_argument("--duration", type=float, default=None,
@@ -18,7 +21,9 @@ def register(sub):
     p.add_argument("--seed", type=int, default=12345, help="seed of the initial state")
     p.add_argument("--periods", type=int, default=None,
                    help="window length in common rod periods (default: nearest to the paper's 34 mm)")
-    p.add_argument("--np", type=int, default=None, help="MPI ranks (LIGGGHTS) / threads (YADE)")
+    p.add_argument("--np", type=int, default=None,
+                   help="MPI ranks (LIGGGHTS) / threads (YADE); default 1, and up to 2 for a LIGGGHTS track run "
+                        "(measured 1.92x faster on 2 ranks, docs/benchmarks.md)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="engine setting (repeatable)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     p.set_defaults(func=_run)
@@ -28,9 +33,13 @@ def _run(args):
     from ..runner import run
     case = load_case(args.case)
     knobs = parse_knobs(args.set)
+    # the cheapest engine that can do the scene (docs/benchmarks.md, section 5)
+    engine = args.engine or ("liggghts" if args.scene == "track" else "reference")
+    if args.np is None and engine == "liggghts" and args.scene == "track":
+        args.np = min(2, os.cpu_count() or 1)
     if args.np is not None:
         knobs["np"] = args.np
-    rd = run(case, args.engine, scene_kind=args.scene, t_dagger=args.duration, out=args.out, knobs=knobs,
+    rd = run(case, engine, scene_kind=args.scene, t_dagger=args.duration, out=args.out, knobs=knobs,
              seed=args.seed, n_periods=args.periods, overwrite=args.overwrite)
     st = rd.record.get("stats", {})
     print(f"{rd.path}: {rd.status}, {rd.n_frames} frames, wall time {st.get('wall_time_s', float('nan')):.1f} s")
