@@ -74,6 +74,24 @@ class State:
 
 # ------------------------------------------------------------------ numba kernels (plain arrays)
 @njit(cache=True)
+def _counting_sort(cid, nc):
+    """Items grouped by cell: cid (n,) cell index of each item in [0, nc) -> (start (nc+1,), order (n,)); the
+    items of cell c are order[start[c]:start[c+1]]."""
+    n = len(cid)
+    start = np.zeros(nc + 1, np.int64)
+    for i in range(n):
+        start[cid[i] + 1] += 1
+    for c in range(nc):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        order[fill[cid[i]]] = i
+        fill[cid[i]] += 1
+    return start, order
+
+
+@njit(cache=True)
 def _build_grid(x, lo, h, nx, ny, nz, periodic_x, Lx):
     """Counting sort of sphere centres into cells. Returns (cell_start (nc+1,), order (N,), cell index (N,))."""
     n = x.shape[0]
@@ -92,16 +110,7 @@ def _build_grid(x, lo, h, nx, ny, nz, periodic_x, Lx):
         cy = min(max(cy, 0), ny - 1)
         cz = min(max(cz, 0), nz - 1)
         cid[i] = (cx * ny + cy) * nz + cz
-    start = np.zeros(nc + 1, np.int64)
-    for i in range(n):
-        start[cid[i] + 1] += 1
-    for c in range(nc):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(n, np.int64)
-    for i in range(n):
-        order[fill[cid[i]]] = i
-        fill[cid[i]] += 1
+    start, order = _counting_sort(cid, nc)
     return start, order, cid
 
 
@@ -122,17 +131,7 @@ def _build_rod_grid(rods, lo, h, nx, ny, periodic_x, Lx):
         cx = min(max(cx, 0), nx - 1)
         cy = min(max(cy, 0), ny - 1)
         cid[k] = cx * ny + cy
-    start = np.zeros(nc + 1, np.int64)
-    for k in range(m):
-        start[cid[k] + 1] += 1
-    for c in range(nc):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(m, np.int64)
-    for k in range(m):
-        order[fill[cid[k]]] = k
-        fill[cid[k]] += 1
-    return start, order
+    return _counting_sort(cid, nc)
 
 
 @njit(cache=True)
