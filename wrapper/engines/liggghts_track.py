@@ -47,6 +47,7 @@ import numpy as np
 
 from ..errors import CaseError, GransegError
 from ..geometry.track import loop_frame, track_scene
+from .liggghts import read_dump  # one `dump custom` parser for both scenes
 
 __all__ = [
     "CHAIN_DESIGNS", "DEFAULT_KNOBS", "ChainLoop", "chain_loop", "pitch_steps", "resolve_track_knobs",
@@ -577,22 +578,6 @@ def track_deck_info(out_dir):
 
 
 # ---------------------------------------------------------------- reading the chain back (tests, benchmarks)
-def read_dump(path):
-    """One LAMMPS `dump custom` snapshot: (timestep, {column: (n,) array}), rows sorted by id."""
-    with open(path) as f:
-        lines = f.read().splitlines()
-    step = int(lines[lines.index("ITEM: TIMESTEP") + 1])
-    i = next(j for j, ln in enumerate(lines) if ln.startswith("ITEM: ATOMS"))
-    cols = lines[i].split()[2:]
-    n = int(lines[lines.index("ITEM: NUMBER OF ATOMS") + 1])
-    data = np.loadtxt(lines[i + 1:i + 1 + n], ndmin=2) if n else np.zeros((0, len(cols)))
-    out = {c: data[:, k] for k, c in enumerate(cols)}
-    if "id" in out:
-        order = np.argsort(out["id"])
-        out = {c: v[order] for c, v in out.items()}
-    return step, out
-
-
 def chain_snapshots(out_dir):
     """Chain positions dumped by a rendered deck: list of (t [s], data) sorted by time. For the "spheres" design
     data is the rod axis xy (n_rods, 2) [m] of every rod k (its mid-depth sphere); for "sections" it is the dumped
