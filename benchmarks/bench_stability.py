@@ -4,7 +4,8 @@ multi-contacts; completed runs crossing the limits are flagged as missed detecti
 
     .venv/bin/python benchmarks/bench_stability.py [--probe NAME ...]
 
-Writes benchmarks/results/stability.csv and stability.json.
+Writes benchmarks/results/stability.csv and stability.json; with --probe, only the named probes are rerun and
+their rows replace the old ones (the others stay, each with its own "date").
 """
 import argparse
 import json
@@ -24,12 +25,21 @@ def main():
     t0 = time.time()
     rows = stability_map(DEFAULT_PROBES, args.work, names=set(args.probe) if args.probe else None,
                          progress=lambda m: print(m, flush=True))
+    date = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    for r in rows:
+        r["date"] = date
+    old_json = RESULTS / "stability.json"
+    if args.probe and old_json.exists():
+        new = {r["name"]: r for r in rows}
+        old = json.loads(old_json.read_text())
+        kept = [{**r, "date": r.get("date", old.get("date"))} for r in old["rows"]]
+        rows = [new.pop(r["name"], r) for r in kept] + list(new.values())
     RESULTS.mkdir(exist_ok=True)
     write_csv(RESULTS / "stability.csv", [{k: (json.dumps(v) if isinstance(v, dict) else v) for k, v in r.items()}
                                           for r in rows])
     (RESULTS / "stability.json").write_text(json.dumps(
         dict(benchmark="stability map", energy_growth_limit=ENERGY_GROWTH_LIMIT, overlap_limit=OVERLAP_LIMIT,
-             total_wall_s=time.time() - t0, date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), rows=rows),
+             total_wall_s=time.time() - t0, date=date, rows=rows),
         indent=1, default=str))
     for r in rows:
         print(f"{r['name']:28s} {r['status']:11s} {r['detected_by'] or '-':36s} t+={r['t_dagger_reached']:.3g} "

@@ -604,7 +604,7 @@ def _check_table(name, tab, shape):
 
 def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_impact=None, t_end=0.0,
              output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=0.005, skin=1.0,
-             gravity=(0.0, 0.0, 0.0), overlap_fail_factor=10.0, collapse_rate=0.3, speed_limit=None,
+             gravity=(0.0, 0.0, 0.0), overlap_fail_factor=4.0, collapse_rate=0.3, speed_limit=None,
              max_chunk=None, max_steps=None, backtrack=True, overlap_limit=OVERLAP_LIMIT):
     """Run the hard-sphere simulation from t0 to t_end [s].
 
@@ -612,8 +612,9 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     [0, S). geometry: Window or Box. pair_impact (S, S, 3), wall_impact (S, 4, 3) (window only) of
     (e, mu_f, beta_0). overlap_tolerance: largest overlap per step as a fraction of the smallest radius (sets dt).
     skin: Verlet skin as a fraction of the smallest radius. gravity (3,) [m/s^2], residual, off by default.
-    overlap_fail_factor: fail when an overlap exceeds this multiple of the tolerance, capped at overlap_limit
-    (default 0.1 of the smaller radius: beyond it the hard-sphere model no longer holds).
+    overlap_fail_factor: fail when an overlap exceeds this multiple of the tolerance (healthy runs peak at 1-2x
+    over t-dagger 250), capped at overlap_limit (default 0.1 of the smaller radius: beyond it the hard-sphere
+    model no longer holds).
     collapse_rate: fail above this many collisions per sphere per step. speed_limit [m/s]: fail above it (default 20 max(U, v_rms0)).
     output_times [s]: callback(t, x, v, omega, stats) is called at each one (exactly at that time); a truthy
     return stops the run. progress(t, stats) is called after every chunk (at most max_chunk [s] of simulated

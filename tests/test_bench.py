@@ -123,10 +123,11 @@ def test_yade_refuses_dt_too_large_for_contacts(tmp_path):
 def test_reference_dense_low_restitution_is_detected(tmp_path):
     """Hard spheres at nu = 0.47 with e = 0.3 cluster: overlaps grow past the limit and the runner stops with
     InstabilityError naming overlap_tolerance, keeping the frames written so far."""
-    row = _probe(tmp_path, name="ref", engine="reference", changes={"nu_scale": 1.6, "e": 0.3}, t_dagger=2.0)
+    # caught at t+ ~0.06 (overlap_fail_factor 4): frames every 0.02 t+ so some are kept
+    row = _probe(tmp_path, name="ref", engine="reference", changes={"nu_scale": 1.6, "e": 0.3}, t_dagger=0.2)
     assert row["status"] == "failed" and row["error"] == "InstabilityError", row["message"]
     assert row["knob"] == "overlap_tolerance"
-    assert 0 < row["t_dagger_reached"] < 2.0 and row["n_frames"] >= 2
+    assert 0 < row["t_dagger_reached"] < 0.2 and row["n_frames"] >= 2
     assert row["multi_contact_fraction"] > 0.1      # the clustering is visible in the kept frames
 
 
@@ -190,6 +191,15 @@ def test_fit_exponent_recovers_power_law():
     a, c = fit_exponent(n, 3e-4 * n ** 1.1)
     assert a == pytest.approx(1.1) and c == pytest.approx(3e-4)
     assert np.isnan(fit_exponent([100], [1.0])[0])
+
+
+def test_reference_low_restitution_clustering_at_test_I_fractions_is_detected(tmp_path):
+    """The stability map's second miss: Test I with e = 0.2 completed t+ 2 with 5.2 % overlaps (5x the tolerance)
+    and 12 % multi-contacts. overlap_fail_factor 4 (healthy runs peak at 1-2x the tolerance) stops it, and the
+    message says it is clustering, not a time-step error."""
+    row = _probe(tmp_path, name="refI", engine="reference", case="test-I", changes={"e": 0.2}, t_dagger=2.0)
+    assert row["status"] == "failed" and row["error"] == "InstabilityError", row["message"]
+    assert row["knob"] == "overlap_tolerance" and "clustering" in row["message"] and not row["undetected"]
 
 
 def test_reference_coarse_tolerance_collapse_is_detected(tmp_path):

@@ -31,7 +31,8 @@ DEFAULT_KNOBS = {
     "gravity_x": 0.0,             # residual gravity [m/s^2] (window axes), off by default
     "gravity_y": 0.0,
     "gravity_z": 0.0,
-    "overlap_fail_factor": 10.0,  # stop when an overlap exceeds this multiple of overlap_tolerance
+    "overlap_fail_factor": 4.0,   # stop when an overlap exceeds this multiple of overlap_tolerance (healthy runs
+                                  # peak at 1-2x over t+ 250; Test I with e = 0.2 clusters at 5x)
     "overlap_limit": 0.1,         # ... or this fraction of the smaller radius, whatever the tolerance (hard spheres)
     "collapse_rate": 0.3,         # stop above this many collisions per sphere per step (inelastic collapse)
     "speed_limit_U": 20.0,        # stop when a sphere is faster than this multiple of U (energy without source)
