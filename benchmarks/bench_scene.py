@@ -12,13 +12,24 @@ Writes benchmarks/results/scene_window_length.json/.csv.
 
     .venv/bin/python benchmarks/bench_scene.py --side-walls --periods 4 --duration 250 --from 100 [--case test-I --tag _test-I]
 
-Side walls on/off instead: window runs of --periods[0] periods with the flat side walls (seeds --seed and
---seed2, the second giving the seed-to-seed noise floor) and without them (reference knob side_walls=false: z
-periodic with period Z, same seed and initial state as the first), profiles averaged from --from; the difference
+Side walls on/off instead: window runs of --periods[0] periods with the flat side walls and without them
+(reference knob side_walls=false: z periodic with period Z), each on seeds --seed and --seed2 (the wall effect
+twice, and the seed-to-seed noise floor with and without walls), profiles averaged from --from; the difference
 in units of the combined standard error per slice (rms z over u/U, sqrt(T)/U, nu and phi of A and B); and the
 kinetic theory at each run's measured mean fractions with its side-wall terms (eqs 17-18, side_walls=sliding)
 and without them (side_walls=none), compared with both runs (rms_vs_theory). Writes
-benchmarks/results/scene_side_walls<tag>.json/.csv. Not measured here: window vs full track.
+benchmarks/results/scene_side_walls<tag>.json/.csv.
+
+    .venv/bin/python benchmarks/bench_scene.py --track RUN_DIR [--from 125]
+
+Periodic window against the full track for the developed profiles: RUN_DIR is a finished LIGGGHTS track run
+(`granseg run test-II --scene track --np 2 --set overlap_fraction=0.05 --out RUN_DIR`; the default contacts cost
+about 14 h here, 5 % overlap about 1.5 h). The bench runs, with the same case and duration, the LIGGGHTS window
+(--periods[0] periods) with the track's contact settings (the scene effect alone), and the default reference DEM
+window on two seeds (the default theory scene, and the seed-to-seed noise floor); averages everything from --from
+(default: the second half); and compares track (lower straight, x1..x2 of section 4) against each window, the
+windows against each other, and the track's first against its second averaging half (is the track developed?).
+Writes benchmarks/results/scene_window_vs_track<tag>.json/.csv/.png.
 """
 import argparse
 import json
@@ -35,16 +46,23 @@ def main():
     ap.add_argument("--case", default="test-II")
     ap.add_argument("--periods", default="2,4,8,16")
     ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--from", dest="t_from", type=float, default=20.0)
+    ap.add_argument("--from", dest="t_from", type=float, default=None,
+                    help="average from this t-dagger (default 20; with --track the second half)")
     ap.add_argument("--slices", type=int, default=12)
     ap.add_argument("--work", default="/tmp/granseg_bench_scene")
     ap.add_argument("--side-walls", action="store_true", help="measure side walls on/off instead of window length")
     ap.add_argument("--seed", type=int, default=12345)
     ap.add_argument("--seed2", type=int, default=777)
-    ap.add_argument("--tag", default="", help="suffix of the side-wall result files (e.g. _test-I)")
+    ap.add_argument("--tag", default="", help="suffix of the side-wall / track result files (e.g. _test-I)")
+    ap.add_argument("--track", default=None, metavar="RUN_DIR",
+                    help="compare this finished full-track run with the periodic window instead")
     args = ap.parse_args()
     if args.side_walls:
         return side_walls(args)
+    if args.track:
+        return window_vs_track(args)
+    if args.t_from is None:
+        args.t_from = 20.0
     from wrapper.analysis.compare import compare_profiles
     from wrapper.analysis.run import run_profiles
     from wrapper.bench.calibrate import write_csv
@@ -88,38 +106,20 @@ def main():
               f"se_u*sqrt(cost)={r['se_u_x_sqrt_cost']:.3g}")
 
 
-SW_QUANTITIES = ("u_over_U", "sqrtT_over_U", "nu", "phi")
-
-
-def _rms_z(cmp):
-    """rms z (NaN-free) overall and per quantity/species of a compare_profiles table (mixture u, T, nu; A/B phi, nu)."""
-    keep = (((cmp.quantity == "phi") & cmp.species.isin(["A", "B"])) |
-            ((cmp.quantity == "nu") & cmp.species.isin(["A", "B", "mixture"])) |
-            (cmp.quantity.isin(["u_over_U", "sqrtT_over_U"]) & (cmp.species == "mixture")))
-    cmp = cmp[keep]
-
-    def rms(z):
-        z = np.asarray(z, float)
-        z = z[np.isfinite(z)]
-        return float(np.sqrt(np.mean(z ** 2))) if z.size else float("nan")
-    name = lambda q, sp: f"{q}_{sp}" if sp != "mixture" else q  # noqa: E731
-    per = {f"z_{name(q, sp)}": rms(g.z) for (q, sp), g in cmp.groupby(["quantity", "species"])}
-    per.update({f"rmsdiff_{name(q, sp)}": rms(g["diff"]) for (q, sp), g in cmp.groupby(["quantity", "species"])})
-    return rms(cmp.z), per, float(np.nanmax(np.abs(cmp.z.values)))
-
-
 def side_walls(args):
     """Side walls on/off (issue 9, "model no more than a scene needs"): DEM runs and theory, see the module doc."""
     from wrapper.analysis.compare import compare_profiles, rms_vs_theory
     from wrapper.analysis.run import run_profiles
     from wrapper.bench.calibrate import write_csv
     from wrapper.bench.metrics import output_knobs
+    from wrapper.bench.scene import QUANTITIES, rms_z
     from wrapper.cases import load_case
     from wrapper.runner import run
     from wrapper.theory import TheoryOptions, solve_window
     case = load_case(args.case)
     n = int(args.periods.split(",")[0])
-    variants = [("walls", True, args.seed), ("walls_seed2", True, args.seed2), ("no_walls", False, args.seed)]
+    variants = [("walls", True, args.seed), ("walls_seed2", True, args.seed2), ("no_walls", False, args.seed),
+                ("no_walls_seed2", False, args.seed2)]
     profs, meta, runs = {}, {}, []
     for tag, walls, seed in variants:
         print(f"reference window {n} periods, side walls {'on' if walls else 'off'}, seed {seed}, "
@@ -140,8 +140,10 @@ def side_walls(args):
         runs.append(dict(run=tag, side_walls=walls, seed=seed, n_spheres=int(rd.frame(0).x.shape[0]),
                          wall_s=float(wall), nubar_A=float(res.meta["nubar_A"]), nubar_B=float(res.meta["nubar_B"])))
     rows = []
-    for a, b in (("no_walls", "walls"), ("walls_seed2", "walls")):
-        z, per, zmax = _rms_z(compare_profiles(profs[a], profs[b], quantities=SW_QUANTITIES))
+    # the wall effect on two seeds, and the seed-to-seed noise with and without walls
+    for a, b in (("no_walls", "walls"), ("no_walls_seed2", "walls_seed2"), ("walls_seed2", "walls"),
+                 ("no_walls_seed2", "no_walls")):
+        z, per, zmax = rms_z(compare_profiles(profs[a], profs[b], quantities=QUANTITIES))
         rows.append(dict(comparison=f"DEM {a} vs {b}", rms_z=z, max_abs_z=zmax, **per))
     # theory with and without its side-wall terms, at each run's own mean fractions
     theory = {}
@@ -168,6 +170,33 @@ def side_walls(args):
     for r in runs:
         print(r)
     for r in rows:
+        print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def window_vs_track(args):
+    """Periodic window vs full track for the developed profiles (wrapper.bench.scene.window_vs_track)."""
+    import pandas as pd
+
+    from wrapper.bench.calibrate import write_csv
+    from wrapper.bench.scene import plot_window_vs_track, window_vs_track as compare
+    from wrapper.errors import GransegError
+    try:
+        res = compare(args.track, args.work, n_periods=int(args.periods.split(",")[0]), t_from=args.t_from,
+                      n_slices=args.slices, seed=args.seed, seed2=args.seed2, progress=lambda m: print(m, flush=True))
+    except GransegError as exc:
+        raise SystemExit(f"bench_scene --track: {exc}")
+    tag = args.tag
+    RESULTS.mkdir(exist_ok=True)
+    write_csv(RESULTS / f"scene_window_vs_track{tag}.csv", res["rows"])
+    plot_window_vs_track(res, RESULTS / f"scene_window_vs_track{tag}.png")
+    out = {k: v for k, v in res.items() if k not in ("profiles", "metas")}
+    out.update(benchmark="periodic window vs full track, developed profiles",
+               date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+               profiles={k: v.to_dict(orient="list") for k, v in res["profiles"].items()})
+    (RESULTS / f"scene_window_vs_track{tag}.json").write_text(json.dumps(out, indent=1, default=float))
+    with pd.option_context("display.width", 200):
+        print(pd.DataFrame(res["runs"]).to_string())
+    for r in res["rows"]:
         print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()})
 
 

@@ -157,6 +157,10 @@ def test_frame_contacts_counts_periodic_overlaps():
     c = frame_contacts(x, r, Lx)
     assert c["overlaps"] == pytest.approx([0.0105], rel=1e-6)
     assert list(c["contacts_per_sphere"]) == [1, 1, 0]
+    # without a period (full track) the same two spheres are Lx apart and do not touch
+    assert list(frame_contacts(x, r)["contacts_per_sphere"]) == [0, 0, 0]
+    x[1, 0] = 1.9895e-3 + 0.0005e-3
+    assert frame_contacts(x, r)["overlaps"] == pytest.approx([0.0105], rel=1e-6)
 
 
 # ---------------------------------------------------------------- speed-accuracy, scale

@@ -46,3 +46,40 @@ def test_track_rank_point_refuses_more_steps_than_a_pitch(track_setup, tmp_path)
     case, scene, state, params = track_setup
     with pytest.raises(GransegError, match="steps per pitch"):
         track_rank_point(case, scene, state, params, 1, tmp_path / "x", warmup_steps=5, steps=10 ** 7)
+
+
+@pytest.mark.liggghts
+def test_window_vs_track_compares_a_track_run_with_the_windows(tmp_path):
+    """Smoke of `benchmarks/bench_scene.py --track`: a short, sparse LIGGGHTS track run against the window runs of
+    the same case and span (LIGGGHTS with the track's contacts, the reference DEM on two seeds)."""
+    import numpy as np
+
+    from wrapper.bench.scene import plot_window_vs_track, window_vs_track
+    from wrapper.cases import load_case
+    from wrapper.engines.liggghts_track import chain_loop
+    from wrapper.geometry import track_scene
+    from wrapper.initial import make_initial_state
+    from wrapper.runner import run
+    case = load_case("test-II")
+    scene = track_scene(case)
+    loop = chain_loop(case, scene)
+    state = make_initial_state(case, scene, seed=10007, nu=(0.05, 0.01))     # a sixth of Table 2's fractions
+    t_dagger = 2 * loop.tau * case.U / case.cell.Y
+    rd = run(case, "liggghts", "track", t_dagger=t_dagger, out=tmp_path / "track", state=state, progress=False,
+             knobs={"overlap_fraction": 0.05, "steps_per_contact": 5, "vtk": False, "output_interval": loop.tau / 4})
+    res = window_vs_track(rd.path, tmp_path / "work", n_periods=2, n_slices=4)
+    assert res["contacts"]["overlap_fraction"] == 0.05 and res["t_from"] == pytest.approx(0.5 * t_dagger)
+    runs = {r["run"]: r for r in res["runs"]}
+    assert set(runs) == {"track", "window liggghts, track contacts", "window reference", "window reference seed2"}
+    assert runs["track"]["scene"] == "track" and runs["track"]["n_spheres"] == state.n
+    assert runs["window reference seed2"]["seed"] == 777 and runs["window reference"]["seed"] == 12345
+    # the window LIGGGHTS run took the track's contacts; the reference runs are the default engine
+    lig = next(v for v in res["metas"].values() if v["engine"] == "liggghts" and v["scene"] == "window")
+    assert lig["knobs"]["overlap_fraction"] == 0.05 and lig["knobs"]["steps_per_contact"] == 5
+    assert [r["comparison"] for r in res["rows"]][:2] == ["track vs window liggghts, track contacts",
+                                                          "track vs window reference"]
+    assert res["rows"][-1]["comparison"].startswith("track t+ ")
+    assert all(np.isfinite(r["rms_z"]) and r["rms_z"] >= 0 for r in res["rows"])
+    # the track's mean fractions in the observation window are the sparse state's, not the window's
+    assert runs["track"]["nubar_A"] < 0.5 * runs["window reference"]["nubar_A"]
+    assert plot_window_vs_track(res, tmp_path / "fig.png").stat().st_size > 10_000

@@ -11,8 +11,9 @@ from scipy.spatial import cKDTree
 __all__ = ["frame_contacts", "run_contact_stats", "kinetic_energy_series", "output_knobs"]
 
 
-def frame_contacts(x, radius, Lx):
-    """Sphere-sphere overlaps of one frame in the periodic window (x periodic with length Lx).
+def frame_contacts(x, radius, Lx=None):
+    """Sphere-sphere overlaps of one frame: the periodic window (x periodic with length Lx) or, with Lx None, a
+    non-periodic scene (the full track).
 
     x (N, 3) [m], radius (N,) [m]. Returns dict: overlaps (n_pairs,) as fractions of the smaller radius of each
     touching pair, contacts_per_sphere (N,) int. Wall contacts are not counted.
@@ -22,18 +23,21 @@ def frame_contacts(x, radius, Lx):
     if len(x) < 2:
         return dict(overlaps=np.zeros(0), contacts_per_sphere=np.zeros(len(x), int))
     p = x.copy()
-    p[:, 0] = np.mod(p[:, 0], Lx)
-    lo = p.min(axis=0)
-    p = p - lo + 1e-9
-    span = p.max(axis=0) + 4.0 * radius.max() + 1.0
-    box = np.array([Lx, span[1], span[2]])
-    tree = cKDTree(p, boxsize=box)
+    if Lx is not None:
+        p[:, 0] = np.mod(p[:, 0], Lx)
+        lo = p.min(axis=0)
+        p = p - lo + 1e-9
+        span = p.max(axis=0) + 4.0 * radius.max() + 1.0
+        tree = cKDTree(p, boxsize=np.array([Lx, span[1], span[2]]))
+    else:
+        tree = cKDTree(p)
     pairs = tree.query_pairs(2.0 * radius.max(), output_type="ndarray")
     if len(pairs) == 0:
         return dict(overlaps=np.zeros(0), contacts_per_sphere=np.zeros(len(x), int))
     i, j = pairs[:, 0], pairs[:, 1]
     d = p[i] - p[j]
-    d[:, 0] -= Lx * np.round(d[:, 0] / Lx)
+    if Lx is not None:
+        d[:, 0] -= Lx * np.round(d[:, 0] / Lx)
     dist = np.sqrt(np.sum(d * d, axis=1))
     ov = radius[i] + radius[j] - dist
     touch = ov > 0
@@ -42,14 +46,14 @@ def frame_contacts(x, radius, Lx):
 
 
 def run_contact_stats(run, max_frames=20):
-    """Overlap and multi-contact statistics over the last `max_frames` frames of a RunDir (window runs).
+    """Overlap and multi-contact statistics over the last `max_frames` frames of a RunDir (window or track).
 
     Returns dict: mean_overlap, max_overlap (fractions of the smaller radius, over touching pairs),
     contact_fraction (spheres touching at least one other), multi_contact_fraction (spheres touching >= 2),
     frames_used.
     """
     n = run.n_frames
-    Lx = float(run.scene["Lx"])
+    Lx = float(run.scene["Lx"]) if "Lx" in run.scene else None     # the track has no period
     ovs, cf, mf = [], [], []
     for k in range(max(0, n - max_frames), n):
         f = run.frame(k)

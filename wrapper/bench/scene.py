@@ -1,0 +1,139 @@
+"""Model no more than a scene needs (issue 9): periodic window against the full track for the developed profiles.
+
+`window_vs_track` takes a finished LIGGGHTS full-track run and runs, for the same case and duration, the periodic
+window three times: LIGGGHTS with the track's own contact settings (the scene effect alone, same engine and
+contacts), and the default reference DEM on two seeds (the default theory scene, and the seed-to-seed noise
+floor). Everything is averaged over the same t-dagger span with the same slices (track: the lower straight,
+x1 <= x < x2 of section 4; window: the whole window) and compared per slice in units of the combined block
+standard error (`wrapper.analysis.compare.compare_profiles`). The track's first half of the span against its
+second half says whether the track itself is developed. `benchmarks/bench_scene.py --track RUN` is the front
+end; docs/benchmarks.md holds the figures.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["QUANTITIES", "rms_z", "track_window_variants", "window_vs_track"]
+
+#: profile quantities compared between scenes
+QUANTITIES = ("u_over_U", "sqrtT_over_U", "nu", "phi")
+
+
+def rms_z(cmp):
+    """rms z (NaN-free) of a compare_profiles table over mixture u, T, nu and species A/B nu and phi.
+
+    Returns (rms z overall, dict of z_<quantity>[_<species>] and rmsdiff_<...> per quantity and species,
+    max |z|)."""
+    keep = (((cmp.quantity == "phi") & cmp.species.isin(["A", "B"])) |
+            ((cmp.quantity == "nu") & cmp.species.isin(["A", "B", "mixture"])) |
+            (cmp.quantity.isin(["u_over_U", "sqrtT_over_U"]) & (cmp.species == "mixture")))
+    cmp = cmp[keep]
+
+    def rms(z):
+        z = np.asarray(z, float)
+        z = z[np.isfinite(z)]
+        return float(np.sqrt(np.mean(z ** 2))) if z.size else float("nan")
+
+    def name(q, sp):
+        return f"{q}_{sp}" if sp != "mixture" else q
+    per = {f"z_{name(q, sp)}": rms(g.z) for (q, sp), g in cmp.groupby(["quantity", "species"])}
+    per.update({f"rmsdiff_{name(q, sp)}": rms(g["diff"]) for (q, sp), g in cmp.groupby(["quantity", "species"])})
+    z = cmp.z.values[np.isfinite(cmp.z.values)]
+    return rms(z), per, float(np.max(np.abs(z))) if z.size else float("nan")
+
+
+def track_window_variants(case, duration, contacts, n_frames, n_periods=4, seed=12345, seed2=777):
+    """The window runs compared with a track run: list of (label, engine, knobs, seed, work-folder name).
+
+    contacts: the track's contact knobs (wrapper.contact.DEFAULT_KNOBS keys); n_frames: LIGGGHTS window frames
+    over `duration` [t-dagger]. The reference runs use the knobs and folder names of bench_scene's window-length
+    and side-wall benchmarks, so their t-dagger 250 runs are reused."""
+    from .metrics import output_knobs
+    n = n_periods
+    prefix = "" if case.name == "test-II" else f"{case.name}_"
+    ref_knobs = output_knobs("reference", case, duration, max(n_frames, int(round(duration / 0.25))))
+    t_tag = "" if duration == 250 else f"_t{duration:g}"
+    lig_name = f"{prefix}p{n}{t_tag}_liggghts_" + "_".join(f"{k}{v}" for k, v in sorted(contacts.items()))
+    return [
+        ("window liggghts, track contacts", "liggghts",
+         {**contacts, **output_knobs("liggghts", case, duration, n_frames)}, seed, lig_name),
+        ("window reference", "reference", ref_knobs, seed, f"{prefix}p{n}{t_tag}"),
+        ("window reference seed2", "reference", ref_knobs, seed2,
+         f"{prefix}p{n}_walls_seed2_s{seed2}" if not t_tag else f"{prefix}p{n}{t_tag}_s{seed2}"),
+    ]
+
+
+def window_vs_track(track_path, work_dir, n_periods=4, t_from=None, n_slices=12, seed=12345, seed2=777,
+                    progress=None):
+    """Compare a finished full-track run with periodic-window runs of the same case, duration and span.
+
+    track_path: run directory of a complete LIGGGHTS track run. work_dir: where the window runs go (reused when
+    their inputs match). t_from [t-dagger]: start of the averaging span (default: the second half of the track
+    run). Returns dict: case, t_dagger, t_from, t_half, contacts (the track's contact knobs), runs (one dict per
+    run: cost and mean fractions), rows (one dict per comparison: rms_z, max_abs_z, z_<q> and rmsdiff_<q>),
+    profiles {label: profiles table}, metas {label: analysis meta}. Raises GransegError for a run that is not a
+    finished track.
+    """
+    from ..analysis.compare import compare_profiles
+    from ..analysis.run import open_run, run_profiles
+    from ..contact import DEFAULT_KNOBS as CONTACT_KNOBS
+    from ..errors import GransegError
+    from ..runner import run
+    from .metrics import run_contact_stats
+    track, _ = open_run(track_path)
+    if track.scene.get("kind") != "track" or track.status != "complete":
+        raise GransegError(f"{track_path} is a '{track.scene.get('kind')}' run with status '{track.status}' -- fix: "
+                           "pass a finished full-track run (granseg run CASE --scene track ...)")
+    case = track.case
+    duration = float(track.record["t_dagger"])
+    t_from = 0.5 * duration if t_from is None else float(t_from)
+    knobs = track.record["knobs"]
+    contacts = {k: v for k, v in knobs.items() if k in CONTACT_KNOBS and v is not None}
+    n_frames = max(2, track.n_frames - 1)          # the windows get the track's frame rate
+    profs, metas, runs = {}, {}, []
+
+    def add(label, rd, res):
+        profs[label], metas[label] = res.table, res.meta
+        wall = float(rd.record.get("stats", {}).get("wall_time_s") or np.nan)
+        stats = run_contact_stats(rd, 5)
+        runs.append(dict(run=label, engine=rd.record["engine"], scene=rd.scene.get("kind"), seed=rd.record["seed"],
+                         n_spheres=int(rd.frame(0).x.shape[0]), np=int(rd.record["knobs"].get("np") or 1),
+                         wall_s=wall, wall_s_per_tdagger=wall / float(rd.record["t_dagger"]),
+                         nubar_A=float(res.meta["nubar_A"]), nubar_B=float(res.meta["nubar_B"]),
+                         max_overlap=stats["max_overlap"], multi_contact_fraction=stats["multi_contact_fraction"]))
+    for label, engine, kn, sd, name in track_window_variants(case, duration, contacts, n_frames, n_periods, seed,
+                                                             seed2):
+        if progress:
+            progress(f"{label}: {engine} window {n_periods} periods, seed {sd}, t+ = {duration:g}")
+        rd = run(case, engine, "window", duration, Path(work_dir) / name, n_periods=n_periods, knobs=kn, seed=sd,
+                 reuse=True, progress=False)
+        add(label, rd, run_profiles(rd.path, t_from_dagger=t_from, n_slices=n_slices))
+    add("track", track, run_profiles(track.path, t_from_dagger=t_from, n_slices=n_slices))
+    half = 0.5 * (t_from + duration)
+    first = run_profiles(track.path, t_from_dagger=t_from, t_to_dagger=half, n_slices=n_slices).table
+    second = run_profiles(track.path, t_from_dagger=half, n_slices=n_slices).table
+    pairs = [("track", "window liggghts, track contacts"), ("track", "window reference"),
+             ("window liggghts, track contacts", "window reference"), ("window reference seed2", "window reference")]
+    rows = []
+    for a, b in pairs:
+        z, per, zmax = rms_z(compare_profiles(profs[a], profs[b], quantities=QUANTITIES))
+        rows.append(dict(comparison=f"{a} vs {b}", rms_z=z, max_abs_z=zmax, **per))
+    z, per, zmax = rms_z(compare_profiles(second, first, quantities=QUANTITIES))
+    rows.append(dict(comparison=f"track t+ {half:g}-{duration:g} vs {t_from:g}-{half:g}", rms_z=z, max_abs_z=zmax,
+                     **per))
+    return dict(case=case.name, t_dagger=duration, t_from=t_from, t_half=half, n_periods=n_periods,
+                n_slices=n_slices, track_run=str(track.path), contacts=contacts, runs=runs, rows=rows,
+                profiles=profs, metas=metas)
+
+
+def plot_window_vs_track(result, path):
+    """Fig 6-style overlay of the track and the two first window runs of a window_vs_track result (PNG)."""
+    from ..contact import DEFAULT_KNOBS as CONTACT_KNOBS
+    from ..figures import plot_compare
+    changed = {k: v for k, v in result["contacts"].items() if v != CONTACT_KNOBS[k]}
+    legend = (("track", {"engine": "liggghts", **changed}), ("window liggghts, track contacts", changed),
+              ("window reference", {}))
+    return plot_compare([(result["profiles"][k], {**result["metas"][k], "engine": k, "scene": "", "knobs_set": ks})
+                         for k, ks in legend], path)
