@@ -175,29 +175,16 @@ def side_walls(args):
 
 def window_vs_track(args):
     """Periodic window vs full track for the developed profiles (wrapper.bench.scene.window_vs_track)."""
-    import pandas as pd
-
-    from wrapper.bench.calibrate import write_csv
-    from wrapper.bench.scene import plot_window_vs_track, window_vs_track as compare
+    from wrapper.bench.scene import format_window_vs_track, window_vs_track as compare, write_window_vs_track
     from wrapper.errors import GransegError
     try:
         res = compare(args.track, args.work, n_periods=int(args.periods.split(",")[0]), t_from=args.t_from,
                       n_slices=args.slices, seed=args.seed, seed2=args.seed2, progress=lambda m: print(m, flush=True))
     except GransegError as exc:
         raise SystemExit(f"bench_scene --track: {exc}")
-    tag = args.tag
-    RESULTS.mkdir(exist_ok=True)
-    write_csv(RESULTS / f"scene_window_vs_track{tag}.csv", res["rows"])
-    plot_window_vs_track(res, RESULTS / f"scene_window_vs_track{tag}.png")
-    out = {k: v for k, v in res.items() if k not in ("profiles", "metas")}
-    out.update(benchmark="periodic window vs full track, developed profiles",
-               date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-               profiles={k: v.to_dict(orient="list") for k, v in res["profiles"].items()})
-    (RESULTS / f"scene_window_vs_track{tag}.json").write_text(json.dumps(out, indent=1, default=float))
-    with pd.option_context("display.width", 200):
-        print(pd.DataFrame(res["runs"]).to_string())
-    for r in res["rows"]:
-        print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()})
+    paths = write_window_vs_track(res, RESULTS, args.tag)
+    print(format_window_vs_track(res))
+    print("wrote", *paths)
 
 
 if __name__ == "__main__":

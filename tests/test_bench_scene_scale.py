@@ -49,12 +49,15 @@ def test_track_rank_point_refuses_more_steps_than_a_pitch(track_setup, tmp_path)
 
 
 @pytest.mark.liggghts
-def test_window_vs_track_compares_a_track_run_with_the_windows(tmp_path):
+def test_window_vs_track_compares_a_track_run_with_the_windows(tmp_path, capsys):
     """Smoke of `benchmarks/bench_scene.py --track`: a short, sparse LIGGGHTS track run against the window runs of
     the same case and span (LIGGGHTS with the track's contacts, the reference DEM on two seeds)."""
+    import json
+
     import numpy as np
 
-    from wrapper.bench.scene import plot_window_vs_track, window_vs_track
+    from wrapper.bench.scene import format_window_vs_track, window_vs_track, write_window_vs_track
+    from wrapper.cli import main
     from wrapper.cases import load_case
     from wrapper.engines.liggghts_track import chain_loop
     from wrapper.geometry import track_scene
@@ -82,4 +85,10 @@ def test_window_vs_track_compares_a_track_run_with_the_windows(tmp_path):
     assert all(np.isfinite(r["rms_z"]) and r["rms_z"] >= 0 for r in res["rows"])
     # the track's mean fractions in the observation window are the sparse state's, not the window's
     assert runs["track"]["nubar_A"] < 0.5 * runs["window reference"]["nubar_A"]
-    assert plot_window_vs_track(res, tmp_path / "fig.png").stat().st_size > 10_000
+    csv, js, png = write_window_vs_track(res, tmp_path / "out")
+    assert png.stat().st_size > 10_000 and len(csv.read_text().splitlines()) == 1 + len(res["rows"])
+    assert set(json.loads(js.read_text())["profiles"]) == set(runs)
+    assert "track vs window reference" in format_window_vs_track(res)
+    # the command refuses a window run with one message naming the fix
+    assert main(["bench", "track", str(tmp_path / "work" / f"p2_t{t_dagger:g}"), "--out", str(tmp_path / "x")]) == 2
+    assert "pass a finished full-track run" in capsys.readouterr().err

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["QUANTITIES", "rms_z", "track_window_variants", "window_vs_track"]
+__all__ = ["QUANTITIES", "rms_z", "track_window_variants", "window_vs_track", "plot_window_vs_track",
+           "write_window_vs_track", "format_window_vs_track"]
 
 #: profile quantities compared between scenes
 QUANTITIES = ("u_over_U", "sqrtT_over_U", "nu", "phi")
@@ -137,3 +138,38 @@ def plot_window_vs_track(result, path):
               ("window reference", {}))
     return plot_compare([(result["profiles"][k], {**result["metas"][k], "engine": k, "scene": "", "knobs_set": ks})
                          for k, ks in legend], path)
+
+
+def write_window_vs_track(result, out_dir, tag=""):
+    """Write a window_vs_track result to out_dir: scene_window_vs_track<tag>.csv (one row per comparison), .json
+    (runs, rows and the profiles) and .png (plot_window_vs_track). Returns the three paths."""
+    import json
+    import time
+
+    from .calibrate import write_csv
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = out_dir / f"scene_window_vs_track{tag}"
+    csv = write_csv(stem.with_suffix(".csv"), result["rows"])
+    png = plot_window_vs_track(result, stem.with_suffix(".png"))
+    out = {k: v for k, v in result.items() if k not in ("profiles", "metas")}
+    out.update(benchmark="periodic window vs full track, developed profiles",
+               date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+               profiles={k: v.to_dict(orient="list") for k, v in result["profiles"].items()})
+    js = stem.with_suffix(".json")
+    js.write_text(json.dumps(out, indent=1, default=float))
+    return csv, js, png
+
+
+def format_window_vs_track(result):
+    """Text table of a window_vs_track result: one line per run (cost, fractions), one per comparison."""
+    lines = [f"{result['case']}: track vs {result['n_periods']}-period window, t+ {result['t_from']:g}-"
+             f"{result['t_dagger']:g}, {result['n_slices']} slices"]
+    for r in result["runs"]:
+        lines.append(f"  {r['run']:32s} {r['engine']:9s} N={r['n_spheres']:6d} np={r['np']} "
+                     f"{r['wall_s_per_tdagger']:9.4g} s/t+  nubar A {r['nubar_A']:.4f} B {r['nubar_B']:.4f}  "
+                     f"max overlap {100 * r['max_overlap']:.3g} %")
+    for r in result["rows"]:
+        per = "  ".join(f"{k[2:]} {v:.3g}" for k, v in r.items() if k.startswith("z_"))
+        lines.append(f"  {r['comparison']:58s} rms z {r['rms_z']:6.3g}  ({per})")
+    return "\n".join(lines)

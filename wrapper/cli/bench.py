@@ -1,4 +1,4 @@
-"""`granseg bench accuracy|stability ...`: speed against accuracy and where each method fails (wrapper.bench)."""
+"""`granseg bench accuracy|stability|track ...`: speed against accuracy and where each method fails (wrapper.bench)."""
 from __future__ import annotations
 
 import json
@@ -27,6 +27,15 @@ def register(sub):
     s.add_argument("--probe", action="append", metavar="NAME", help="run only these probes (repeatable)")
     s.add_argument("--list", action="store_true", help="list the probes and exit")
     s.set_defaults(func=_stability)
+
+    t = bsub.add_parser("track", help="periodic window vs a finished full-track run, developed profiles (CSV, PNG)")
+    t.add_argument("run", help="run directory of a complete LIGGGHTS track run (granseg run CASE --scene track)")
+    t.add_argument("--out", required=True, help="output folder (the window runs are kept in OUT/runs and reused)")
+    t.add_argument("--periods", type=int, default=4, help="window length in common rod periods (default 4)")
+    t.add_argument("--from", dest="t_from", type=float, default=None,
+                   help="average from this t-dagger (default: the second half of the track run)")
+    t.add_argument("--slices", type=int, default=12, help="transverse slices of the profiles (default 12)")
+    t.set_defaults(func=_track)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
 
@@ -77,4 +86,14 @@ def _stability(args):
         print(f"{r['name']:24s} {r['status']:11s} {r['detected_by'] or '-':36s} t+={r['t_dagger_reached']:.3g} "
               f"E/E0={r['energy_growth']:.3g} max ovl={100 * r['max_overlap']:.3g}%{flag}")
     print(f"wrote {path}")
+    return 0
+
+
+def _track(args):
+    from ..bench.scene import format_window_vs_track, window_vs_track, write_window_vs_track
+    res = window_vs_track(args.run, Path(args.out) / "runs", n_periods=args.periods, t_from=args.t_from,
+                          n_slices=args.slices, progress=lambda m: print(m, flush=True))
+    paths = write_window_vs_track(res, args.out)
+    print(format_window_vs_track(res))
+    print("wrote", *paths)
     return 0
