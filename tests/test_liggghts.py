@@ -214,8 +214,15 @@ def test_stopped_run_keeps_frames_and_continues(case, tmp_path):
     n = rd.n_frames
     assert n >= 2 and np.all(np.diff(rd.times) > 0)
     assert rd.frame(-1).n == rd.frame(0).n
+    # a kill during a restart write leaves the newest restart cut short: extend must pass over it
+    restarts = sorted((out / "restart").glob("window_*.restart"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+    last_step = int(re.findall(r"\d+", restarts[-1].name)[-1])
+    cut = out / "restart" / f"window_{last_step + 10 ** 6}.restart"
+    cut.write_bytes(restarts[-1].read_bytes()[:200])
     get_engine("liggghts").extend(rd, rd.times[-1] / case.time_scale + 0.02, progress=False)
     assert rd.status == "complete" and rd.n_frames > n and np.all(np.diff(rd.times) > 0)
+    decks = [p.name for p in (out / "input").glob("window_continue_*.in")]
+    assert len(decks) == 1 and decks[0] != f"window_continue_{last_step + 10 ** 6}.in"
 
 
 def test_cli_deck_renders_without_running(tmp_path, capsys):

@@ -883,7 +883,7 @@ class LiggghtsEngine(Engine):
         if not restarts:
             raise GransegError(f"{run.path}/restart holds no restart file; the run cannot be continued -- fix: "
                                "start a new run with the longer --duration")
-        last = restarts[-1]
+        last = _last_complete_restart(run, restarts, Path(info["dump_dir"]), "dump_*.txt")
         start_step = int(re.findall(r"\d+", last.name)[-1])
         case = run.case
         from ..geometry import window_scene
@@ -929,7 +929,7 @@ class LiggghtsEngine(Engine):
         if not restarts:
             raise GransegError(f"{dump_dir} holds no track_<step>.restart file; the run cannot be continued -- fix: "
                                "start a new run with the longer --duration (and knob restart_every_pitches > 0)")
-        last = restarts[-1]
+        last = _last_complete_restart(run, restarts, dump_dir, "grains_*.dump")
         case = run.case
         scene = track_scene(case)
         knobs = dict(run.record.get("knobs") or {})
@@ -948,6 +948,25 @@ class LiggghtsEngine(Engine):
         new["contact"] = info.get("contact")
         new["timeout"] = resolve_window_knobs(knobs)["timeout"]
         return self._run_extension(run, new, t_dagger, duration_s, progress)
+
+
+def _step_of(path):
+    return int(re.findall(r"\d+", path.name)[-1])
+
+
+def _last_complete_restart(run, restarts, dump_dir, dump_pattern):
+    """The newest of `restarts` (sorted by step) known to be written to the end. A run that finished wrote all of
+    them; after a kill the newest may be cut short, so only a restart older than the newest dump counts (LIGGGHTS
+    writes a step's restart file before it goes on to the next step)."""
+    if run.status == "complete":
+        return restarts[-1]
+    newest_dump = max((_step_of(p) for p in dump_dir.glob(dump_pattern)), default=-1)
+    done = [p for p in restarts if _step_of(p) < newest_dump]
+    if not done:
+        raise GransegError(f"{run.path}: the run stopped before any restart file was known to be complete (newest "
+                           f"dump at step {newest_dump}, restart files at steps {[_step_of(p) for p in restarts]}) "
+                           "-- fix: start a new run with the longer --duration")
+    return done[-1]
 
 
 def _track_module():
