@@ -73,7 +73,10 @@ def test_window_vs_track_compares_a_track_run_with_the_windows(tmp_path, capsys)
     res = window_vs_track(rd.path, tmp_path / "work", n_periods=2, n_slices=4)
     assert res["contacts"]["overlap_fraction"] == 0.05 and res["t_from"] == pytest.approx(0.5 * t_dagger)
     runs = {r["run"]: r for r in res["runs"]}
-    assert set(runs) == {"track", "window liggghts, track contacts", "window reference", "window reference seed2"}
+    assert set(runs) == {"track", "window liggghts, track contacts", "window reference", "window reference seed2",
+                         "window reference, track's local nu"}
+    # the last window runs at the fractions the track has in its observation window
+    assert runs["window reference, track's local nu"]["nubar_A"] == pytest.approx(runs["track"]["nubar_A"], rel=0.05)
     assert runs["track"]["scene"] == "track" and runs["track"]["n_spheres"] == state.n
     assert runs["window reference seed2"]["seed"] == 777 and runs["window reference"]["seed"] == 12345
     # the window LIGGGHTS run took the track's contacts; the reference runs are the default engine

@@ -182,11 +182,12 @@ def plot_development(table, meta, path):
     return _finish(fig, path)
 
 
-def plot_compare(runs, path, theory=None, theory_label="kinetic theory"):
+def plot_compare(runs, path, theory=None, theory_label="kinetic theory", scene_title="Fully developed window"):
     """Fig 6 style, side by side: mixture u/U, mixture fluctuation velocity sqrt(T_dagger), and phi per species.
 
     runs: list of (profiles table, meta); theory: DataFrame with y_over_Y, u_over_U, sqrtT_over_U, phi_A, phi_B
-    (wrapper.theory.TheoryResult.profiles) or None. Runs are symbols with error bars, theory lines."""
+    (wrapper.theory.TheoryResult.profiles) or None. Runs are symbols with error bars, theory lines; scene_title
+    opens the figure title."""
     fig, axs = plt.subplots(1, 3, figsize=(15, 6.5))
     for k, (table, meta) in enumerate(runs):
         c = COLORS[k % len(COLORS)]
@@ -211,7 +212,7 @@ def plot_compare(runs, path, theory=None, theory_label="kinetic theory"):
     windows = "; ".join(f"{m.get('engine', '?')}: t$^\\dagger$ {m.get('t_from_dagger', float('nan')):.4g}-"
                         f"{m.get('t_to_dagger', float('nan')):.4g}" + (" PARTIAL" if m.get("partial") else "")
                         for _, m in runs)
-    fig.suptitle(textwrap.fill(f"Fully developed window, {runs[0][1].get('case', '?') if runs else ''}: "
+    fig.suptitle(textwrap.fill(f"{scene_title}, {runs[0][1].get('case', '?') if runs else ''}: "
                                f"simulations (symbols, 1 s.e.) vs {theory_label if theory is not None else 'each other'}"
                                f". Averaging: {windows}", 160), fontsize=9)
     for ax in axs:

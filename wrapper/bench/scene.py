@@ -1,9 +1,10 @@
 """Model no more than a scene needs (issue 9): periodic window against the full track for the developed profiles.
 
 `window_vs_track` takes a finished LIGGGHTS full-track run and runs, for the same case and duration, the periodic
-window three times: LIGGGHTS with the track's own contact settings (the scene effect alone, same engine and
-contacts), and the default reference DEM on two seeds (the default theory scene, and the seed-to-seed noise
-floor). Everything is averaged over the same t-dagger span with the same slices (track: the lower straight,
+window four times: LIGGGHTS with the track's own contact settings (the scene effect alone, same engine and
+contacts), the default reference DEM on two seeds (the default theory scene, and the seed-to-seed noise floor),
+and the reference DEM at the mean fractions the track has in its observation window (which differ from the
+window's Fig 6 values: this separates the density difference from the streamwise development). Everything is averaged over the same t-dagger span with the same slices (track: the lower straight,
 x1 <= x < x2 of section 4; window: the whole window) and compared per slice in units of the combined block
 standard error (`wrapper.analysis.compare.compare_profiles`). The track's first half of the span against its
 second half says whether the track itself is developed. `benchmarks/bench_scene.py --track RUN` is the front
@@ -112,10 +113,23 @@ def window_vs_track(track_path, work_dir, n_periods=4, t_from=None, n_slices=12,
                  reuse=True, progress=False)
         add(label, rd, run_profiles(rd.path, t_from_dagger=t_from, n_slices=n_slices))
     add("track", track, run_profiles(track.path, t_from_dagger=t_from, n_slices=n_slices))
+    # the track's own mean fractions in its observation window differ from the window's (Fig 6) ones: a window at
+    # the track's local fractions separates the density difference from the streamwise development
+    local = _with_window_fractions(case, metas["track"]["nubar_A"], metas["track"]["nubar_B"])
+    label = "window reference, track's local nu"
+    name = f"{local.name}_p{n_periods}_t{duration:g}_s{seed}"
+    if progress:
+        progress(f"{label}: reference window {n_periods} periods, nu_A {local.species[0].nu_window:.4f}, "
+                 f"nu_B {local.species[1].nu_window:.4f}, seed {seed}")
+    kn = track_window_variants(local, duration, contacts, n_frames, n_periods, seed, seed2)[1][2]
+    rd = run(local, "reference", "window", duration, Path(work_dir) / name, n_periods=n_periods, knobs=kn, seed=seed,
+             reuse=True, progress=False)
+    add(label, rd, run_profiles(rd.path, t_from_dagger=t_from, n_slices=n_slices))
     half = 0.5 * (t_from + duration)
     first = run_profiles(track.path, t_from_dagger=t_from, t_to_dagger=half, n_slices=n_slices).table
     second = run_profiles(track.path, t_from_dagger=half, n_slices=n_slices).table
     pairs = [("track", "window liggghts, track contacts"), ("track", "window reference"),
+             ("track", "window reference, track's local nu"),
              ("window liggghts, track contacts", "window reference"), ("window reference seed2", "window reference")]
     rows = []
     for a, b in pairs:
@@ -129,15 +143,28 @@ def window_vs_track(track_path, work_dir, n_periods=4, t_from=None, n_slices=12,
                 profiles=profs, metas=metas)
 
 
+def _with_window_fractions(case, nu_A, nu_B):
+    """Copy of `case` whose window volume fractions (nu_window, Fig 6) are nu_A, nu_B (rounded to 1e-4)."""
+    from ..cases import Case
+    d = case.to_dict()
+    nus = (round(float(nu_A), 4), round(float(nu_B), 4))
+    keys = list(d["species"])
+    for k, nu in zip(keys, nus):
+        d["species"][k] = dict(d["species"][k], nu_window=nu)
+    d["name"] = f"{case.name}-nuw{nus[0]:.4f}-{nus[1]:.4f}"
+    return Case.from_dict(d)
+
+
 def plot_window_vs_track(result, path):
     """Fig 6-style overlay of the track and the two first window runs of a window_vs_track result (PNG)."""
     from ..contact import DEFAULT_KNOBS as CONTACT_KNOBS
     from ..figures import plot_compare
     changed = {k: v for k, v in result["contacts"].items() if v != CONTACT_KNOBS[k]}
     legend = (("track", {"engine": "liggghts", **changed}), ("window liggghts, track contacts", changed),
-              ("window reference", {}))
+              ("window reference", {}), ("window reference, track's local nu", {}))
     return plot_compare([(result["profiles"][k], {**result["metas"][k], "engine": k, "scene": "", "knobs_set": ks})
-                         for k, ks in legend], path)
+                         for k, ks in legend], path,
+                        scene_title="Full track (observation window x1..x2) against the periodic window")
 
 
 def write_window_vs_track(result, out_dir, tag=""):
