@@ -812,7 +812,7 @@ class LiggghtsEngine(Engine):
         info = run.record["liggghts"]
         dump_dir = Path(info["dump_dir"])
         pattern = "grains_*.dump" if info["scene"] == "track" else "dump_*.txt"
-        files = sorted(dump_dir.glob(pattern), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+        files = sorted(dump_dir.glob(pattern), key=_step_of)
         done_steps = set(run.record.get("liggghts_frames_steps", []))
         dt = info["dt"]
         n_grains = info["n_grains"]
@@ -878,13 +878,12 @@ class LiggghtsEngine(Engine):
         if info.get("scene") != "window":
             raise GransegError(f"{run.path}: not a LIGGGHTS window or track run (no 'liggghts' deck record); "
                                "fix: continue runs written by `granseg run --engine liggghts`")
-        restarts = sorted((run.path / "restart").glob("window_*.restart"),
-                          key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+        restarts = sorted((run.path / "restart").glob("window_*.restart"), key=_step_of)
         if not restarts:
             raise GransegError(f"{run.path}/restart holds no restart file; the run cannot be continued -- fix: "
                                "start a new run with the longer --duration")
         last = _last_complete_restart(run, restarts, Path(info["dump_dir"]), "dump_*.txt")
-        start_step = int(re.findall(r"\d+", last.name)[-1])
+        start_step = _step_of(last)
         case = run.case
         from ..geometry import window_scene
         scene = window_scene(case, n_periods=run.scene.get("n_periods"))
@@ -925,7 +924,7 @@ class LiggghtsEngine(Engine):
         from ..geometry import track_scene
         from ..initial import State
         dump_dir = Path(info["dump_dir"])
-        restarts = sorted(dump_dir.glob("track_*.restart"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+        restarts = sorted(dump_dir.glob("track_*.restart"), key=_step_of)
         if not restarts:
             raise GransegError(f"{dump_dir} holds no track_<step>.restart file; the run cannot be continued -- fix: "
                                "start a new run with the longer --duration (and knob restart_every_pitches > 0)")
@@ -941,7 +940,7 @@ class LiggghtsEngine(Engine):
         # the initial state fixes the grain ids (atom i + 1 = grain i); positions come from the restart file
         state = State.load(run.input_dir / "initial.npz")
         duration_s = float(t_dagger) * case.time_scale
-        step = int(re.findall(r"\d+", last.name)[-1])
+        step = _step_of(last)
         tk = dict(knobs, duration_s=duration_s, dump_dir=str(dump_dir), restart_from=str(last))
         new = self._render_track(run, case, scene, state, params, tk, resolve_window_knobs(knobs),
                                  run.input_dir / f"continue_{step}")
@@ -951,6 +950,7 @@ class LiggghtsEngine(Engine):
 
 
 def _step_of(path):
+    """Time step in a LIGGGHTS output file name (dump_<step>.txt, window_<step>.restart, ...)."""
     return int(re.findall(r"\d+", path.name)[-1])
 
 
