@@ -55,7 +55,7 @@ def track_window_variants(case, duration, contacts, n_frames, n_periods=4, seed=
     from .metrics import output_knobs
     n = n_periods
     prefix = "" if case.name == "test-II" else f"{case.name}_"
-    ref_knobs = output_knobs("reference", case, duration, max(n_frames, int(round(duration / 0.25))))
+    ref_knobs = _reference_knobs(case, duration, n_frames)
     t_tag = "" if duration == 250 else f"_t{duration:g}"
     lig_name = f"{prefix}p{n}{t_tag}_liggghts_" + "_".join(f"{k}{v}" for k, v in sorted(contacts.items()))
     return [
@@ -65,6 +65,12 @@ def track_window_variants(case, duration, contacts, n_frames, n_periods=4, seed=
         ("window reference seed2", "reference", ref_knobs, seed2,
          f"{prefix}p{n}_walls_seed2_s{seed2}" if not t_tag else f"{prefix}p{n}{t_tag}_s{seed2}"),
     ]
+
+
+def _reference_knobs(case, duration, n_frames):
+    """Reference DEM window knobs: frames every 0.25 t-dagger (as the side-wall bench), or n_frames if more."""
+    from .metrics import output_knobs
+    return output_knobs("reference", case, duration, max(n_frames, int(round(duration / 0.25))))
 
 
 def window_vs_track(track_path, work_dir, n_periods=4, t_from=None, n_slices=12, seed=12345, seed2=777,
@@ -121,9 +127,8 @@ def window_vs_track(track_path, work_dir, n_periods=4, t_from=None, n_slices=12,
     if progress:
         progress(f"{label}: reference window {n_periods} periods, nu_A {local.species[0].nu_window:.4f}, "
                  f"nu_B {local.species[1].nu_window:.4f}, seed {seed}")
-    kn = track_window_variants(local, duration, contacts, n_frames, n_periods, seed, seed2)[1][2]
-    rd = run(local, "reference", "window", duration, Path(work_dir) / name, n_periods=n_periods, knobs=kn, seed=seed,
-             reuse=True, progress=False)
+    rd = run(local, "reference", "window", duration, Path(work_dir) / name, n_periods=n_periods,
+             knobs=_reference_knobs(local, duration, n_frames), seed=seed, reuse=True, progress=False)
     add(label, rd, run_profiles(rd.path, t_from_dagger=t_from, n_slices=n_slices))
     half = 0.5 * (t_from + duration)
     first = run_profiles(track.path, t_from_dagger=t_from, t_to_dagger=half, n_slices=n_slices).table
