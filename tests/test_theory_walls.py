@@ -121,6 +121,21 @@ def test_side_walls():
     assert W.side_rolling(0.0, e, b0, 2.0)[1] > qr[0]          # fewer spin fluctuations, less loss
 
 
+def _impact_moments(c, k, e):
+    """Monte Carlo wall moments of sampled impacts: velocities c (n, dim) against unit wall normals k (n, dim),
+    restitution e. Each sample counts at the rate of its approach speed (0 if receding); the normal velocity is
+    reversed with e. Returns N (normal impulse, along y), S (tangential impulse, along x) and D (kinetic-energy
+    loss), per unit mass and sample."""
+    xn = -(c * k).sum(axis=1)
+    rate = np.maximum(xn, 0.0)                               # flux of spheres through the contact surface
+    c_after = c + ((1 + e) * rate)[:, None] * k
+    impulse_on_wall = c - c_after                            # per unit mass
+    N = np.mean(rate * -impulse_on_wall[:, 1])
+    S = np.mean(rate * impulse_on_wall[:, 0])
+    D = np.mean(rate * 0.5 * ((c ** 2).sum(axis=1) - (c_after ** 2).sum(axis=1)))
+    return N, S, D
+
+
 def test_smooth_rod_tractions_and_energy_from_simulated_impacts():
     # Monte Carlo of actual impacts on smooth rods: Maxwellian spheres (Tt = 1, slip xs along +x) hit the exposed
     # arc uniformly in psi at a rate proportional to the approach speed; each impact reverses the normal velocity
@@ -131,14 +146,7 @@ def test_smooth_rod_tractions_and_energy_from_simulated_impacts():
     psi = rng.uniform(-THETA, THETA, n)
     k = np.stack([np.sin(psi), np.cos(psi)], axis=1)
     c = rng.normal(size=(n, 2)) + np.array([xs, 0.0])
-    xn = -(c * k).sum(axis=1)
-    hit = xn > 0
-    rate = np.where(hit, xn, 0.0)                           # flux of spheres through the contact surface
-    c_after = c + ((1 + e) * np.where(hit, xn, 0.0))[:, None] * k
-    impulse_on_wall = c - c_after                           # per unit mass
-    N = np.mean(rate * -impulse_on_wall[:, 1])
-    S = np.mean(rate * impulse_on_wall[:, 0])
-    D = np.mean(rate * 0.5 * ((c ** 2).sum(axis=1) - (c_after ** 2).sum(axis=1)))
+    N, S, D = _impact_moments(c, k, e)
     sn, qn = W.rod_nonlinear(xs, THETA, e)
     assert S / N == pytest.approx(sn, rel=0.01)
     assert (S * xs - D) / N == pytest.approx(qn, abs=0.02 * abs(qn) + 0.005)
@@ -170,13 +178,7 @@ def test_hemisphere_integrals_vs_monte_carlo_impacts():
     phi = rng.uniform(0, 2 * np.pi, n)
     k = np.stack([sin_psi * np.cos(phi), cos_psi, sin_psi * np.sin(phi)], axis=1)
     c = rng.normal(size=(n, 3)) + np.array([xs, 0.0, 0.0])
-    xn = -(c * k).sum(axis=1)
-    rate = np.maximum(xn, 0.0)
-    c_after = c + ((1 + e) * rate)[:, None] * k
-    imp = c - c_after
-    N = np.mean(rate * -imp[:, 1])
-    S = np.mean(rate * imp[:, 0])
-    D = np.mean(rate * 0.5 * ((c ** 2).sum(axis=1) - (c_after ** 2).sum(axis=1)))
+    N, S, D = _impact_moments(c, k, e)
     sn, qn = W.hemisphere_nonlinear(xs, theta, e)
     assert S / N == pytest.approx(sn, rel=0.015)
     assert (S * xs - D) / N == pytest.approx(qn, abs=0.02 * abs(qn) + 0.005)
