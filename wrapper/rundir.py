@@ -28,7 +28,7 @@ import numpy as np
 from .errors import RunDirError
 
 FORMAT = "granseg-run/1"
-STATUSES = ("running", "complete", "failed")
+STATUSES = ("running", "complete", "failed", "interrupted")
 
 
 def atomic_write_bytes(path, data):
@@ -80,7 +80,8 @@ class RunDir:
     """A run directory. Create with `RunDir.create`, open with `RunDir.open`."""
 
     def __init__(self, path, record):
-        self.path = Path(path)
+        # absolute once, here: engines run in other working directories and must never see a relative path
+        self.path = Path(path).absolute()
         self.record = record
         self._case = None
 
@@ -164,9 +165,9 @@ class RunDir:
         self.save_record()
 
     def finish(self, status="complete", message="", stats=None):
-        """Mark the run finished ("complete" or "failed") with a message and statistics."""
+        """Mark the run finished ("complete", "failed" or "interrupted") with a message and statistics."""
         if status not in STATUSES[1:]:
-            raise ValueError(f"status must be 'complete' or 'failed', got {status!r}")
+            raise ValueError(f"status must be one of {STATUSES[1:]}, got {status!r}")
         self.record["stats"].update(stats or {})
         self.update(status=status, message=message, finished=_now(), n_frames=self.n_frames)
 

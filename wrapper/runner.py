@@ -76,7 +76,7 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
         eng.execute(rd, progress=progress)
         eng.read_results(rd)
     except KeyboardInterrupt:
-        rd.finish("failed", "interrupted by the user", {"wall_time_s": time.perf_counter() - t0})
+        rd.finish("interrupted", "interrupted by the user", {"wall_time_s": time.perf_counter() - t0})
         raise
     except GransegError as exc:
         rd.finish("failed", str(exc), {"wall_time_s": time.perf_counter() - t0})
