@@ -28,6 +28,11 @@ class RunDirError(GransegError):
     """A run directory is missing, unfinished, empty or of an unknown format."""
 
 
+class OutputDirError(RunDirError):
+    """An output folder cannot be used: it holds files granseg did not write, is the working directory, a file,
+    not writable, or already holds a result (without --overwrite)."""
+
+
 class InstabilityError(GransegError):
     """A run went unstable: names what happened and the setting (knob) to change."""
 

@@ -7,19 +7,29 @@ Layout (format "granseg-run/1")::
     RUN_DIR/frames/        frame_NNNNNN.npz: t [s], x, v, omega (N, 3), species (N,) int8, radius (N,), id (N,)
     RUN_DIR/vtk/           particles_NNNNNN.vtu and meshes, for viewing
     RUN_DIR/log.txt        engine output
+    RUN_DIR/heartbeat      touched every HEARTBEAT_S while the run's process works on it
+    RUN_DIR/granseg-manifest.json   what granseg wrote here (wrapper.outdir)
 
-Every file is written atomically (temporary file + rename), so a killed run leaves complete frames and a record
-whose status is still "running" (or "failed").
+Every file is written atomically (temporary file + rename), so a killed run leaves complete frames. The record
+says "running" while a process works on the run; `RunDir.status` reports "died" for a run whose process is gone
+(same host: its pid no longer runs; another host: no heartbeat for STALE_S), "interrupted" after Ctrl-C or a
+termination signal. Frame times are strictly increasing: the writer and the reader refuse anything else.
+The record keeps the provenance (granseg version and git commit, working directory, the case file as given) and
+the history of segments (the first run and each extension: command, target duration, result).
 """
 from __future__ import annotations
 
 import datetime as _dt
+import io
 import json
 import os
 import platform
-import shutil
+import subprocess
 import sys
 import tempfile
+import threading
+import time
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,20 +39,43 @@ from .errors import RunDirError
 
 FORMAT = "granseg-run/1"
 STATUSES = ("running", "complete", "failed", "interrupted")
+HEARTBEAT_S = 10.0        # a running run's heartbeat file is touched this often [s]
+STALE_S = 120.0           # a run on another host whose heartbeat is older than this is reported as died [s]
+#: names directly inside a run directory that granseg (or an engine on its behalf) writes: the manifest lists them
+#: when the run is created, so --overwrite can remove them and nothing else
+LAYOUT = {"record.json": "file", "log.txt": "file", "log.stdout": "file", "liggghts.log": "file",
+          "heartbeat": "file", "input": "dir", "frames": "dir", "vtk": "dir", "dump": "dir", "restart": "dir",
+          "yade_out": "dir"}
+FRAME_KEYS = ("t", "x", "v", "omega", "species", "radius", "id")
 
 
-def atomic_write_bytes(path, data):
-    """Write bytes to `path` through a temporary file in the same folder and an atomic rename."""
+def _default_mode():
+    # mkstemp makes files 0600; granseg's outputs get the user's normal permissions (0666 less the umask)
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_FILE_MODE = _default_mode()
+
+
+def atomic_write_bytes(path, data, note=True):
+    """Write bytes to `path` through a temporary file in the same folder and an atomic rename. note: list the file
+    in the manifest of the output folder it lies in (wrapper.outdir)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        os.chmod(tmp, _FILE_MODE)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+    if note:
+        from .outdir import note_written
+        note_written(path)
 
 
 def atomic_write_text(path, text):
@@ -109,29 +142,37 @@ class RunDir:
     # ---- creation / record ----
     @classmethod
     def create(cls, path, *, case, engine, scene, knobs=None, seed=None, command=None, engine_version="",
-               duration_s=None, t_dagger=None, overwrite=False):
+               duration_s=None, t_dagger=None, overwrite=False, knobs_set=None, case_source=None):
         """Start a run directory (status "running"). `case` is a Case, `scene` a scene object or dict.
-        Refuses to overwrite a directory holding a record unless overwrite=True."""
-        path = Path(path)
-        if (path / "record.json").exists():
-            if not overwrite:
-                raise RunDirError(f"{path} already holds a run; choose another --out or remove it first")
-            # replace the whole run: stale engine outputs (dumps, restarts) must not leak into the new one
-            shutil.rmtree(path)
+
+        The folder must be new, empty, or a run directory granseg wrote (wrapper.outdir rules); one that already
+        holds a run is replaced only with overwrite=True, which removes only what granseg wrote there.
+        case_source: the case as the user gave it (built-in name or TOML path); a file is copied into input/.
+        """
+        from .outdir import claim, note_written
+        path = claim(path, "run", overwrite=overwrite, busy_file="record.json", clear=overwrite)
+        for name, kind in LAYOUT.items():
+            note_written(path / name, kind)
         for sub in ("input", "frames", "vtk"):
             (path / sub).mkdir(parents=True, exist_ok=True)
         scene_d = scene.to_dict() if hasattr(scene, "to_dict") else dict(scene or {})
         import numpy, scipy  # noqa: E401  (versions for the record)
+        command = list(command if command is not None else sys.argv)
         rec = {
             "format": FORMAT, "status": "running", "message": "",
             "case": case.to_dict(), "case_digest": case.digest(),
+            "case_source": _case_source(case_source, path),
             "engine": engine, "engine_version": engine_version,
             "scene": scene_d, "seed": seed, "knobs": dict(knobs or {}),
-            "command": command if command is not None else sys.argv,
+            "knobs_set": dict(knobs_set if knobs_set is not None else {}),
+            "command": command, "cwd": os.getcwd(),
             "duration_s": duration_s, "t_dagger": t_dagger,
             "versions": {"python": platform.python_version(), "numpy": numpy.__version__,
-                         "scipy": scipy.__version__, "granseg": _granseg_version()},
-            "host": platform.node(), "started": _now(), "finished": None, "stats": {},
+                         "scipy": scipy.__version__, "granseg": _granseg_version(), "git": _git_commit()},
+            "host": platform.node(), "pid": os.getpid(), "pid_start": _proc_start(os.getpid()),
+            "started": _now(), "finished": None, "stats": {},
+            "segments": [{"command": command, "t_dagger": t_dagger, "started": _now(), "finished": None,
+                          "status": "running", "message": "", "wall_s": None}],
         }
         run = cls(path, rec)
         run.save_record()
@@ -142,18 +183,27 @@ class RunDir:
         """Open an existing run directory; raises RunDirError with what is there and what is needed."""
         path = Path(path)
         if not path.is_dir():
-            raise RunDirError(f"{path} is not a directory; give a run directory written by `granseg run`")
+            what = "is a file" if path.exists() else "does not exist"
+            raise RunDirError(f"{path} is not a directory (it {what}); fix: give a run directory written by "
+                              "`granseg run`")
         rp = path / "record.json"
         if not rp.is_file():
             there = sorted(p.name for p in path.iterdir())[:10]
-            raise RunDirError(f"{path} has no record.json (it holds {there or 'nothing'}); "
-                              "it is not a granseg run directory")
+            raise RunDirError(f"{path} has no record.json (it holds {there or 'nothing'}); it is not a granseg run "
+                              "directory -- fix: give a folder written by `granseg run`")
         try:
             rec = json.loads(rp.read_text())
-        except json.JSONDecodeError as exc:
-            raise RunDirError(f"{rp} is not valid JSON ({exc})") from None
-        if rec.get("format") != FORMAT:
-            raise RunDirError(f"{rp} has format {rec.get('format')!r}; this granseg reads {FORMAT!r}")
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise RunDirError(f"{rp} is not valid JSON ({exc}); fix: give a run directory written by "
+                              "`granseg run`, or rebuild it with `granseg rerun`") from None
+        if not isinstance(rec, dict) or rec.get("format") != FORMAT:
+            got = rec.get("format") if isinstance(rec, dict) else type(rec).__name__
+            raise RunDirError(f"{rp} has format {got!r}; this granseg reads {FORMAT!r} -- fix: give a run "
+                              "directory written by `granseg run`")
+        for key in ("case", "engine", "scene", "status"):
+            if key not in rec:
+                raise RunDirError(f"{rp} lacks the field '{key}'; fix: give a complete run directory written by "
+                                  "`granseg run`")
         return cls(path, rec)
 
     def save_record(self):
@@ -165,15 +215,75 @@ class RunDir:
         self.save_record()
 
     def finish(self, status="complete", message="", stats=None):
-        """Mark the run finished ("complete", "failed" or "interrupted") with a message and statistics."""
+        """Mark the run finished ("complete", "failed" or "interrupted") with a message and statistics; closes
+        the current segment of the history."""
         if status not in STATUSES[1:]:
             raise ValueError(f"status must be one of {STATUSES[1:]}, got {status!r}")
         self.record["stats"].update(stats or {})
+        segs = self.record.setdefault("segments", [])
+        if segs and segs[-1].get("finished") is None:
+            seg = segs[-1]
+            seg.update(finished=_now(), status=status, message=message, n_frames=self.n_frames,
+                       t_dagger_reached=self._t_dagger_reached())
+            seg["wall_s"] = (stats or {}).get("wall_time_s", seg.get("wall_s"))
         self.update(status=status, message=message, finished=_now(), n_frames=self.n_frames)
+
+    def begin_segment(self, command, t_dagger, **extra):
+        """Start a new segment (an extension) of the run: status "running" again, this process owns it."""
+        command = list(command if command is not None else sys.argv)
+        self.record.setdefault("segments", []).append(
+            {"command": command, "t_dagger": t_dagger, "t_dagger_from": self._t_dagger_reached(),
+             "started": _now(), "finished": None, "status": "running", "message": "", "wall_s": None, **extra})
+        self.update(status="running", message="", finished=None, host=platform.node(), pid=os.getpid(),
+                    pid_start=_proc_start(os.getpid()), cwd=os.getcwd())
+
+    def _t_dagger_reached(self):
+        try:
+            ts = self.record["case"]["experiment"]["U"] / self.record["case"]["cell"]["Y"]
+        except (KeyError, TypeError, ZeroDivisionError):
+            return None
+        paths = self.frame_paths()
+        if not paths:
+            return 0.0
+        try:
+            return self._load(paths[-1]).t * ts
+        except RunDirError:
+            return None
+
+    @property
+    def recorded_status(self):
+        """The status as written in the record (see `status` for the truthful one)."""
+        return self.record.get("status")
 
     @property
     def status(self):
-        return self.record.get("status")
+        """"running", "complete", "failed", "interrupted", or "died" for a run recorded as running whose process is
+        gone (killed, or its machine went down)."""
+        s = self.record.get("status")
+        if s == "running" and self.died_reason():
+            return "died"
+        return s
+
+    def died_reason(self):
+        """Why a run recorded as running is known to be dead ('' if it may still be running)."""
+        rec = self.record
+        pid, host = rec.get("pid"), rec.get("host")
+        if pid is None:
+            return ""
+        if host == platform.node():
+            start = _proc_start(pid)
+            if start is None or (rec.get("pid_start") is not None and start != rec.get("pid_start")):
+                return f"its process {pid} on {host} is gone"
+            return ""
+        hb = self.path / "heartbeat"
+        age = time.time() - (hb.stat().st_mtime if hb.exists() else self.record_path.stat().st_mtime)
+        if age > STALE_S:
+            return f"no heartbeat from {host} for {age:.0f} s"
+        return ""
+
+    def heartbeat(self):
+        """Context manager: touch RUN_DIR/heartbeat every HEARTBEAT_S while the block runs (a daemon thread)."""
+        return _Heartbeat(self.path / "heartbeat")
 
     @property
     def is_complete(self):
@@ -204,8 +314,16 @@ class RunDir:
         return len(self.frame_paths())
 
     def write_frame(self, t, x, v, omega, species, radius, ids=None, index=None):
-        """Append one frame atomically. Shapes: x, v, omega (N, 3); species, radius, ids (N,). Returns its index."""
+        """Append one frame atomically. Shapes: x, v, omega (N, 3); species, radius, ids (N,). Returns its index.
+        t [s] must be later than the previous frame's (frame times are strictly increasing)."""
         i = self.n_frames if index is None else index
+        if i > 0:
+            prev = getattr(self, "_last_written", None)
+            t_prev = prev[1] if prev and prev[0] == i - 1 else self._load(self._frame_path(i - 1)).t
+            if not float(t) > t_prev:
+                raise RunDirError(f"{self.path}: frame {i} at t = {float(t)!r} s is not later than frame {i - 1} "
+                                  f"at t = {t_prev!r} s; frame times must increase -- fix: continue runs with "
+                                  "`granseg extend`, which starts after the last frame")
         x = np.asarray(x, dtype=np.float64)
         n = len(x)
         arrays = dict(t=np.float64(t), x=x.reshape(n, 3), v=np.asarray(v, np.float64).reshape(n, 3),
@@ -213,37 +331,60 @@ class RunDir:
                       species=np.asarray(species, np.int8).reshape(n),
                       radius=np.asarray(radius, np.float64).reshape(n),
                       id=(np.arange(n, dtype=np.int64) if ids is None else np.asarray(ids, np.int64).reshape(n)))
-        import io
         buf = io.BytesIO()
         np.savez(buf, **arrays)
-        atomic_write_bytes(self._frame_path(i), buf.getvalue())
+        atomic_write_bytes(self._frame_path(i), buf.getvalue(), note=False)   # frames/ is listed as a whole
+        self._last_written = (i, float(t))
         return i
+
+    def _load(self, p, time_only=False):
+        """Frame file `p` as a Frame (or its time only); a truncated or foreign file is a RunDirError."""
+        try:
+            with np.load(p) as z:
+                missing = [k for k in (("t",) if time_only else FRAME_KEYS) if k not in z.files]
+                if missing:
+                    raise KeyError(", ".join(missing))
+                if time_only:
+                    return float(z["t"])
+                return Frame(float(z["t"]), z["x"], z["v"], z["omega"], z["species"], z["radius"], z["id"])
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+            raise RunDirError(f"{p} is not a complete granseg frame ({type(exc).__name__}: {exc}); fix: delete it "
+                              "(it and the frames after it, if it was cut short by a kill) and continue with "
+                              "`granseg extend`, or rebuild the run with `granseg rerun`") from None
 
     def frame(self, i):
         """Frame i (negative counts from the end)."""
         paths = self.frame_paths()
         if not paths:
             raise RunDirError(f"{self.path} has no frames yet (status: {self.status})")
-        with np.load(paths[i]) as z:
-            return Frame(float(z["t"]), z["x"], z["v"], z["omega"], z["species"], z["radius"], z["id"])
+        return self._load(paths[i])
 
     @property
     def times(self):
-        """Times of all frames [s], shape (n_frames,)."""
-        out = []
-        for p in self.frame_paths():
-            with np.load(p) as z:
-                out.append(float(z["t"]))
-        return np.array(out)
+        """Times of all frames [s], shape (n_frames,); refuses a run whose frame times do not increase."""
+        paths = self.frame_paths()
+        out = np.array([self._load(p, time_only=True) for p in paths])
+        bad = np.flatnonzero(np.diff(out) <= 0)
+        if len(bad):
+            k = int(bad[0]) + 1
+            raise RunDirError(f"{paths[k]} has t = {out[k]!r} s, not later than {paths[k - 1].name} "
+                              f"(t = {out[k - 1]!r} s): the frames of {self.path} are duplicated or out of order -- "
+                              "fix: rebuild the run with `granseg rerun`")
+        return out
 
     def iter_frames(self, t_min=None, t_max=None):
-        """Yield frames lazily, optionally only those with t_min <= t <= t_max [s]."""
+        """Yield frames lazily, optionally only those with t_min <= t <= t_max [s]; refuses out-of-order times."""
+        t_prev = -np.inf
         for p in self.frame_paths():
-            with np.load(p) as z:
-                t = float(z["t"])
-                if (t_min is not None and t < t_min) or (t_max is not None and t > t_max):
-                    continue
-                yield Frame(t, z["x"], z["v"], z["omega"], z["species"], z["radius"], z["id"])
+            t = self._load(p, time_only=True)
+            if not t > t_prev:
+                raise RunDirError(f"{p} has t = {t!r} s, not later than the frame before (t = {t_prev!r} s): the "
+                                  f"frames of {self.path} are duplicated or out of order -- fix: rebuild the run "
+                                  "with `granseg rerun`")
+            t_prev = t
+            if (t_min is not None and t < t_min) or (t_max is not None and t > t_max):
+                continue
+            yield self._load(p)
 
     # ---- viewing ----
     def write_vtk_particles(self, i, frame):
@@ -258,6 +399,85 @@ class RunDir:
         meshio.write(tmp, mesh, binary=True)
         os.replace(tmp, path)
         return path
+
+
+class _Heartbeat:
+    """Touches a file every HEARTBEAT_S from a daemon thread while active (context manager)."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self._stop = threading.Event()
+        self._thread = None
+
+    def _beat(self):
+        while True:
+            try:
+                self.path.touch()
+            except OSError:
+                pass
+            if self._stop.wait(HEARTBEAT_S):
+                return
+
+    def __enter__(self):
+        self._thread = threading.Thread(target=self._beat, name="granseg-heartbeat", daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join(timeout=5)
+        return False
+
+
+def _proc_start(pid):
+    """Start time of process `pid` in clock ticks since boot (Linux /proc), or None if it does not run."""
+    try:
+        stat = Path(f"/proc/{int(pid)}/stat").read_text()
+    except (OSError, ValueError):
+        if sys.platform.startswith("linux"):
+            return None
+        try:                        # elsewhere: existence only
+            os.kill(int(pid), 0)
+            return 0
+        except (OSError, ValueError):
+            return None
+    return int(stat.rsplit(")", 1)[1].split()[19])
+
+
+def _case_source(given, run_path):
+    """How the case was given: {"given": text, "file": absolute path, "copy": path in the run} for a TOML file
+    (copied into input/case_given.toml), {"given": name} for a built-in case, {} if unknown."""
+    if given is None:
+        return {}
+    p = Path(str(given))
+    if p.is_file():
+        dest = Path(run_path) / "input" / "case_given.toml"
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(dest, p.read_bytes(), note=False)
+        return {"given": str(given), "file": str(p.absolute()), "copy": "input/case_given.toml"}
+    return {"given": str(given)}
+
+
+_GIT = None
+
+
+def _git_commit():
+    """Git commit (with "+dirty" for uncommitted changes) of the granseg checkout this code runs from, or ""."""
+    global _GIT
+    if _GIT is None:
+        root = Path(__file__).resolve().parents[1]
+        _GIT = ""
+        if (root / ".git").exists():
+            try:
+                head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                      timeout=10)
+                if head.returncode == 0:
+                    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                           capture_output=True, text=True, timeout=10).stdout.strip()
+                    _GIT = head.stdout.strip() + ("+dirty" if dirty else "")
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+    return _GIT
 
 
 def _now():

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from .engines import get_engine
 from .errors import GransegError
+from .outdir import check_claim
 from .rundir import RunDir
 
 
@@ -35,14 +36,15 @@ def run_key(case, engine_name, scene_kind, t_dagger, knobs, seed, n_periods, sta
 
 
 def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, seed=12345, state=None,
-        n_periods=None, overwrite=False, progress=True, command=None, reuse=False):
+        n_periods=None, overwrite=False, progress=True, command=None, reuse=False, case_source=None):
     """Simulate `case` with `engine` ("reference", "liggghts", "yade") for `t_dagger` (t U / Y; default the
     case's Table 2 value) and return the finished RunDir.
 
     Everything that can be checked is checked before the run directory is created, so bad input leaves no output.
     A failure marks the run "failed" with the message; frames written so far stay readable.
     reuse=True returns the run already in `out` if it finished with identical inputs (same run_key); otherwise
-    the folder is replaced.
+    the folder is replaced (only what granseg wrote there: wrapper.outdir). case_source: the case as given by the
+    user (built-in name or TOML path), recorded, and a file copied into the run.
     """
     eng = get_engine(engine) if isinstance(engine, str) else engine
     eng.check_scene(scene_kind)
@@ -54,6 +56,8 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
     scene = build_scene(case, scene_kind, n_periods=n_periods)
     duration_s = t_dagger * case.time_scale
     out = Path(out or f"runs/{case.name}-{eng.name}-{scene_kind}")
+    # the output folder is checked before any work (an existing result is fine when it may be reused)
+    check_claim(out, overwrite=overwrite or reuse, busy_file="record.json")
     if state is None:
         from .initial import make_initial_state
         state = make_initial_state(case, scene, seed=seed)
@@ -67,14 +71,16 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
             pass
         overwrite = True
     rd = RunDir.create(out, case=case, engine=eng.name, scene=scene, knobs=knobs, seed=seed, command=command,
-                       engine_version=eng.version(), duration_s=duration_s, t_dagger=t_dagger, overwrite=overwrite)
+                       engine_version=eng.version(), duration_s=duration_s, t_dagger=t_dagger, overwrite=overwrite,
+                       case_source=case_source)
     rd.record["run_key"] = key
     t0 = time.perf_counter()
     try:
         state.save(rd.input_dir / "initial.npz")
         eng.write_input(rd, case, scene, state, duration_s, knobs)
-        eng.execute(rd, progress=progress)
-        eng.read_results(rd)
+        with rd.heartbeat():
+            eng.execute(rd, progress=progress)
+            eng.read_results(rd)
     except KeyboardInterrupt:
         rd.finish("interrupted", "interrupted by the user", {"wall_time_s": time.perf_counter() - t0})
         raise

@@ -260,4 +260,7 @@ def write_result(result, out_dir, stem):
     meta["steadiness"] = result.steadiness.to_dict(orient="records") if len(result.steadiness) else []
     js = out / f"{stem}.json"
     js.write_text(json.dumps(meta, indent=1, default=lambda o: o.item() if hasattr(o, "item") else str(o)))
+    from ..outdir import note_written
+    note_written(csv)
+    note_written(js)
     return csv, js

@@ -341,7 +341,13 @@ def _build(d):
             raise CaseError(f"species.A.{label} + species.B.{label}",
                             f"total solid fraction {tot:.3f} is above random close packing ({RANDOM_CLOSE_PACKING})",
                             "lower the volume fractions")
-    case = Case(name=str(d.get("name", "case")), description=str(d.get("description", "")), U=U, F=F,
+    name = str(d.get("name", "case"))
+    # the name becomes part of default output paths (runs/NAME-ENGINE-SCENE): it must not escape them
+    if not name.strip() or name.startswith(".") or any(c in name for c in "/\\\0:") or len(name) > 100:
+        raise CaseError("name", f"{name!r} is not a plain name (it becomes part of output folder names: no path "
+                        "separators, not starting with '.', at most 100 characters)",
+                        "give a name like \"test-II-dense\"")
+    case = Case(name=name, description=str(d.get("description", "")), U=U, F=F,
                 t_dagger=t_dagger, t0=t0, species=tuple(species), cell=cell, walls=walls,
                 materials=materials, pairs=pairs, sources=dict(d.get("sources", {})))
     # every pair an engine needs must exist

@@ -17,3 +17,13 @@ def parse_knobs(items):
         k, v = item.split("=", 1)
         out[k.strip()] = v.strip()
     return out
+
+
+def analysis_out(args):
+    """Folder for an analysis command's outputs: --out-dir (claimed as an output folder: new, empty, or written by
+    granseg) or, by default, the run directory itself. Call it after the analysis has succeeded."""
+    from pathlib import Path
+    if getattr(args, "out_dir", None):
+        from ..outdir import claim
+        return claim(args.out_dir, "analysis", option="--out-dir")
+    return Path(args.run_dir)

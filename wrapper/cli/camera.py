@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ._common import analysis_out
 from .profiles import add_window_arguments, print_notes
 
 
@@ -23,7 +24,7 @@ def _camera(args):
     depth = None if args.depth is None else args.depth * 1e-3
     res = run_camera(args.run_dir, t_from_dagger=args.t_from, n_strips=args.strips, depth=depth,
                      n_blocks=args.blocks, t_to_dagger=args.t_to)
-    out = Path(args.out_dir or args.run_dir)
+    out = analysis_out(args)
     csv, js = write_result(res, out, "camera")
     interior = None
     if not args.no_interior:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ._common import analysis_out
 from .profiles import add_window_arguments, print_notes
 
 
@@ -19,7 +20,7 @@ def _development(args):
     from ..figures import plot_development
     res = run_development(args.run_dir, t_from_dagger=args.t_from, bin_width=args.bin_width * 1e-3,
                           n_blocks=args.blocks, t_to_dagger=args.t_to)
-    out = Path(args.out_dir or args.run_dir)
+    out = analysis_out(args)
     csv, js = write_result(res, out, "development")
     png = plot_development(res.table, res.meta, out / "development.png")
     t = res.table

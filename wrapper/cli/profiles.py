@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ._common import analysis_out
+
 
 def add_window_arguments(p):
     p.add_argument("run_dir", help="run directory written by `granseg run`")
@@ -34,7 +36,7 @@ def _profiles(args):
     width = None if args.slice_width is None else args.slice_width * 1e-3
     res = run_profiles(args.run_dir, t_from_dagger=args.t_from, n_slices=args.slices, slice_width=width,
                        n_blocks=args.blocks, t_to_dagger=args.t_to)
-    out = Path(args.out_dir or args.run_dir)
+    out = analysis_out(args)
     csv, js = write_result(res, out, "profiles")
     png = plot_profiles(res.table, res.meta, out / "profiles.png")
     m = res.meta

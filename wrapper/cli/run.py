@@ -40,7 +40,7 @@ def _run(args):
     if args.np is not None:
         knobs["np"] = args.np
     rd = run(case, engine, scene_kind=args.scene, t_dagger=args.duration, out=args.out, knobs=knobs,
-             seed=args.seed, n_periods=args.periods, overwrite=args.overwrite)
+             seed=args.seed, n_periods=args.periods, overwrite=args.overwrite, case_source=args.case)
     st = rd.record.get("stats", {})
     print(f"{rd.path}: {rd.status}, {rd.n_frames} frames, wall time {st.get('wall_time_s', float('nan')):.1f} s")
     return 0

@@ -342,6 +342,9 @@ class TheoryResult:
         self.profiles.to_csv(path, index=False, float_format="%.8g")
         js = path.with_name(path.stem + ".summary.json")
         js.write_text(json.dumps(self.summary, indent=1, default=_jsonable))
+        from ..outdir import note_written
+        note_written(path)
+        note_written(js)
         return path, js
 
 

@@ -1,0 +1,191 @@
+"""Output folders granseg makes, and the manifest that says what in them granseg wrote.
+
+Every output folder (a run directory, a demo, a cross-check, a benchmark or analysis folder) holds
+`granseg-manifest.json`, listing the names directly inside it that granseg wrote: files, and folders it made.
+A folder granseg made for its own or an engine's output (input/, frames/, vtk/, dump/, ...) belongs to granseg
+whole; one that is itself an output folder (a run inside a demo) has its own manifest and is checked the same way.
+
+The rules, applied by `claim` before anything is written:
+- `--out` must be a new folder, an empty folder, or a folder with a manifest; a folder holding anything granseg
+  did not write is refused, with or without --overwrite;
+- --overwrite removes only what the manifest lists;
+- the working directory, its parents, the home folder and / are refused (`--out .`, `--out ~` mistakes), and
+  so is a path that is, or lies under, an existing file.
+
+`note_written(path)` adds a file or folder that granseg writes to the manifest of the output folder it lies in
+(no-op outside output folders), so later --overwrite knows it.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import threading
+from pathlib import Path
+
+from .errors import OutputDirError
+
+MANIFEST = "granseg-manifest.json"
+FORMAT = "granseg-manifest/1"
+_lock = threading.RLock()
+
+
+def _is_granseg_temp(name):
+    # atomic writes go through ".<name>.<random>.tmp" (and ".<name>.tmp.vtu" for meshio) next to the target
+    return name.startswith(".") and (".tmp" in name)
+
+
+def read_manifest(path):
+    """The manifest of folder `path` as a dict, or None if it has none (or an unreadable one)."""
+    p = Path(path) / MANIFEST
+    try:
+        d = json.loads(p.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(d, dict) or d.get("format") != FORMAT or not isinstance(d.get("entries"), dict):
+        return None
+    return d
+
+
+def _write_manifest(path, d):
+    from .rundir import atomic_write_bytes
+    atomic_write_bytes(Path(path) / MANIFEST, json.dumps(d, indent=1, sort_keys=True).encode(), note=False)
+
+
+def foreign_entries(path):
+    """Paths below output folder `path` that granseg did not write (relative to `path`), checking child output
+    folders recursively. A folder without a manifest is all foreign (every entry)."""
+    path = Path(path)
+    man = read_manifest(path)
+    entries = man["entries"] if man else {}
+    out = []
+    for child in sorted(path.iterdir()):
+        name = child.name
+        if name == MANIFEST or _is_granseg_temp(name):
+            continue
+        kind = entries.get(name)
+        if kind is None:
+            out.append(name)
+        elif kind == "dir" and child.is_dir() and not child.is_symlink() and read_manifest(child) is not None:
+            out.extend(f"{name}/{sub}" for sub in foreign_entries(child))
+        elif kind == "dir" and not child.is_dir():
+            out.append(name)
+    return out
+
+
+def _refuse_special(path, option):
+    cwd = Path.cwd().resolve()
+    real = path.resolve()
+    home = Path.home().resolve()
+    if real == cwd or real in cwd.parents:
+        raise OutputDirError(f"{option} {path} is the working directory or one of its parents; granseg will not "
+                             f"write into (or clear) it -- fix: give a new folder, e.g. {option} runs/my-run")
+    if real == home or real == Path(real.anchor):
+        raise OutputDirError(f"{option} {path} is the home folder or the file-system root -- fix: give a new "
+                             f"folder below it, e.g. {option} runs/my-run")
+    for p in [path, *path.parents]:
+        if p.exists() and not p.is_dir():
+            what = "is an existing file" if p == path else f"lies under the existing file {p}"
+            raise OutputDirError(f"{option} {path} {what} -- fix: give a folder path that is not a file")
+
+
+def check_claim(path, *, option="--out", overwrite=False, busy_file=None):
+    """Check that folder `path` can be claimed (see `claim`) without writing anything; returns its absolute path.
+
+    busy_file: a name (e.g. "record.json") whose presence means the folder already holds a result, which only
+    --overwrite may replace."""
+    path = Path(os.path.expanduser(str(path))).absolute()
+    _refuse_special(path, option)
+    if not path.exists():
+        parent = next(p for p in path.parents if p.exists())
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise OutputDirError(f"{option} {path}: cannot create it, {parent} is not writable -- fix: choose a "
+                                 "folder you can write to")
+        return path
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise OutputDirError(f"{option} {path} is not writable -- fix: choose a folder you can write to")
+    names = [n for n in os.listdir(path) if not _is_granseg_temp(n)]
+    if not names:
+        return path
+    if read_manifest(path) is None:
+        shown = ", ".join(sorted(names)[:5]) + (", ..." if len(names) > 5 else "")
+        raise OutputDirError(f"{option} {path} already holds files granseg did not write ({shown}); granseg never "
+                             f"writes into or clears such a folder, with or without --overwrite -- fix: give a new "
+                             "folder")
+    foreign = foreign_entries(path)
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
+        raise OutputDirError(f"{option} {path} holds files granseg did not write ({shown}); granseg will not mix "
+                             "its output with them, with or without --overwrite -- fix: move them out, or give a "
+                             "new folder")
+    if busy_file and (path / busy_file).exists() and not overwrite:
+        raise OutputDirError(f"{option} {path} already holds a granseg result ({busy_file}) -- fix: choose "
+                             "another folder, or pass --overwrite to replace it (only what granseg wrote is "
+                             "removed)")
+    return path
+
+
+def claim(path, kind, *, option="--out", overwrite=False, busy_file=None, clear=False):
+    """Make or reuse output folder `path` of `kind` ("run", "demo", ...) under the rules of this module; returns
+    its absolute Path. clear=True (with overwrite) removes everything its manifest lists first."""
+    path = check_claim(path, option=option, overwrite=overwrite, busy_file=busy_file)
+    if clear and path.exists() and read_manifest(path) is not None:
+        remove_owned(path)
+    path.mkdir(parents=True, exist_ok=True)
+    with _lock:
+        man = read_manifest(path)
+        if man is None:
+            from .rundir import _now
+            man = {"format": FORMAT, "kind": kind, "created": _now(), "entries": {}}
+            _write_manifest(path, man)
+    note_written(path)   # a child output folder is listed in its parent's manifest
+    return path
+
+
+def remove_owned(path):
+    """Remove what the manifest of `path` lists (child output folders recursively, after checking them); leaves the
+    folder, its manifest emptied. Refuses if anything foreign is there."""
+    path = Path(path)
+    foreign = foreign_entries(path)
+    if foreign:
+        raise OutputDirError(f"{path} holds files granseg did not write ({', '.join(foreign[:5])}); nothing was "
+                             "removed -- fix: move them out first")
+    with _lock:
+        man = read_manifest(path)
+        for name, kind in sorted(man["entries"].items()):
+            p = path / name
+            if p.is_symlink() or p.is_file():
+                p.unlink()
+            elif p.is_dir():
+                if read_manifest(p) is not None:
+                    remove_owned(p)
+                    (p / MANIFEST).unlink()
+                    p.rmdir()
+                else:
+                    shutil.rmtree(p)
+        man["entries"] = {}
+        _write_manifest(path, man)
+
+
+def note_written(path, kind=None):
+    """Record that granseg wrote (or will write) `path`, a file or folder (`kind` "file" or "dir"; default: what is
+    on disk), in the manifest of the nearest output folder above it."""
+    path = Path(path).absolute()
+    for parent in path.parents:
+        if (parent / MANIFEST).is_file():
+            rel = path.relative_to(parent).parts
+            if not rel:
+                return
+            name = rel[0]
+            if name == MANIFEST:
+                return
+            if len(rel) > 1 or kind is None:
+                kind = "dir" if len(rel) > 1 or (parent / name).is_dir() else "file"
+            with _lock:
+                man = read_manifest(parent)
+                if man is not None and man["entries"].get(name) != kind:
+                    man["entries"][name] = kind
+                    _write_manifest(parent, man)
+            return
+        if parent == path.parents[-1]:
+            return
