@@ -605,7 +605,8 @@ def _check_table(name, tab, shape):
 def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_impact=None, t_end=0.0,
              output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=0.005, skin=1.0,
              gravity=(0.0, 0.0, 0.0), overlap_fail_factor=4.0, collapse_rate=0.3, speed_limit=None,
-             max_chunk=None, max_steps=None, backtrack=True, overlap_limit=OVERLAP_LIMIT):
+             max_chunk=None, max_steps=None, backtrack=True, overlap_limit=OVERLAP_LIMIT,
+             checkpoint=None, resume=None):
     """Run the hard-sphere simulation from t0 to t_end [s].
 
     x, v, omega (N, 3) [m, m/s, rad/s] (copied, not modified); radius, mass (N,) [m, kg]; species (N,) int in
@@ -621,6 +622,10 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     time). backtrack: resolve each impact as at first touch, traced back along the ballistic flight, and move the
     spheres on as an event-driven simulation would (default; binary impacts then follow Walton's operator exactly
     at any tolerance); False resolves it at the detected overlap (line of centres at detection).
+    checkpoint(t, kernel): called with the kernel's private state at each output time, just before `callback`: a
+    dict of plain arrays (pairs (M, 2) int32, disp (N, 3) [m], y0 (N,) [m], vmax [m/s], stats (N_STATS,)) that,
+    passed back as `resume` with the x, v, omega of the same time and t0 = t, continues the run bit for bit as
+    if it had never stopped (the neighbour list and the speed bound decide the step, so they must be restored).
     Returns a Result; a failure is reported in Result.status/message (never raised) with the state at the moment
     of failure.
     """
@@ -690,12 +695,22 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     knobs = dict(overlap_tolerance=overlap_tolerance, overlap_fail_factor=overlap_fail_factor, overlap_limit=overlap_limit,
                  collapse_rate=collapse_rate, speed_limit=speed_limit)
     inertia = 0.4 * mass * radius ** 2
-    disp = np.zeros((N, 3))
-    y0 = x[:, 1].copy()
-    pairs, npairs = build_pairs(x, radius, lo, L, periodic, skin_m, np.empty((8 * N, 2), np.int32))
-    stats = np.zeros(N_STATS)
-    stats[S_REBUILDS] = 1.0
-    vmax = float(speeds.max())
+    if resume is None:
+        disp = np.zeros((N, 3))
+        y0 = x[:, 1].copy()
+        pairs, npairs = build_pairs(x, radius, lo, L, periodic, skin_m, np.empty((8 * N, 2), np.int32))
+        stats = np.zeros(N_STATS)
+        stats[S_REBUILDS] = 1.0
+        vmax = float(speeds.max())
+    else:
+        got = np.asarray(resume["pairs"], np.int32)
+        npairs = len(got)
+        pairs = np.empty((max(8 * N, npairs), 2), np.int32)
+        pairs[:npairs] = got
+        disp = np.array(resume["disp"], dtype=np.float64, order="C", copy=True).reshape(N, 3)
+        y0 = np.array(resume["y0"], dtype=np.float64, copy=True).reshape(N)
+        stats = np.array(resume["stats"], dtype=np.float64, copy=True).reshape(N_STATS)
+        vmax = float(resume["vmax"])
     check_energy = geometry.kind == "box" and not np.any(gravity)
     e0 = kinetic_energy(v, w, mass, radius)
     outs = sorted(float(o) for o in output_times if t0 <= o <= t_end)
@@ -711,10 +726,13 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
             U, pair_tab, wall_tab, gravity, t, t, overlap_tolerance, r_small, skin_m, disp, y0, pairs, npairs, vmax,
             overlap_fail, collapse_rate, speed_limit, 0, 1 if backtrack else 0, stats)
     startup = time.perf_counter() - wall0
+    stats0 = stats.copy()    # counts are cumulative over a resumed run; rates and dt_mean are this call's
 
     def stats_dict():
         st = stats
         ncol = st[S_PP] + st[S_WALL]
+        steps_here = st[S_STEPS] - stats0[S_STEPS]
+        ncol_here = ncol - stats0[S_PP] - stats0[S_WALL]
         wall = time.perf_counter() - wall0
         loop = wall - startup
         return dict(steps=int(st[S_STEPS]), collisions=int(ncol), collisions_pp=int(st[S_PP]),
@@ -722,15 +740,15 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
                     mean_overlap=float(st[S_OVL_SUM] / ncol) if ncol else 0.0, max_overlap=float(st[S_OVL_MAX]),
                     list_rebuilds=int(st[S_REBUILDS]), wall_time_s=wall, startup_s=startup,
                     persistent_contacts=int(st[S_PERSIST]),
-                    particle_steps_per_s=float(st[S_STEPS] * N / loop) if loop > 0 else 0.0,
-                    collisions_per_s=float(ncol / loop) if loop > 0 else 0.0, n_spheres=N, t=t,
-                    dt_mean=float((t - t0) / st[S_STEPS]) if st[S_STEPS] else 0.0)
+                    particle_steps_per_s=float(steps_here * N / loop) if loop > 0 else 0.0,
+                    collisions_per_s=float(ncol_here / loop) if loop > 0 else 0.0, n_spheres=N, t=t,
+                    dt_mean=float((t - t0) / steps_here) if steps_here else 0.0)
 
     targets = outs if (outs and outs[-1] == t_end) else outs + [t_end]
     for t_target in targets:
         while t < t_target and status == OK and not stopped:
             t_stop = t_target if max_chunk is None else min(t_target, t + max_chunk)
-            steps_left = max_steps - int(stats[S_STEPS])
+            steps_left = max_steps - int(stats[S_STEPS] - stats0[S_STEPS])
             if steps_left <= 0:
                 stopped = True
                 break
@@ -747,6 +765,9 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
                 progress(t, stats_dict())
         if status != OK or stopped:
             break
+        if checkpoint is not None and t_target in outs:
+            checkpoint(t, dict(pairs=pairs[:npairs].copy(), disp=disp.copy(), y0=y0.copy(), vmax=vmax,
+                               stats=stats.copy()))
         if callback is not None and t_target in outs:
             if callback(t, x, v, w, stats_dict()):
                 break

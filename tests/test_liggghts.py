@@ -177,8 +177,8 @@ def test_chain_mesh_really_moves(case, window_run):
 def test_window_run_continues_from_restart(case, window_run):
     rd = window_run
     n0, t_last = rd.n_frames, rd.times[-1]
-    eng = get_engine("liggghts")
-    eng.extend(rd, 0.15, progress=False)
+    from wrapper.runner import extend
+    extend(rd, 0.15, progress=False)
     assert rd.status == "complete"
     t = rd.times
     assert rd.n_frames == n0 + 1 and np.all(np.diff(t) > 0) and t[-1] > t_last
@@ -188,7 +188,7 @@ def test_window_run_continues_from_restart(case, window_run):
     dx[:, 0] = np.minimum(dx[:, 0], rd.scene["Lx"] - dx[:, 0])
     assert dx.max() < 2.0 * case.U * (b.t - a.t) + 1e-6
     with pytest.raises(GransegError, match="longer --duration"):
-        eng.extend(rd, 0.1, progress=False)
+        extend(rd, 0.1, progress=False)
 
 
 @pytest.mark.liggghts
@@ -219,7 +219,8 @@ def test_stopped_run_keeps_frames_and_continues(case, tmp_path):
     last_step = int(re.findall(r"\d+", restarts[-1].name)[-1])
     cut = out / "restart" / f"window_{last_step + 10 ** 6}.restart"
     cut.write_bytes(restarts[-1].read_bytes()[:200])
-    get_engine("liggghts").extend(rd, rd.times[-1] / case.time_scale + 0.02, progress=False)
+    from wrapper.runner import extend
+    extend(rd, rd.times[-1] / case.time_scale + 0.02, progress=False)
     assert rd.status == "complete" and rd.n_frames > n and np.all(np.diff(rd.times) > 0)
     decks = [p.name for p in (out / "input").glob("window_continue_*.in")]
     assert len(decks) == 1 and decks[0] != f"window_continue_{last_step + 10 ** 6}.in"

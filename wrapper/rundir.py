@@ -165,7 +165,7 @@ class RunDir:
             "engine": engine, "engine_version": engine_version,
             "scene": scene_d, "seed": seed, "knobs": dict(knobs or {}),
             "knobs_set": dict(knobs_set if knobs_set is not None else {}),
-            "command": command, "cwd": os.getcwd(),
+            "command": command, "cwd": os.getcwd(), "path": str(path),
             "duration_s": duration_s, "t_dagger": t_dagger,
             "versions": {"python": platform.python_version(), "numpy": numpy.__version__,
                          "scipy": scipy.__version__, "granseg": _granseg_version(), "git": _git_commit()},
@@ -249,6 +249,21 @@ class RunDir:
             return self._load(paths[-1]).t * ts
         except RunDirError:
             return None
+
+    def local(self, p):
+        """A path recorded in this run's record, mapped into this run directory: a path below the folder where the
+        run was created is re-based onto `self.path` (so a copied or moved run directory only ever reads and
+        writes itself); a relative path is taken relative to `self.path`; any other path is returned as is."""
+        p = Path(p)
+        if not p.is_absolute():
+            return self.path / p
+        born = self.record.get("path")
+        if born:
+            try:
+                return self.path / p.relative_to(born)
+            except ValueError:
+                pass
+        return p
 
     @property
     def recorded_status(self):

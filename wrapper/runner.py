@@ -92,3 +92,48 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
         raise
     rd.finish("complete", "", {"wall_time_s": time.perf_counter() - t0})
     return rd
+
+
+def extend(rd, t_dagger, progress=True, command=None):
+    """Continue the run in RunDir `rd` to the longer total duration `t_dagger` (t U / Y from t = 0), with the
+    engine that made it, from its last complete state (LIGGGHTS: restart file; reference DEM: last frame).
+
+    The extension is a new segment of the run's history (command, target, result). A failure or an interrupt is
+    recorded like a run's; the frames written before stay. Returns `rd`.
+    """
+    import math
+    eng = get_engine(rd.record.get("engine", ""))
+    if not hasattr(eng, "extend"):
+        raise GransegError(f"engine '{eng.name}' cannot continue runs; fix: start a new run with the longer "
+                           "--duration (engines that can: liggghts, reference)")
+    t_dagger = float(t_dagger)
+    if not math.isfinite(t_dagger):
+        raise GransegError(f"--duration must be a finite t-dagger (t U / Y), got {t_dagger}; fix: give the new "
+                           "total, e.g. --duration 100")
+    status = rd.status
+    if status == "running":
+        raise GransegError(f"{rd.path} is still running (process {rd.record.get('pid')} on {rd.record.get('host')});"
+                           " fix: wait for it to finish, or stop it, before extending")
+    ts = rd.case.time_scale
+    if rd.n_frames:
+        reached = rd.times[-1] / ts
+        if t_dagger <= reached * (1 + 1e-9):
+            raise GransegError(f"--duration {t_dagger:g} does not go beyond the t-dagger {reached:.6g} this run has "
+                               "reached; fix: give a longer --duration (the new total t-dagger from t = 0)")
+    eng.check_available()
+    rd.begin_segment(command, t_dagger, resumed_from=status)
+    t0 = time.perf_counter()
+    try:
+        with rd.heartbeat():
+            eng.extend(rd, t_dagger, progress=progress)
+    except KeyboardInterrupt:
+        rd.finish("interrupted", "interrupted by the user", {"extend_wall_s": time.perf_counter() - t0})
+        raise
+    except GransegError as exc:
+        rd.finish("failed", str(exc), {"extend_wall_s": time.perf_counter() - t0})
+        raise
+    except Exception as exc:
+        rd.finish("failed", f"internal error: {exc!r}", {"extend_wall_s": time.perf_counter() - t0})
+        raise
+    rd.finish("complete", "", {"extend_wall_s": time.perf_counter() - t0})
+    return rd

@@ -5,7 +5,9 @@
 it (LIGGGHTS, YADE, ...) gets the command for free. DIR becomes a run directory whose record says it was only
 rendered; `input/` holds the deck, data file, meshes and initial.npz. `extend` works for engines whose adapter
 has `extend(run, t_dagger)`: LIGGGHTS window runs (from restart/window_<step>.restart) and track runs (from
-dump/track_<step>.restart, resuming the chain at that pitch cycle; the deck goes to input/continue_<step>/).
+dump/track_<step>.restart, resuming the chain at that pitch cycle; the deck goes to input/continue_<step>/), and
+reference DEM runs (from the last frame, which holds the whole state). Killed, failed and interrupted runs continue
+from their last complete state; each extension is a segment of the run's history.
 """
 from __future__ import annotations
 
@@ -29,7 +31,8 @@ def register(sub):
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="engine setting (repeatable)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     p.set_defaults(func=_deck)
-    e = sub.add_parser("extend", help="continue a run from its last restart file to a longer duration")
+    e = sub.add_parser("extend", help="continue a run (LIGGGHTS, reference DEM) from its last complete state to a "
+                                      "longer duration")
     e.add_argument("run_dir", help="run directory written by `granseg run`")
     e.add_argument("--duration", type=float, required=True, help="new total simulated t-dagger = t U / Y")
     e.set_defaults(func=_extend)
@@ -73,11 +76,7 @@ def _deck(args):
 
 def _extend(args):
     from ..rundir import RunDir
-    rd = RunDir.open(args.run_dir)
-    eng = get_engine(rd.record.get("engine", ""))
-    if not hasattr(eng, "extend"):
-        raise GransegError(f"engine '{eng.name}' cannot continue runs; start a new run with the longer --duration")
-    eng.check_available()
-    eng.extend(rd, args.duration)
+    from ..runner import extend
+    rd = extend(RunDir.open(args.run_dir), args.duration)
     print(f"{rd.path}: {rd.status}, {rd.n_frames} frames, t-dagger {rd.times[-1] / rd.case.time_scale:.4g}")
     return 0

@@ -603,8 +603,9 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
     # interval, so that rounding dump_every does not add a whole extra frame)
     end_step = max(1, int(math.ceil(duration_s / dt / dump_every - 1e-3))) * dump_every
     if end_step <= start_step:
-        raise GransegError(f"duration {duration_s:g} s does not go beyond the restart at t = {start_step * dt:g} s; "
-                           "fix: give a longer --duration")
+        ts = case.time_scale
+        raise GransegError(f"--duration {duration_s / ts:g} (t-dagger) does not go beyond the restart at t-dagger "
+                           f"{start_step * dt / ts:g}; fix: give a longer --duration (the total t-dagger from t = 0)")
     t_start = start_step * dt
     rmax = max(s.radius for s in case.species)
     d, Y, Z, Lx = scene.d, scene.Y, scene.Z, scene.Lx
@@ -783,7 +784,8 @@ class LiggghtsEngine(Engine):
         bar = _Progress(progress, info["dt"], case.time_scale, info["t_start"], info["t_end"], case.U)
         try:
             # the deck's paths are relative to its folder (input/, or input/continue_<step>/ for a track extension)
-            elapsed = run_liggghts(info["deck"], Path(info.get("workdir") or run.input_dir), run.log_path,
+            elapsed = run_liggghts(run.local(info["deck"]), run.local(info.get("workdir") or run.input_dir),
+                                   run.log_path,
                                    run.path / "liggghts.log",
                                    np_ranks=info.get("np"), timeout=info.get("timeout"), on_line=bar,
                                    done_marker=info.get("done_marker", DONE_MARKER))
@@ -810,13 +812,14 @@ class LiggghtsEngine(Engine):
     def read_results(self, run):
         """Convert the dump files not yet converted into frames (time order), and name VTK files per frame."""
         info = run.record["liggghts"]
-        dump_dir = Path(info["dump_dir"])
+        dump_dir = run.local(info["dump_dir"])
+        vtk_dir = run.local(info["vtk_dir"])
         pattern = "grains_*.dump" if info["scene"] == "track" else "dump_*.txt"
         files = sorted(dump_dir.glob(pattern), key=_step_of)
-        done_steps = set(run.record.get("liggghts_frames_steps", []))
         dt = info["dt"]
+        # the frames themselves say which dumps are converted (a kill during conversion leaves no other trace)
+        done_steps = {int(round(t / dt)) for t in run.times}
         n_grains = info["n_grains"]
-        converted = list(done_steps)
         for f in files:
             try:
                 step, cols = read_dump(f)
@@ -827,9 +830,9 @@ class LiggghtsEngine(Engine):
             if step in done_steps:
                 # a continuation re-writes the snapshot (and VTK) of its first step, whose frame exists already:
                 # drop the duplicate VTK, or name it after the frame if that frame has none yet
-                vtu = Path(info["vtk_dir"]) / f"liggghts_particles_{step}.vtu"
+                vtu = vtk_dir / f"liggghts_particles_{step}.vtu"
                 if vtu.exists():
-                    target = Path(info["vtk_dir"]) / f"particles_{sorted(done_steps).index(step):06d}.vtu"
+                    target = vtk_dir / f"particles_{sorted(done_steps).index(step):06d}.vtu"
                     if target.exists():
                         vtu.unlink()
                     else:
@@ -847,30 +850,28 @@ class LiggghtsEngine(Engine):
                                 ids - 1)
             # LIGGGHTS names VTK dumps by time step (window: liggghts_particles_<step>, track deck:
             # particles_<step>); the run directory names them by frame
-            for vtu in (Path(info["vtk_dir"]) / f"liggghts_particles_{step}.vtu",
-                        Path(info["vtk_dir"]) / f"particles_{step}.vtu"):
-                target = Path(info["vtk_dir"]) / f"particles_{i:06d}.vtu"
+            for vtu in (vtk_dir / f"liggghts_particles_{step}.vtu", vtk_dir / f"particles_{step}.vtu"):
+                target = vtk_dir / f"particles_{i:06d}.vtu"
                 if vtu.exists() and vtu != target:
                     vtu.rename(target)
                     break
-            converted.append(step)
         if not files:
             raise EngineError(f"LIGGGHTS wrote no dump files in {dump_dir}; see {run.log_path}")
-        run.update(liggghts_frames_steps=sorted(converted))
         stats = run.record.get("stats", {})
         stats.update(n_frames=run.n_frames, n_grains=n_grains)
         run.update(stats=stats)
 
     # ---- continuation
     def extend(self, run, t_dagger, progress=True):
-        """Continue a window or track run from its last restart file to a longer duration t_dagger (t U / Y, from
-        t = 0).
+        """Continue a window or track run from its last complete restart file to a longer duration t_dagger
+        (t U / Y, from t = 0); wrapper.runner.extend owns the record (segment, status).
 
         Window: writes input/window_continue_<step>.in. Track: renders the track deck into
         input/continue_<step>/ with `restart_from` = dump/track_<step>.restart, so the chain resumes at the pitch
         cycle step / steps_per_pitch where the run stopped (its phase on the loop is kept). Either way the deck is
-        run, the new frames are appended and the run is marked complete. Grain-wall tangential history restarts
-        (meshes are re-read); grain-grain history is kept by the restart file.
+        run and the new frames are appended. Every path comes from the run directory being extended (a copied run
+        never writes into the original). Grain-wall tangential history restarts (meshes are re-read); grain-grain
+        history is kept by the restart file.
         """
         info = dict(run.record.get("liggghts") or {})
         if info.get("scene") == "track":
@@ -882,7 +883,7 @@ class LiggghtsEngine(Engine):
         if not restarts:
             raise GransegError(f"{run.path}/restart holds no restart file; the run cannot be continued -- fix: "
                                "start a new run with the longer --duration")
-        last = _last_complete_restart(run, restarts, Path(info["dump_dir"]), "dump_*.txt")
+        last = _last_complete_restart(run, restarts, run.local(info["dump_dir"]), "dump_*.txt")
         start_step = _step_of(last)
         case = run.case
         from ..geometry import window_scene
@@ -895,24 +896,19 @@ class LiggghtsEngine(Engine):
         wk = resolve_window_knobs(knobs)
         wk["_n_grains"] = info["n_grains"]
         duration_s = float(t_dagger) * case.time_scale
-        deck, new = render_window_deck(case, scene, None, params, wk, run.input_dir, duration_s, info["dump_dir"],
-                                       info["vtk_dir"], info["restart_dir"], restart_file=last, start_step=start_step)
+        deck, new = render_window_deck(case, scene, None, params, wk, run.input_dir, duration_s,
+                                       run.local(info["dump_dir"]), run.local(info["vtk_dir"]),
+                                       run.local(info["restart_dir"]), restart_file=last, start_step=start_step)
         new["n_grains"] = info["n_grains"]
         new["contact"] = info.get("contact")
         new["timeout"] = wk["timeout"]
         return self._run_extension(run, new, t_dagger, duration_s, progress)
 
     def _run_extension(self, run, new, t_dagger, duration_s, progress):
-        """Record the continuation deck `new`, run it, append its frames and finish the run."""
-        run.update(liggghts=new, status="running", t_dagger=float(t_dagger), duration_s=duration_s)
-        t0 = time.perf_counter()
-        try:
-            self.execute(run, progress=progress)
-            self.read_results(run)
-        except GransegError as exc:
-            run.finish("failed", str(exc), {})
-            raise
-        run.finish("complete", "", {"extend_wall_s": time.perf_counter() - t0})
+        """Record the continuation deck `new`, run it and append its frames."""
+        run.update(liggghts=new, t_dagger=float(t_dagger), duration_s=duration_s)
+        self.execute(run, progress=progress)
+        self.read_results(run)
         return run
 
     def _extend_track(self, run, t_dagger, info, progress):
@@ -923,7 +919,7 @@ class LiggghtsEngine(Engine):
                                "build, so a track run cannot be continued")
         from ..geometry import track_scene
         from ..initial import State
-        dump_dir = Path(info["dump_dir"])
+        dump_dir = run.local(info["dump_dir"])
         restarts = sorted(dump_dir.glob("track_*.restart"), key=_step_of)
         if not restarts:
             raise GransegError(f"{dump_dir} holds no track_<step>.restart file; the run cannot be continued -- fix: "
@@ -958,7 +954,10 @@ def _last_complete_restart(run, restarts, dump_dir, dump_pattern):
     """The newest of `restarts` (sorted by step) known to be written to the end. A run that finished wrote all of
     them; after a kill the newest may be cut short, so only a restart older than the newest dump counts (LIGGGHTS
     writes a step's restart file before it goes on to the next step)."""
-    if run.status == "complete":
+    segs = run.record.get("segments") or []
+    # during an extension the record says "running": what counts is how the run had ended before it
+    ended = segs[-1].get("resumed_from") if segs and segs[-1].get("finished") is None else run.status
+    if ended == "complete":
         return restarts[-1]
     newest_dump = max((_step_of(p) for p in dump_dir.glob(dump_pattern)), default=-1)
     done = [p for p in restarts if _step_of(p) < newest_dump]

@@ -101,6 +101,34 @@ def check_knobs(knobs):
     return out
 
 
+def write_kernel_state(run, index, t, kern):
+    """Save the kernel's private state at frame `index` (time t [s]) as frames/kernel_state.npz (the newest only)."""
+    import io
+    from ..rundir import atomic_write_bytes
+    buf = io.BytesIO()
+    np.savez(buf, frame=np.int64(index), t=np.float64(t), **kern)
+    atomic_write_bytes(run.frames_dir / "kernel_state.npz", buf.getvalue(), note=False)
+
+
+def read_kernel_state(run, index):
+    """The kernel state saved at frame `index` (dict for reference_dem.simulate(resume=...)), or None."""
+    p = run.frames_dir / "kernel_state.npz"
+    try:
+        with np.load(p) as z:
+            if int(z["frame"]) != index:
+                return None
+            return {n: z[n] for n in ("pairs", "disp", "y0", "vmax", "stats")}
+    except (OSError, ValueError, KeyError, EOFError):
+        return None
+
+
+def on_grid(duration_s, interval):
+    """duration_s [s], moved onto the frame grid k * interval when it is that within rounding (1e-9 interval).
+    A run then ends on a grid point, so that extending it continues exactly as a longer run would go on."""
+    k = round(duration_s / interval)
+    return k * interval if k > 0 and abs(duration_s - k * interval) <= 1e-9 * interval else duration_s
+
+
 def output_times(duration_s, interval):
     """Frame times [s]: 0, interval, 2 interval, ... and the end time (always the last frame)."""
     n = int(math.floor(duration_s / interval * (1 + 1e-12)))
@@ -178,6 +206,7 @@ class ReferenceEngine(Engine):
         knobs = check_knobs(self.resolve_knobs(knobs))
         a, geom = window_arrays(case, scene, state)
         interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
+        duration_s = on_grid(duration_s, interval)
         times = output_times(duration_s, interval)
         path = run.input_dir / "reference_input.npz"
         np.savez(path, output_times=times, **a)
@@ -196,7 +225,7 @@ class ReferenceEngine(Engine):
         if not info:
             raise EngineError(f"{run.path}: no reference DEM input recorded; run write_input first")
         k = info["knobs"]
-        with np.load(info["input"]) as z:
+        with np.load(run.local(info["input"])) as z:
             a = {n: z[n] for n in z.files}
         geom = Window(Lx=info["Lx"], Y=info["Y"], Z=info["Z"], d=info["d"], U=info["U"],
                       chain_pitch=info["chain_pitch"], stationary_pitch=info["stationary_pitch"],
@@ -222,17 +251,25 @@ class ReferenceEngine(Engine):
         if k["vtk"]:
             import meshio  # noqa: F401  (start-up, ~50 ms: imported in the writer thread it holds the GIL and stalls the loop)
 
-        def write_outputs(i, fr):
+        kernel = {}
+
+        def write_outputs(i, fr, kern):
             run.write_frame(fr.t, fr.x, fr.v, fr.omega, fr.species, fr.radius, fr.id, index=i)
+            # the kernel's private state at this frame (after it: a kill between the two leaves an older state,
+            # which `extend` then does not use), so that `extend` continues bit for bit
+            write_kernel_state(run, i, fr.t, kern)
             if k["vtk"] and i % every == 0:
                 run.write_vtk_particles(i, fr)
+
+        def on_checkpoint(t, kern):
+            kernel["state"] = kern          # already copies
 
         def on_output(t, x, v, w, st):
             i = next_frame[0]
             next_frame[0] += 1
             # copies: the kernel keeps moving x, v, w
             out_jobs.append(out_pool.submit(write_outputs, i, Frame(t, x.copy(), v.copy(), w.copy(), sp8, radius,
-                                                                    ids)))
+                                                                    ids), kernel.pop("state")))
             return False
 
         def on_progress(t, st):
@@ -249,6 +286,8 @@ class ReferenceEngine(Engine):
             try:
                 res = simulate(a["x"], a["v"], a["omega"], radius, a["mass"], species, geom, a["pair_impact"],
                                a["wall_impact"], t_end=duration, output_times=a["output_times"],
+                               t0=float(info.get("t_start", 0.0)), checkpoint=on_checkpoint,
+                               resume=read_kernel_state(run, info["resume_frame"]) if "resume_frame" in info else None,
                                callback=on_output, progress=on_progress if bar is not None else None,
                                overlap_tolerance=k["overlap_tolerance"], skin=k["skin"],
                                gravity=(k["gravity_x"], k["gravity_y"], k["gravity_z"]),
@@ -276,6 +315,47 @@ class ReferenceEngine(Engine):
         if not res.ok:
             raise InstabilityError(f"{res.message} at t-dagger = {res.t / ts:.3f}", st["failure_knob"],
                                    st["failure_advice"] + f"; {run.n_frames} frames written so far are kept")
+
+    def extend(self, run, t_dagger, progress=True):
+        """Continue the run from its last frame (a frame holds the whole state: x, v, omega) to the total duration
+        t_dagger (t U / Y from t = 0), with the same knobs and frame interval; appends frames.
+
+        With the kernel state saved at that frame (frames/kernel_state.npz: neighbour list, displacements, speed
+        bound, counters) the continuation is bit for bit the uninterrupted run. Without it (a kill between writing
+        the frame and its kernel state) the kernel rebuilds them from the frame: the same physics, but steps chosen
+        differently, so the trajectory departs from the uninterrupted one; the segment records which
+        (`exact_continuation`)."""
+        info = dict(run.record.get("reference") or {})
+        if not info:
+            raise GransegError(f"{run.path}: no reference DEM input recorded; it cannot be continued -- fix: start "
+                               "a new run with the longer --duration")
+        last = run.frame(-1)
+        with np.load(run.local(info["input"])) as z:
+            a = {n: z[n] for n in z.files}
+        if not np.array_equal(last.id, a["id"]):
+            raise GransegError(f"{run.path}: the last frame's spheres are not the run's input spheres; it cannot be "
+                               "continued -- fix: rebuild the run with `granseg rerun`")
+        ts = run.case.time_scale
+        duration_s = float(t_dagger) * ts
+        duration_s = on_grid(duration_s, info["output_interval_s"])
+        times = output_times(duration_s, info["output_interval_s"])
+        times = times[times > last.t * (1 + 1e-12)]
+        a.update(x=last.x, v=last.v, omega=last.omega, output_times=times)
+        i = run.n_frames - 1
+        path = run.input_dir / f"reference_continue_{i:06d}.npz"
+        np.savez(path, **a)
+        info.pop("resume_frame", None)
+        exact = read_kernel_state(run, i) is not None
+        if exact:
+            info["resume_frame"] = i
+        segs = run.record.get("segments") or []
+        if segs:
+            segs[-1]["exact_continuation"] = exact
+        info.update(input=str(path), duration_s=duration_s, t_start=last.t, n_frames=run.n_frames + len(times))
+        run.update(reference=info, duration_s=duration_s, t_dagger=float(t_dagger))
+        self.execute(run, progress=progress)
+        self.read_results(run)
+        return run
 
     def read_results(self, run):
         """Frames were written during execute; check them and record the frame count."""
