@@ -136,3 +136,26 @@ def test_liggghts_copied_run_extends_itself_only_after_a_kill_during_conversion(
     assert rd.status == "complete" and np.all(np.diff(t) > 0)
     assert rd.n_frames == n + 2 and t[-1] == pytest.approx(0.1 * case.time_scale, rel=1e-3)
     assert snapshot(orig.path) == before, "extending the copy wrote into the original"
+
+
+@pytest.mark.parametrize("engine", ["reference", pytest.param("liggghts", marks=pytest.mark.liggghts)])
+def test_rerun_rebuilds_a_run_bit_for_bit_from_its_record(case, tmp_path, monkeypatch, engine):
+    monkeypatch.chdir(tmp_path)
+    kn = ["--set", "output_dtdagger=0.02", "--set", "vtk=false"]
+    assert main(["run", "test-II", "--engine", engine, "--duration", "0.04", "--seed", "10007", "--out", "a",
+                 *kn]) == 0
+    assert main(["extend", "a", "--duration", "0.06"]) == 0
+    assert main(["rerun", "a", "--out", "b"]) == 0
+    a, b = RunDir.open("a"), RunDir.open("b")
+    assert b.status == "complete" and b.record["rerun_of"] == str(a.path)
+    assert [s["t_dagger"] for s in b.record["segments"]] == [0.04, 0.06]
+    assert a.n_frames == b.n_frames >= 3
+    assert all(_frames_equal(a.frame(i), b.frame(i)) for i in range(a.n_frames))
+
+
+def test_status_command_tells_a_died_run(case, tmp_path, capsys):
+    rd = run(case, "reference", t_dagger=0.05, out=tmp_path / "r", knobs={"vtk": False}, progress=False)
+    rd.update(status="running", pid=_dead_pid())
+    assert main(["status", str(rd.path)]) == 0
+    out = capsys.readouterr().out
+    assert ": died (its process" in out and "granseg extend" in out and "segment 0" in out

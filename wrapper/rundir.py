@@ -164,7 +164,7 @@ class RunDir:
             "case_source": _case_source(case_source, path),
             "engine": engine, "engine_version": engine_version,
             "scene": scene_d, "seed": seed, "knobs": dict(knobs or {}),
-            "knobs_set": dict(knobs_set if knobs_set is not None else {}),
+            "knobs_set": None if knobs_set is None else dict(knobs_set),   # as the user gave them (None: unknown)
             "command": command, "cwd": os.getcwd(), "path": str(path),
             "duration_s": duration_s, "t_dagger": t_dagger,
             "versions": {"python": platform.python_version(), "numpy": numpy.__version__,

@@ -25,6 +25,14 @@ def build_scene(case, scene_kind, n_periods=None):
     raise GransegError(f"unknown scene '{scene_kind}'; choose 'window' or 'track'")
 
 
+def state_digest(state):
+    """Hash of an initial state's arrays (x, v, omega, species, radius) [hex, 20 characters]."""
+    h = hashlib.sha256()
+    for a in (state.x, state.v, state.omega, state.species, state.radius):
+        h.update(a.tobytes())
+    return h.hexdigest()[:20]
+
+
 def run_key(case, engine_name, scene_kind, t_dagger, knobs, seed, n_periods, state):
     """Hash of everything that determines a run's result (for reusing finished runs)."""
     h = hashlib.sha256(json.dumps({"case": case.digest(), "engine": engine_name, "scene": scene_kind,
@@ -74,6 +82,7 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
                        engine_version=eng.version(), duration_s=duration_s, t_dagger=t_dagger, overwrite=overwrite,
                        case_source=case_source)
     rd.record["run_key"] = key
+    rd.record["initial_digest"] = state_digest(state)
     t0 = time.perf_counter()
     try:
         state.save(rd.input_dir / "initial.npz")
@@ -136,4 +145,34 @@ def extend(rd, t_dagger, progress=True, command=None):
         rd.finish("failed", f"internal error: {exc!r}", {"extend_wall_s": time.perf_counter() - t0})
         raise
     rd.finish("complete", "", {"extend_wall_s": time.perf_counter() - t0})
+    return rd
+
+
+def rerun(src, out, overwrite=False, progress=True, command=None):
+    """Rebuild the run in RunDir `src` from its record alone into `out`: the same resolved case, engine, scene,
+    seed, settings and segments (the first run, then each extension). The initial state is made again from the
+    seed and checked against the recorded digest (a run started from a state given through the API uses the
+    recorded input/initial.npz instead). The reference DEM and serial LIGGGHTS give bit-identical frames.
+    Returns the new RunDir."""
+    from .cases import Case
+    from .initial import State, make_initial_state
+    rec = src.record
+    case = Case.from_dict(rec["case"])
+    kind = rec["scene"].get("kind", "window")
+    n_periods = rec["scene"].get("n_periods")
+    knobs = rec.get("knobs_set") if rec.get("knobs_set") is not None else rec.get("knobs")
+    segs = [s for s in rec.get("segments") or [] if s.get("t_dagger") is not None] or [{"t_dagger": rec["t_dagger"]}]
+    seed = rec.get("seed")
+    state = make_initial_state(case, build_scene(case, kind, n_periods=n_periods), seed=seed)
+    if rec.get("initial_digest") and state_digest(state) != rec["initial_digest"]:
+        given = src.input_dir / "initial.npz"
+        if not given.is_file():
+            raise GransegError(f"{src.path}: its initial state was not made from its seed and input/initial.npz is "
+                               "missing, so it cannot be rebuilt -- fix: rerun from the original run directory")
+        state = State.load(given)
+    rd = run(case, rec["engine"], kind, t_dagger=segs[0]["t_dagger"], out=out, knobs=knobs, seed=seed, state=state,
+             n_periods=n_periods, overwrite=overwrite, progress=progress, command=command)
+    rd.update(rerun_of=str(src.path))
+    for seg in segs[1:]:
+        extend(rd, seg["t_dagger"], progress=progress, command=command)
     return rd
