@@ -109,16 +109,107 @@ CASES = [
 ]
 
 # ---------------------------------------------------------------- paths and output folders
+def _granseg_run(rel, user_file=None):
+    """A finished granseg run directory (a short real reference run: 6 frames), optionally with a user's file
+    dropped in."""
+    def setup(d):
+        from wrapper.cases import load_case
+        from wrapper.runner import run
+        rd = run(load_case("test-II"), "reference", t_dagger=0.05, out=Path(d) / rel, progress=False,
+                 knobs={"output_dtdagger": 0.01, "vtk": False})
+        if user_file:
+            (rd.path / user_file).write_text("the user's own notes\n")
+    return setup
+
+
+def _file(rel):
+    return _write(rel, "a user's file\n")
+
+
+def _frames_setup(mutate):
+    """A real granseg run directory "r" with 6 frames, then `mutate(run)` damages them."""
+    def setup(d):
+        from wrapper.rundir import RunDir
+        _granseg_run("r")(d)
+        mutate(RunDir.open(Path(d) / "r"))
+    return setup
+
+
+def _truncate_last(rd):
+    p = rd.frame_paths()[-1]
+    p.write_bytes(p.read_bytes()[:100])
+
+
+def _foreign_frame(rd):
+    import numpy as np
+    np.savez(rd.frame_paths()[-1], t=rd.times[-1], positions=np.zeros((4, 3)))
+
+
+def _reorder(rd):
+    import shutil as sh
+    sh.copy(rd.frame_paths()[0], rd.frames_dir / "frame_000006.npz")
+
+
+RUN = ["run", "test-II", "--duration", "0.05"]
 PATHS = [
+    Bad("out-dot", RUN + ["--out", "."], ("working directory",)),
+    Bad("out-parent", RUN + ["--out", ".."], ("working directory",)),
+    Bad("out-home", RUN + ["--out", "~"], ("home",), env={"HOME": "/root"}),
+    Bad("out-root", RUN + ["--out", "/"], ("root",)),
+    Bad("out-is-file", RUN + ["--out", "f.txt"], ("f.txt", "existing file"), _file("f.txt")),
+    Bad("out-under-file", RUN + ["--out", "f.txt/run"], ("f.txt", "under the existing file"), _file("f.txt")),
+    Bad("out-user-folder", RUN + ["--out", "mine"], ("notes.txt", "did not write"), _user_folder("mine")),
+    Bad("out-user-folder-overwrite", RUN + ["--out", "mine", "--overwrite"], ("notes.txt", "did not write"),
+        _user_folder("mine")),
+    Bad("out-existing-run", RUN + ["--out", "r"], ("--overwrite",), _granseg_run("r")),
+    Bad("out-run-with-user-file-overwrite", RUN + ["--out", "r", "--overwrite"], ("mine.ipynb", "did not write"),
+        _granseg_run("r", "mine.ipynb")),
+    Bad("deck-out-user-folder", ["deck", "test-II", "--out", "mine"], ("notes.txt",), _user_folder("mine")),
+    Bad("rerun-out-user-folder", ["rerun", "r", "--out", "mine"], ("notes.txt",),
+        lambda d: (_granseg_run("r")(d), _user_folder("mine")(d))),
+    Bad("mesh-out-user-folder", ["mesh", "test-II", "--scene", "window", "--out", "mine"], ("notes.txt",),
+        _user_folder("mine")),
+    Bad("mesh-out-under-file", ["mesh", "test-II", "--scene", "window", "--out", "f.txt/m"], ("under the existing",),
+        _file("f.txt")),
+    Bad("theory-out-is-folder", ["theory", "test-II", "--out", "mine"], ("is a folder",), _user_folder("mine")),
+    Bad("theory-out-under-file", ["theory", "test-II", "--out", "f.txt/th.csv"], ("under the existing file",),
+        _file("f.txt")),
+    Bad("profiles-out-dir-user-folder", ["profiles", "r", "--slices", "4", "--out-dir", "mine"], ("notes.txt",),
+        lambda d: (_granseg_run("r")(d), _user_folder("mine")(d))),
+    Bad("case-name-escapes", RUN[:1] + ["c.toml", "--duration", "0.05"], ("name",),
+        _write("c.toml", 'base = "test-II"\nname = "../../escaped"\n')),
+    Bad("case-name-absolute", RUN[:1] + ["c.toml", "--duration", "0.05"], ("name",),
+        _write("c.toml", 'base = "test-II"\nname = "/tmp/x"\n')),
+    Bad("case-file-name-dot", ["case", "show", ".hidden.toml"], ("name",),
+        _write(".hidden.toml", 'base = "test-II"\nname = ".hidden"\n')),
+]
+
+# ---------------------------------------------------------------- run directories given to commands
+RUNDIRS = [
+    Bad("extend-not-a-run", ["extend", "mine", "--duration", "1"], ("mine", "record.json"), _user_folder("mine")),
+    Bad("extend-missing", ["extend", "nope", "--duration", "1"], ("nope", "not a directory")),
+    Bad("extend-a-file", ["extend", "f.txt", "--duration", "1"], ("f.txt", "is a file"), _file("f.txt")),
+    Bad("extend-nan", ["extend", "r", "--duration", "nan"], ("--duration", "finite"), _granseg_run("r")),
+    Bad("extend-not-longer", ["extend", "r", "--duration", "0"], ("--duration", "t-dagger"), _granseg_run("r")),
+    Bad("status-not-a-run", ["status", "mine"], ("record.json",), _user_folder("mine")),
+    Bad("record-not-json", ["status", "r"], ("record.json", "not valid JSON"),
+        lambda d: (_granseg_run("r")(d), (Path(d) / "r" / "record.json").write_text("{oops"))),
+    Bad("record-foreign-format", ["status", "r"], ("record.json", "format"),
+        lambda d: (_granseg_run("r")(d), (Path(d) / "r" / "record.json").write_text('{"format": "x"}'))),
+    Bad("profiles-truncated-frame", ["profiles", "r", "--slices", "4"], ("frame_000005.npz", "not a complete"),
+        _frames_setup(_truncate_last)),
+    Bad("profiles-foreign-frame", ["profiles", "r", "--slices", "4"], ("frame_000005.npz", "not a complete"),
+        _frames_setup(_foreign_frame)),
+    Bad("profiles-reordered-frames", ["profiles", "r", "--slices", "4"], ("frame_000006.npz", "out of order"),
+        _frames_setup(_reorder)),
+    Bad("render-truncated-frame", ["render", "r", "--frame", "last", "--out", "x.png"], ("frame_000005.npz",),
+        _frames_setup(_truncate_last)),
 ]
 
 # ---------------------------------------------------------------- engine settings and run sizes
 SETTINGS = [
 ]
 
-# ---------------------------------------------------------------- run directories given to analysis commands
-RUNDIRS = [
-]
 
 # ---------------------------------------------------------------- messages that must be true
 MESSAGES = [

@@ -90,3 +90,18 @@ def test_files_get_the_users_normal_permissions(tmp_path):
     rd.write_frame(0.0, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), [0, 1], [1e-3, 1e-3])
     for p in (rd.record_path, rd.frame_paths()[0], rd.path / MANIFEST):
         assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~mask, p   # not mkstemp's 0600
+
+
+def test_what_commands_write_into_a_run_is_its_own_and_overwrite_clears_it(tmp_path, monkeypatch):
+    from wrapper.cli import main
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "test-II", "--duration", "0.1", "--set", "output_dtdagger=0.02", "--out", "r"]) == 0
+    assert main(["profiles", "r", "--slices", "6"]) == 0
+    assert main(["theory", "test-II", "--out", "r/theory.csv"]) == 0
+    entries = read_manifest(tmp_path / "r")["entries"]
+    for name in ("profiles.csv", "profiles.json", "profiles.png", "theory.csv", "theory.summary.json"):
+        assert name in entries, name
+    assert foreign_entries(tmp_path / "r") == []
+    (tmp_path / "mine.txt").write_text("mine")
+    assert main(["run", "test-II", "--duration", "0.05", "--out", "r", "--overwrite"]) == 0
+    assert not (tmp_path / "r" / "profiles.csv").exists() and (tmp_path / "mine.txt").exists()

@@ -77,12 +77,12 @@ def _refuse_special(path, option):
     cwd = Path.cwd().resolve()
     real = path.resolve()
     home = Path.home().resolve()
-    if real == cwd or real in cwd.parents:
-        raise OutputDirError(f"{option} {path} is the working directory or one of its parents; granseg will not "
-                             f"write into (or clear) it -- fix: give a new folder, e.g. {option} runs/my-run")
     if real == home or real == Path(real.anchor):
         raise OutputDirError(f"{option} {path} is the home folder or the file-system root -- fix: give a new "
                              f"folder below it, e.g. {option} runs/my-run")
+    if real == cwd or real in cwd.parents:
+        raise OutputDirError(f"{option} {path} is the working directory or one of its parents; granseg will not "
+                             f"write into (or clear) it -- fix: give a new folder, e.g. {option} runs/my-run")
     for p in [path, *path.parents]:
         if p.exists() and not p.is_dir():
             what = "is an existing file" if p == path else f"lies under the existing file {p}"
@@ -139,6 +139,7 @@ def claim(path, kind, *, option="--out", overwrite=False, busy_file=None, clear=
             man = {"format": FORMAT, "kind": kind, "created": _now(), "entries": {}}
             _write_manifest(path, man)
     note_written(path)   # a child output folder is listed in its parent's manifest
+    watch(path)
     return path
 
 
@@ -189,3 +190,54 @@ def note_written(path, kind=None):
             return
         if parent == path.parents[-1]:
             return
+
+
+def out_file(path, option="--out"):
+    """Check an output file path named by the user (a figure, a CSV) and make its folder; returns the absolute
+    Path. Refused: an existing folder, a path under an existing file, a folder that cannot be written."""
+    path = Path(os.path.expanduser(str(path))).absolute()
+    if path.is_dir():
+        raise OutputDirError(f"{option} {path} is a folder; it needs a file name -- fix: e.g. {option} "
+                             f"{path / 'out.png'}")
+    for p in path.parents:
+        if p.exists() and not p.is_dir():
+            raise OutputDirError(f"{option} {path} lies under the existing file {p} -- fix: give a path whose "
+                                 "folders are folders")
+        if p.exists():
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise OutputDirError(f"{option} {path}: {p} is not writable -- fix: choose a folder you can write to")
+            break
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+
+_watched = {}   # absolute folder -> names in it when the command started watching
+
+
+def _names(path):
+    try:
+        return {n for n in os.listdir(path) if not _is_granseg_temp(n)}
+    except OSError:
+        return set()
+
+
+def watch(path):
+    """Watch output folder `path`: names that appear in it from now on are granseg's (what this command, or an
+    engine it runs, writes there) and `adopt_watched` lists them in its manifest."""
+    path = Path(path).absolute()
+    with _lock:
+        if path not in _watched:
+            _watched[path] = _names(path)
+
+
+def adopt_watched():
+    """List in their manifests the names that appeared in watched folders (the CLI calls this when a command
+    ends, whatever its outcome), and stop watching them."""
+    with _lock:
+        items = list(_watched.items())
+        _watched.clear()
+    for path, before in items:
+        if read_manifest(path) is not None:
+            for name in sorted(_names(path) - before):
+                note_written(path / name)

@@ -204,6 +204,8 @@ class RunDir:
             if key not in rec:
                 raise RunDirError(f"{rp} lacks the field '{key}'; fix: give a complete run directory written by "
                                   "`granseg run`")
+        from .outdir import watch
+        watch(path)     # what an analysis command writes here becomes the run's (listed in its manifest)
         return cls(path, rec)
 
     def save_record(self):

@@ -156,7 +156,13 @@ def rerun(src, out, overwrite=False, progress=True, command=None):
     Returns the new RunDir."""
     from .cases import Case
     from .initial import State, make_initial_state
+    from .errors import RunDirError
     rec = src.record
+    missing = [k for k in ("seed", "t_dagger") if rec.get(k) is None]
+    if missing:
+        raise RunDirError(f"{src.record_path} has no {' or '.join(missing)}, so the run cannot be rebuilt from it "
+                          "-- fix: rerun a run directory written by `granseg run`")
+    check_claim(out, overwrite=overwrite, busy_file="record.json")
     case = Case.from_dict(rec["case"])
     kind = rec["scene"].get("kind", "window")
     n_periods = rec["scene"].get("n_periods")

@@ -40,6 +40,16 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("granseg: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:
+        if not exc.filename:
+            raise
+        # a file-system failure on a path (full disk, permissions, a folder that is a file): one line naming it
+        print(f"granseg: error: {exc.filename}: {exc.strerror or exc} -- fix: check that path (free space, "
+              "permissions, and that its folders are folders)", file=sys.stderr)
+        return 2
+    finally:
+        from ..outdir import adopt_watched
+        adopt_watched()     # list what this command wrote into output folders in their manifests
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -49,7 +49,8 @@ def _accuracy(args):
         raise GransegError(f"--engine: unknown engine(s) {bad or engines}; choose from {', '.join(sorted(known))}")
     case = load_case(args.case)
     points = [p for p in DEFAULT_POINTS if p.engine in engines]
-    out = Path(args.out)
+    from ..outdir import claim
+    out = claim(args.out, "bench")
     df = accuracy_sweep(case, out, points, t_dagger=args.duration, t_from=args.t_from, n_slices=args.slices,
                         impacts=not args.no_impacts, progress=lambda m: print(m, flush=True))
     csv_path = out / f"accuracy_{case.name}.csv"
@@ -77,6 +78,8 @@ def _stability(args):
     unknown = names - {p.name for p in DEFAULT_PROBES}
     if unknown:
         raise GransegError(f"--probe: unknown probe(s) {sorted(unknown)}; see granseg bench stability --list")
+    from ..outdir import claim
+    claim(args.out, "bench")
     rows = stability_map(DEFAULT_PROBES, Path(args.out) / "runs", names=names or None,
                          progress=lambda m: print(m, flush=True))
     path = write_csv(Path(args.out) / "stability.csv",
@@ -91,6 +94,8 @@ def _stability(args):
 
 def _track(args):
     from ..bench.scene import format_window_vs_track, window_vs_track, write_window_vs_track
+    from ..outdir import claim
+    claim(args.out, "bench")
     res = window_vs_track(args.run, Path(args.out) / "runs", n_periods=args.periods, t_from=args.t_from,
                           n_slices=args.slices, progress=lambda m: print(m, flush=True))
     paths = write_window_vs_track(res, args.out)

@@ -60,6 +60,8 @@ def _run(args):
             if "-" not in item:
                 raise GransegError(f"--pair expects A-B (e.g. A-bumps), got {item!r}")
             pairs.append(tuple(item.split("-", 1)))
+    from ..outdir import claim
+    claim(args.out, "calibration")
     rows, verdicts = calibrate(cases, engines, args.out, fractions, knobs=_knobs(args.set), pairs=pairs,
                                progress=lambda m: print(m, flush=True))
     print(format_table(verdicts))

@@ -65,7 +65,8 @@ def _compare(args):
             d.insert(0, "run", res.meta["run"])
             d.insert(1, "label", run_label(res.meta, short=True))
             rows.append(d)
-    out = Path(args.out)
+    from ..outdir import out_file
+    out = out_file(args.out)
     tl = "kinetic theory" + (f" ({', '.join(args.theory_option)})" if args.theory_option else "")
     fig = plot_compare([(r.table, r.meta) for r in results], out, theory=theory, theory_label=tl)
     print(f"wrote {fig}")

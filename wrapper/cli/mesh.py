@@ -27,7 +27,9 @@ def _mesh(args):
         scene = window_scene(case, n_periods=args.n_periods)
     else:
         scene = track_scene(case)
-    paths = write_scene_meshes(case, scene, args.out, n_arc=args.n_arc, n_z=args.n_z, max_edge=args.max_edge)
+    from ..outdir import claim
+    out = claim(args.out, "meshes")
+    paths = write_scene_meshes(case, scene, out, n_arc=args.n_arc, n_z=args.n_z, max_edge=args.max_edge)
     print(f"case {case.name}, scene {scene.kind}: {scene.notes}")
     if scene.kind == "track":
         print(f"  chain: {scene.n_chain} rods on Rc = {scene.Rc * 1e3:.4f} mm; stationary: {scene.n_stationary} rods "

@@ -48,13 +48,16 @@ def _render(args):
             bar.total = total
             bar.update(done - bar.n)
 
-        path = render_movie(args.run_dir, args.movie, frames=args.frames, color=args.color, fps=args.fps,
+        from ..outdir import out_file
+        path = render_movie(args.run_dir, out_file(args.movie, "--movie"), frames=args.frames, color=args.color, fps=args.fps,
                             window_size=args.size, progress=progress)
         bar.close()
         print(f"wrote {path}")
         return 0
     if args.frames:
         raise GransegError("--frames selects a movie's range; add --movie OUT.gif, or use --frame N for a picture")
-    path = render_frame(args.run_dir, args.frame, color=args.color, out=args.out, window_size=args.size)
+    from ..outdir import out_file
+    path = render_frame(args.run_dir, args.frame, color=args.color, out=out_file(args.out) if args.out else None,
+                        window_size=args.size)
     print(f"wrote {path}")
     return 0

@@ -65,7 +65,8 @@ def _run(args):
             print(f"note: the run was made with case '{run_case.name}' ({run_case.digest()}), which differs from "
                   f"'{case.name}' ({case.digest()}); the theory uses '{case.name}'")
     res = solve_window(case, nu=nu, options=opts)
-    csv, js = res.to_csv(args.out)
+    from ..outdir import out_file
+    csv, js = res.to_csv(out_file(args.out))
     s = res.summary
     print(f"kinetic theory, case {case.name}: nu_A, nu_B = {s['nu_species'][0]:.4f}, {s['nu_species'][1]:.4f}")
     for key, label, unit in _SUMMARY_ROWS:

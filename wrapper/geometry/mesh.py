@@ -341,6 +341,7 @@ def write_scene_meshes(case, scene, out_dir, n_arc=DEFAULT_N_ARC, n_z=DEFAULT_N_
     """Write every boundary piece of `scene` as `<prefix>_<piece>.stl` in out_dir (created).
 
     prefix defaults to '<case.name>_<scene.kind>'. Returns dict piece name -> Path."""
+    from ..outdir import note_written
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     prefix = prefix or f"{case.name}_{scene.kind}"
@@ -348,6 +349,7 @@ def write_scene_meshes(case, scene, out_dir, n_arc=DEFAULT_N_ARC, n_z=DEFAULT_N_
     for name, (V, F) in scene_meshes(scene, n_arc, n_z, max_edge).items():
         p = out_dir / f"{prefix}_{name}.stl"
         write_stl(p, V, F)
+        note_written(p)
         paths[name] = p
     return paths
 
