@@ -47,6 +47,8 @@ OK, FAIL_OVERLAP, FAIL_ESCAPE, FAIL_SPEED, FAIL_COLLAPSE, FAIL_NONFINITE, FAIL_E
 STATUS_NAMES = {OK: "ok", FAIL_OVERLAP: "overlap", FAIL_ESCAPE: "escape", FAIL_SPEED: "speed",
                 FAIL_COLLAPSE: "collapse", FAIL_NONFINITE: "nonfinite", FAIL_ENERGY: "energy"}
 
+OVERLAP_TOLERANCE = 0.01   # default largest overlap per step / smaller radius (the adapter's setting uses this one;
+                           # every recorded run used 0.01)
 OVERLAP_LIMIT = 0.1   # default absolute cap of the failure threshold, overlap / smaller radius: past a few % the
                       # spheres are no longer hard (enduring multi-contacts), whatever the tolerance
 _COLLAPSE_BLOCK = 2000  # steps over which the collision rate is averaged for the collapse test
@@ -559,6 +561,18 @@ def kinetic_energy(v, omega, mass, radius):
 
 def _failure_message(status, culprit, value, knobs, persistent=0.0):
     tol = knobs["overlap_tolerance"]
+    # above the default tolerance the steps themselves make overlaps deep and collisions per step frequent, which
+    # looks like clustering; a smaller step does help then (Test II fails at 0.3, runs at 0.01)
+    coarse = tol > OVERLAP_TOLERANCE * (1 + 1e-9)
+    if status == FAIL_OVERLAP and persistent > 0.05 and coarse:
+        return (f"overlap reached {value:.3g} of the smaller radius, past min(overlap_fail_factor x tolerance, "
+                f"overlap_limit) = {min(knobs['overlap_fail_factor'] * tol, knobs['overlap_limit']):.3g} (sphere {culprit}), "
+                f"with {100 * persistent:.0f} % of the sphere impacts between spheres already in contact, at "
+                f"overlap_tolerance = {tol:g}, above the default {OVERLAP_TOLERANCE:g}: steps this long let spheres "
+                "overlap deeply and meet again while still in contact",
+                "overlap_tolerance", f"lower it, e.g. to the default {OVERLAP_TOLERANCE:g}: a smaller step does help "
+                "here; if the run still fails at the default, the packing is clustering: raise e or lower the volume "
+                "fraction of the case")
     if status == FAIL_OVERLAP and persistent > 0.05:
         return (f"overlap reached {value:.3g} of the smaller radius, past min(overlap_fail_factor x tolerance, "
                 f"overlap_limit) = {min(knobs['overlap_fail_factor'] * tol, knobs['overlap_limit']):.3g} (sphere {culprit}), "
@@ -579,6 +593,12 @@ def _failure_message(status, culprit, value, knobs, persistent=0.0):
         return (f"sphere {culprit} reached {value:.3g} m/s, above speed_limit = {knobs['speed_limit']:.3g} m/s: "
                 "kinetic energy grew without a source", "overlap_tolerance",
                 "lower it; if the speed is physical raise speed_limit")
+    if status == FAIL_COLLAPSE and coarse:
+        return (f"inelastic collapse: {value:.3g} collisions per sphere per step over {_COLLAPSE_BLOCK} steps "
+                f"(limit collapse_rate = {knobs['collapse_rate']:.3g}) at overlap_tolerance = {tol:g}, above the "
+                f"default {OVERLAP_TOLERANCE:g}: collisions per step grow with the step", "overlap_tolerance",
+                f"lower it, e.g. to the default {OVERLAP_TOLERANCE:g}; if the run still collapses there, raise e or "
+                "lower the volume fraction, or raise collapse_rate to continue")
     if status == FAIL_COLLAPSE:
         return (f"inelastic collapse: {value:.3g} collisions per sphere per step over {_COLLAPSE_BLOCK} steps "
                 f"(limit collapse_rate = {knobs['collapse_rate']:.3g})", "collapse_rate",
@@ -603,7 +623,7 @@ def _check_table(name, tab, shape):
 
 
 def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_impact=None, t_end=0.0,
-             output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=0.005, skin=1.0,
+             output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=OVERLAP_TOLERANCE, skin=1.0,
              gravity=(0.0, 0.0, 0.0), overlap_fail_factor=4.0, collapse_rate=0.3, speed_limit=None,
              max_chunk=None, max_steps=None, backtrack=True, overlap_limit=OVERLAP_LIMIT):
     """Run the hard-sphere simulation from t0 to t_end [s].

@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 from scipy.optimize import brentq
 
+from .engines.settings import Schema, Setting
 from .errors import CaseError, GransegError
 
 __all__ = [
@@ -44,15 +45,22 @@ WALL_KEYS = TYPE_KEYS[2:]
 N_TYPES = len(TYPE_KEYS)
 ROD_KEYS = ("bumps", "chain")
 
-# Contact knobs and their defaults (units in the comments); the runner passes user knobs through unchanged.
-DEFAULT_KNOBS = {
-    "overlap_fraction": 0.005,   # largest overlap / smaller sphere radius of the pair at the reference speed [-]
-    "impact_speed_factor": 2.0,  # reference normal impact speed = factor * U [-]
-    "impact_speed": None,        # explicit reference impact speed [m/s]; overrides the factor
-    "contact_time": None,        # prescribed contact time for every pair [s]; overrides the overlap criterion
-    "steps_per_contact": 50.0,   # dt = min(tc) / steps_per_contact [-]
-    "zeta_t_max": 3.0,           # cap on the tangential damping ratio (beta0 -> 0 needs zeta_t -> infinity) [-]
-}
+# Contact settings (LIGGGHTS and YADE); DEFAULT_KNOBS is derived from them.
+CONTACT_SETTINGS = [
+    Setting("overlap_fraction", "float", 0.005,
+            "largest overlap / smaller sphere radius of the pair at the reference impact speed (sets the stiffness)",
+            gt=0, lt=0.2),
+    Setting("impact_speed_factor", "float", 2.0, "reference normal impact speed = factor x U", gt=0),
+    Setting("impact_speed", "float", None, "explicit reference impact speed; overrides impact_speed_factor", "m/s",
+            gt=0, optional=True),
+    Setting("contact_time", "float", None, "prescribed contact time for every pair; overrides overlap_fraction", "s",
+            gt=0, optional=True),
+    Setting("steps_per_contact", "float", 50.0, "dt = min(contact time) / steps_per_contact", gt=0),
+    Setting("zeta_t_max", "float", 3.0,
+            "cap on the tangential damping ratio (beta0 -> 0 needs zeta_t -> infinity)", gt=0),
+]
+DEFAULT_KNOBS = {s.name: s.default for s in CONTACT_SETTINGS}
+_SCHEMA = Schema("contact", CONTACT_SETTINGS)
 
 
 def type_index(key):
@@ -399,24 +407,10 @@ class HookeParams:
 
 
 def resolve_knobs(knobs=None):
-    """Defaults overlaid with the user's contact knobs; unknown contact knobs are left for other layers."""
+    """Defaults overlaid with the user's contact settings, each checked (CONTACT_SETTINGS); other keys are left for
+    other layers."""
     k = dict(DEFAULT_KNOBS)
-    for key in DEFAULT_KNOBS:
-        if knobs and knobs.get(key) is not None:
-            k[key] = knobs[key]
-    for key in ("overlap_fraction", "impact_speed_factor", "steps_per_contact", "zeta_t_max"):
-        v = k[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
-            raise GransegError(f"knob '{key}' must be a positive number, got {v!r}; fix: e.g. "
-                               f"--knob {key}={DEFAULT_KNOBS[key]}")
-    if k["overlap_fraction"] >= 0.2:
-        raise GransegError(f"knob 'overlap_fraction' = {k['overlap_fraction']} is not a small overlap; "
-                           "fix: use a value below 0.2 (default 0.005)")
-    for key in ("impact_speed", "contact_time"):
-        v = k[key]
-        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0):
-            raise GransegError(f"knob '{key}' must be a positive number in SI units, got {v!r}; fix: remove it "
-                               "to use the overlap criterion")
+    k.update(_SCHEMA.subset(knobs))
     return k
 
 

@@ -6,7 +6,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
+import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from .engines import get_engine
@@ -25,7 +28,10 @@ def build_scene(case, scene_kind, n_periods=None):
 
 
 def run_key(case, engine_name, scene_kind, t_dagger, knobs, seed, n_periods, state):
-    """Hash of everything that determines a run's result (for reusing finished runs)."""
+    """Hash of everything that determines a run's result (for reusing finished runs); the size limits
+    (max_output_gb, max_spheres) do not change a result and are left out."""
+    from .engines.settings import COMMON
+    knobs = {k: v for k, v in (knobs or {}).items() if k not in {s.name for s in COMMON}}
     h = hashlib.sha256(json.dumps({"case": case.digest(), "engine": engine_name, "scene": scene_kind,
                                    "t_dagger": t_dagger, "knobs": knobs, "seed": seed, "n_periods": n_periods},
                                   sort_keys=True, default=str).encode())
@@ -35,24 +41,21 @@ def run_key(case, engine_name, scene_kind, t_dagger, knobs, seed, n_periods, sta
 
 
 def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, seed=12345, state=None,
-        n_periods=None, overwrite=False, progress=True, command=None, reuse=False):
+        n_periods=None, overwrite=False, progress=True, command=None, reuse=False, oversubscribe=False):
     """Simulate `case` with `engine` ("reference", "liggghts", "yade") for `t_dagger` (t U / Y; default the
     case's Table 2 value) and return the finished RunDir.
 
-    Everything that can be checked is checked before the run directory is created, so bad input leaves no output.
+    Everything that can be checked is checked before the run directory is created, so bad input leaves no output:
+    the settings (`knobs`, against the engine's declared schema), duration and seed, the cores asked for (setting
+    'np'; oversubscribe=True allows more than os.cpu_count()), the sphere count (setting 'max_spheres') and the
+    estimated output volume (setting 'max_output_gb'). A run far beyond a normal one states its estimate first.
     A failure marks the run "failed" with the message; frames written so far stay readable.
     reuse=True returns the run already in `out` if it finished with identical inputs (same run_key); otherwise
     the folder is replaced.
     """
-    eng = get_engine(engine) if isinstance(engine, str) else engine
-    eng.check_scene(scene_kind)
-    eng.check_available()
-    knobs = eng.resolve_knobs(knobs)
-    t_dagger = case.t_dagger if t_dagger is None else float(t_dagger)
-    if t_dagger <= 0:
-        raise GransegError(f"--duration must be > 0 (t-dagger = t U / Y), got {t_dagger}")
-    scene = build_scene(case, scene_kind, n_periods=n_periods)
-    duration_s = t_dagger * case.time_scale
+    pre = preflight(case, engine, scene_kind, t_dagger, knobs, seed, n_periods, state=state, progress=progress,
+                    oversubscribe=oversubscribe)
+    eng, knobs, scene, t_dagger, duration_s = pre.engine, pre.knobs, pre.scene, pre.t_dagger, pre.duration_s
     out = Path(out or f"runs/{case.name}-{eng.name}-{scene_kind}")
     if state is None:
         from .initial import make_initial_state
@@ -68,7 +71,8 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
         overwrite = True
     rd = RunDir.create(out, case=case, engine=eng.name, scene=scene, knobs=knobs, seed=seed, command=command,
                        engine_version=eng.version(), duration_s=duration_s, t_dagger=t_dagger, overwrite=overwrite)
-    rd.record["run_key"] = key
+    # the user's own settings (typed) beside the resolved ones, and the size estimate the run was admitted with
+    rd.update(run_key=key, knobs_set=pre.knobs_set, estimate=pre.estimate)
     t0 = time.perf_counter()
     try:
         state.save(rd.input_dir / "initial.npz")
@@ -86,3 +90,96 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
         raise
     rd.finish("complete", "", {"wall_time_s": time.perf_counter() - t0})
     return rd
+
+
+@dataclass
+class Preflight:
+    """What `preflight` checked and derived: the engine adapter, the user's settings (typed) and all settings
+    resolved, the scene, the duration (t-dagger and s) and the size estimate."""
+    engine: object
+    knobs_set: dict
+    knobs: dict
+    scene: object
+    t_dagger: float
+    duration_s: float
+    estimate: dict
+
+
+def preflight(case, engine, scene_kind="window", t_dagger=None, knobs=None, seed=12345, n_periods=None, state=None,
+              progress=True, oversubscribe=False):
+    """Every check of a run that needs no output folder: scene, settings, duration, seed, --periods, cores, engine
+    binary, sphere count and output volume (see `run`). Raises GransegError; returns a Preflight. Commands that
+    start several runs (cross-check, demo) call it for each before the first one starts."""
+    from .engines.settings import check_duration, check_seed
+    eng = get_engine(engine) if isinstance(engine, str) else engine
+    eng.check_scene(scene_kind)
+    knobs_set = eng.knobs_given(knobs)
+    knobs = eng.resolve_knobs(knobs)
+    t_dagger = case.t_dagger if t_dagger is None else check_duration(t_dagger)
+    check_seed(seed)
+    if n_periods is not None and (isinstance(n_periods, bool) or not isinstance(n_periods, int) or n_periods < 1):
+        raise GransegError(f"--periods = {n_periods!r} must be a whole number >= 1 (window length in common rod "
+                           "periods); fix: use e.g. --periods 1, or leave it out")
+    eng.check_cores(knobs, oversubscribe)
+    eng.check_available()
+    scene = build_scene(case, scene_kind, n_periods=n_periods)
+    duration_s = t_dagger * case.time_scale
+    est = check_size(eng, case, scene, _sphere_count(case, scene, state), duration_s, knobs, progress=progress)
+    return Preflight(eng, knobs_set, knobs, scene, t_dagger, duration_s, est)
+
+
+def _sphere_count(case, scene, state=None):
+    """Spheres of the run: the given state's, else the packing's target (computed without packing)."""
+    if state is not None:
+        return len(state.x)
+    from .initial import target_counts
+    (n_a, n_b), _ = target_counts(case, scene)
+    return int(n_a + n_b)
+
+
+#: a run beyond any of these states its estimate before it starts (a normal window run has ~700 spheres and takes
+#: a minute, a LIGGGHTS track run ~27 000 spheres and hours)
+NOTE_SPHERES, NOTE_TIME_S, NOTE_MEM_BYTES = 100_000, 24 * 3600.0, 4e9
+
+
+def check_size(eng, case, scene, n_spheres, duration_s, knobs, progress=True):
+    """Refuse a run past the sphere limit (setting 'max_spheres') or the output limit (setting 'max_output_gb'),
+    naming the estimate and the setting to change; print the estimate of a very large run. Returns the estimate
+    (dict: n_spheres, n_frames, output_bytes, mem_bytes, time_s where known)."""
+    name = eng.name
+    limit = knobs.get("max_spheres")
+    if limit is not None and n_spheres > limit:
+        raise GransegError(f"this run would hold {n_spheres:,} spheres, more than max_spheres = {limit:,} (a normal "
+                           f"window run holds ~700, a track run ~27,000); fix: lower the volume fractions or the "
+                           f"cell size in the case, or raise the limit with --set max_spheres={n_spheres}")
+    est = {"n_spheres": int(n_spheres), **eng.estimate(case, scene, n_spheres, duration_s, knobs)}
+    gb = est.get("output_bytes", 0.0) / 1e9
+    max_gb = knobs.get("max_output_gb")
+    if max_gb is not None and gb > max_gb:
+        knob = est.get("output_knob", "output_interval")
+        verb = "lower" if knob == "n_frames" else "raise"
+        raise GransegError(f"this run would write about {gb:.3g} GB ({est.get('n_frames', 0):,} frames of "
+                           f"{n_spheres:,} spheres), more than max_output_gb = {max_gb:g}; fix: {verb} the "
+                           f"setting '{knob}' (fewer frames), set vtk=false, or raise the limit with --set "
+                           f"max_output_gb={math.ceil(gb)}")
+    if progress and (n_spheres > NOTE_SPHERES or est.get("time_s", 0) > NOTE_TIME_S
+                     or est.get("mem_bytes", 0) > NOTE_MEM_BYTES):
+        print(f"granseg: note: {name} run of {n_spheres:,} spheres, {est.get('n_frames', 0):,} frames: about "
+              f"{_size(est.get('mem_bytes'))} of memory, {gb:.2g} GB of output"
+              + (f", {_duration(est['time_s'])} of simulation" if est.get("time_s") else "")
+              + " (estimates; see `granseg settings`)", file=sys.stderr, flush=True)
+    return est
+
+
+def _size(b):
+    if not b:
+        return "?"
+    return f"{b / 1e9:.2g} GB" if b >= 1e9 else f"{b / 1e6:.0f} MB"
+
+
+def _duration(s):
+    if s >= 86400:
+        return f"{s / 86400:.2g} days"
+    if s >= 3600:
+        return f"{s / 3600:.2g} h"
+    return f"{s / 60:.2g} min" if s >= 60 else f"{s:.0f} s"

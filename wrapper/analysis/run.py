@@ -136,8 +136,11 @@ def _base_meta(run, notes, times, t_min):
 
 
 def _knobs_set(record):
-    """The knobs the user changed (`--set K=V` / `--np` of the recorded command), for legends; the full resolved
-    set stays in "knobs"."""
+    """The knobs the user changed, for legends: the record's "knobs_set" (typed, written when the run was created);
+    for runs recorded before it existed, the `--set K=V` / `--np` of the recorded command. The full resolved set
+    stays in "knobs"."""
+    if isinstance(record.get("knobs_set"), dict):
+        return dict(record["knobs_set"])
     cmd = record.get("command") or []
     out = {}
     if isinstance(cmd, (list, tuple)):

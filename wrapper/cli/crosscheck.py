@@ -1,6 +1,8 @@
 """`granseg crosscheck CASE --engines reference,liggghts[,yade] [--duration TDAGGER]`."""
 from __future__ import annotations
 
+import math
+
 from ..cases import load_case
 from ..errors import GransegError
 from ._common import add_case_argument, parse_knobs
@@ -26,14 +28,29 @@ def register(sub):
 
 def _crosscheck(args):
     from ..crosscheck import crosscheck
-    case = load_case(args.case)
+    from ..engines.settings import check_duration, check_seed
+    from ..runner import preflight
+    check_duration(args.duration)
+    check_seed(args.seed)
+    if args.t_from is not None and not (math.isfinite(args.t_from) and 0 <= args.t_from < args.duration):
+        raise GransegError(f"--from = {args.t_from!r} must be a t-dagger in [0, --duration = {args.duration:g}); "
+                           "fix: use e.g. --from 10, or leave it out (second half of the runs)")
+    if args.slices < 2:
+        raise GransegError(f"--slices = {args.slices} must be >= 2 (slices across the gap); fix: use e.g. --slices 12")
     engines = [e.strip() for e in args.engines.split(",") if e.strip()]
     knobs = {}
     for k, v in parse_knobs(args.set).items():
         if "." not in k:
             raise GransegError(f"--set {k}={v}: name the engine, e.g. liggghts.{k}={v}")
         eng, key = k.split(".", 1)
+        if eng not in engines:
+            raise GransegError(f"--set {k}={v}: engine '{eng}' is not in --engines {','.join(engines)}; fix: use "
+                               f"one of {', '.join(f'{e}.{key}' for e in engines)}")
         knobs.setdefault(eng, {})[key] = v
+    case = load_case(args.case)
+    # every engine's settings, sizes and binary before the first run starts
+    for e in engines:
+        preflight(case, e, "window", args.duration, knobs.get(e), args.seed, progress=False)
     res = crosscheck(case, engines, args.duration, args.out or f"runs/crosscheck-{case.name}", knobs=knobs,
                      seed=args.seed, t_from_dagger=args.t_from, n_slices=args.slices, reuse=not args.no_reuse)
     for e, rd in res.runs.items():

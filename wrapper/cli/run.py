@@ -5,6 +5,7 @@ import os
 
 from ..cases import load_case
 from ..engines import engine_names
+from ..errors import GransegError
 from ._common import add_case_argument, parse_knobs
 
 
@@ -24,23 +25,35 @@ def register(sub):
     p.add_argument("--np", type=int, default=None,
                    help="MPI ranks (LIGGGHTS) / threads (YADE); default 1, and up to 2 for a LIGGGHTS track run "
                         "(measured 1.92x faster on 2 ranks, docs/benchmarks.md)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="engine setting (repeatable)")
+    p.add_argument("--oversubscribe", action="store_true",
+                   help="allow --np above this machine's core count (not needed with GRANSEG_*_COMMAND)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="engine setting (repeatable); `granseg settings ENGINE` lists them with defaults and ranges")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
     p.set_defaults(func=_run)
 
 
 def _run(args):
+    from ..engines import get_engine
+    from ..engines.settings import check_duration, check_seed
     from ..runner import run
-    case = load_case(args.case)
+    check_duration(args.duration)
+    check_seed(args.seed)
     knobs = parse_knobs(args.set)
     # the cheapest engine that can do the scene (docs/benchmarks.md, section 5)
     engine = args.engine or ("liggghts" if args.scene == "track" else "reference")
-    if args.np is None and engine == "liggghts" and args.scene == "track":
-        args.np = min(2, os.cpu_count() or 1)
     if args.np is not None:
+        if "np" not in get_engine(engine).schema:
+            raise GransegError(f"--np: engine '{engine}' runs on one core and has no ranks or threads to set; "
+                               "fix: remove --np")
+        if "np" in knobs:
+            raise GransegError("--np and --set np= both given; fix: give only one of them")
         knobs["np"] = args.np
+    elif engine == "liggghts" and args.scene == "track" and "np" not in knobs:
+        knobs["np"] = min(2, os.cpu_count() or 1)
+    case = load_case(args.case)
     rd = run(case, engine, scene_kind=args.scene, t_dagger=args.duration, out=args.out, knobs=knobs,
-             seed=args.seed, n_periods=args.periods, overwrite=args.overwrite)
+             seed=args.seed, n_periods=args.periods, overwrite=args.overwrite, oversubscribe=args.oversubscribe)
     st = rd.record.get("stats", {})
     print(f"{rd.path}: {rd.status}, {rd.n_frames} frames, wall time {st.get('wall_time_s', float('nan')):.1f} s")
     return 0

@@ -22,8 +22,8 @@ class Engine:
     command_env = None          # environment variable overriding the command line
     default_command = None      # e.g. "liggghts"
     install_hint = ""           # how to install the binary
-    #: tunable settings with their defaults; `resolve_knobs` rejects unknown names
-    default_knobs: dict = {}
+    #: declared settings (list of wrapper.engines.settings.Setting); `resolve_knobs` validates through them
+    settings: list = []
 
     # ---- command line ----
     def command(self):
@@ -47,23 +47,50 @@ class Engine:
         """Engine version string for the run record."""
         return ""
 
+    @property
+    def schema(self):
+        """The engine's declared settings plus the limits every engine has (wrapper.engines.settings)."""
+        from .settings import COMMON, merged
+        return merged(self.name, self.settings, COMMON)
+
+    @property
+    def default_knobs(self):
+        return self.schema.defaults()
+
     def resolve_knobs(self, knobs=None):
-        """Defaults updated by `knobs`; an unknown knob is an error naming the known ones."""
-        out = dict(self.default_knobs)
-        for k, v in (knobs or {}).items():
-            if k not in out:
-                raise GransegError(f"engine '{self.name}' has no setting '{k}'; known settings: "
-                                   f"{', '.join(sorted(out)) or 'none'}")
-            default = out[k]
-            if isinstance(default, bool) and isinstance(v, str):
-                v = v.lower() in ("1", "true", "yes", "on")
-            elif isinstance(default, (int, float)) and not isinstance(default, bool) and isinstance(v, str):
-                try:
-                    v = type(default)(float(v)) if isinstance(default, int) and float(v).is_integer() else float(v)
-                except ValueError:
-                    raise GransegError(f"engine '{self.name}' setting '{k}' needs a number, got {v!r}") from None
-            out[k] = v
-        return out
+        """Every setting, typed: the declared defaults updated by `knobs` (strings from `--set` or Python values),
+        each checked against its declaration, then the engine's cross-checks (`check_knobs`). An unknown name is an
+        error naming the nearest known one. Everything that can be checked without the case is checked here."""
+        k = self.schema.resolve(knobs)
+        self.check_knobs(k)
+        return k
+
+    def knobs_given(self, knobs=None):
+        """The user's settings only, converted and checked (the run record's `knobs_set`)."""
+        return self.schema.check(knobs)
+
+    def check_knobs(self, knobs):
+        """Checks that involve several settings; raise GransegError naming them. `knobs` is resolved."""
+
+    def uses_own_launcher(self):
+        """True when the user gives the engine's command through `command_env` (e.g. srun on a cluster)."""
+        return bool(self.command_env and os.environ.get(self.command_env, "").strip())
+
+    def check_cores(self, knobs, oversubscribe=False):
+        """Refuse more ranks/threads (setting 'np') than this machine's cores unless `oversubscribe`; no check when
+        the user's own launcher is given through `command_env` (it places the ranks)."""
+        n = knobs.get("np")
+        cores = os.cpu_count() or 1
+        if n is None or oversubscribe or self.uses_own_launcher() or int(n) <= cores:
+            return
+        raise GransegError(f"--np {n} (setting 'np') is more than the {cores} cores of this machine: the ranks would "
+                           f"share cores and run slower; fix: use --np {cores} or fewer, or pass --oversubscribe to "
+                           f"run anyway (or give your launcher in {self.command_env})")
+
+    def estimate(self, case, scene, n_spheres, duration_s, knobs):
+        """Size of a run before it starts: dict with n_frames, output_bytes (frames + VTK files) and, where the
+        engine's speed is known, time_s (wall time on one core) and mem_bytes. Engines refine this."""
+        return {}
 
     def check_scene(self, scene_kind):
         if scene_kind not in self.scenes:

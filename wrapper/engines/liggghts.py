@@ -22,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..contact import TYPE_KEYS, N_TYPES, DEFAULT_KNOBS as CONTACT_KNOBS, hooke_parameters, psi1_crossover, type_index
+from ..contact import TYPE_KEYS, N_TYPES, hooke_parameters, psi1_crossover, type_index
 from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
 from .base import Engine
+from .settings import Schema, Setting
 
 DONE_MARKER = "GRANSEG_DECK_COMPLETE"   # printed by the last line of every deck (templates/liggghts/_done.j2)
 MPI_LAUNCHERS = ("mpirun", "mpiexec", "srun", "aprun", "orterun")
@@ -462,83 +463,48 @@ def run_impacts(case, psi1_values=(0.1, 0.25, 0.4), knobs=None, workdir="impacts
 
 
 # ---------------------------------------------------------------- periodic window
-#: window/engine knobs and defaults (the contact knobs of wrapper.contact.DEFAULT_KNOBS come on top)
-WINDOW_KNOBS = {
-    "np": 1,                    # MPI ranks
-    "output_interval": None,    # time between frames [s]; default output_dtdagger * Y / U
-    "output_dtdagger": 0.5,     # time between frames in units of Y / U [-]
-    "vtk": True,                # write LIGGGHTS .vtu/.vtk dumps of grains and meshes
-    "vtk_every_frames": 10,     # one VTK dump every this many frames
-    "restart_every_frames": 20,  # one restart file every this many frames
-    "residual_accel": "0 0 0",  # constant residual acceleration ax ay az [m/s^2] (KC-135 ~ 0.1), off by default
-    "residual_jitter": 0.0,     # amplitude of a sinusoidal g-jitter [m/s^2] (KC-135: +-0.1), off by default
-    "residual_jitter_period": 1.0,   # its period [s]
-    "residual_jitter_dir": "0 1 0",  # its direction (normalised), default across the gap
-    "skin": 0.5,                # neighbour skin in units of the larger radius [-]
-    "timeout": None,            # wall-clock limit of one LIGGGHTS run [s]
-    "mesh_n_arc": 8,            # facets per rod half circle (wrapper.geometry.mesh)
-    "window_chain": "moving",   # "moving" (move/mesh) or "static" (cost baseline for benchmarks; bed not driven)
-}
-
-
-def _vector3(v, name):
-    if isinstance(v, str):
-        v = v.replace(",", " ").split()
-    try:
-        g = tuple(float(x) for x in v)
-    except (TypeError, ValueError):
-        g = ()
-    if len(g) != 3:
-        raise GransegError(f"knob '{name}' = {v!r} must be three numbers 'ax ay az' [m/s^2]; "
-                           f"fix: e.g. --set {name}='0 0.1 0'")
-    return g
-
-
-def _pos_number(k, name, integer=False):
-    v = k[name]
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        raise GransegError(f"knob '{name}' = {k[name]!r} must be a positive number; fix: e.g. "
-                           f"--set {name}={WINDOW_KNOBS.get(name)}") from None
-    if not v > 0 or (integer and v != int(v)):
-        raise GransegError(f"knob '{name}' = {k[name]!r} must be a positive {'whole ' if integer else ''}number; "
-                           f"fix: e.g. --set {name}={WINDOW_KNOBS.get(name)}")
-    return int(v) if integer else v
+#: settings both LIGGGHTS scenes read (the track deck, liggghts_track.py, imports these declarations)
+SHARED_SETTINGS = [
+    Setting("output_interval", "float", None, "time between frames; default output_dtdagger x Y / U", "s", gt=0,
+            optional=True),
+    Setting("output_dtdagger", "float", 0.5, "time between frames in units of Y / U", gt=0),
+    Setting("vtk", "bool", True, "write VTK (.vtu/.vtk) dumps of grains and meshes"),
+    Setting("vtk_every_frames", "int", 10, "one VTK dump every this many frames", ge=1),
+    Setting("residual_accel", "vector3", (0.0, 0.0, 0.0),
+            "constant residual acceleration 'ax ay az' on the grains (KC-135 ~ 0.1), off by default", "m/s^2"),
+    Setting("skin", "float", 0.5, "neighbour skin in units of the larger radius", gt=0),
+    Setting("mesh_n_arc", "int", 8, "facets per rod half circle in the STL meshes", ge=2),
+]
+#: settings of the window deck (this module); the contact settings (wrapper.contact) and, when available, the
+#: track-only settings (liggghts_track.TRACK_SETTINGS) come on top
+WINDOW_SETTINGS = [
+    Setting("np", "int", 1, "MPI ranks (--np); at most the machine's cores unless --oversubscribe", ge=1),
+    *SHARED_SETTINGS,
+    Setting("restart_every_frames", "int", 20, "one restart file every this many frames", ge=1),
+    Setting("residual_jitter", "float", 0.0, "amplitude of a sinusoidal g-jitter (KC-135: +-0.1), off by default",
+            "m/s^2", ge=0),
+    Setting("residual_jitter_period", "float", 1.0, "period of the g-jitter", "s", gt=0),
+    Setting("residual_jitter_dir", "vector3", (0.0, 1.0, 0.0),
+            "direction of the g-jitter 'dx dy dz' (normalised), default across the gap"),
+    Setting("timeout", "float", None, "wall-clock limit of one LIGGGHTS run; default none", "s", gt=0,
+            optional=True),
+    Setting("window_chain", "choice", "moving",
+            "moving (move/mesh) or static (cost baseline for benchmarks; the bed is not driven)",
+            choices=("moving", "static")),
+]
+WINDOW_KNOBS = {s.name: s.default for s in WINDOW_SETTINGS}
+#: measured speed on one rank (README, Test II window at dt = tc/50): particle-steps per wall second
+RATE_PARTICLE_STEPS = 8.0e6
+_WINDOW_SCHEMA = Schema("liggghts", WINDOW_SETTINGS)
 
 
 def resolve_window_knobs(knobs=None):
-    """WINDOW_KNOBS overlaid with `knobs` (other keys ignored), converted and validated."""
+    """WINDOW_KNOBS overlaid with `knobs` (other keys ignored), each checked against WINDOW_SETTINGS."""
     k = dict(WINDOW_KNOBS)
-    for key in WINDOW_KNOBS:
-        if knobs and knobs.get(key) is not None:
-            k[key] = knobs[key]
-    k["np"] = _pos_number(k, "np", integer=True)
-    for name in ("output_dtdagger", "skin"):
-        k[name] = _pos_number(k, name)
-    for name in ("vtk_every_frames", "restart_every_frames", "mesh_n_arc"):
-        k[name] = _pos_number(k, name, integer=True)
-    for name in ("output_interval", "timeout"):
-        if k[name] is not None:
-            k[name] = _pos_number(k, name)
-    if isinstance(k["vtk"], str):
-        k["vtk"] = k["vtk"].lower() in ("1", "true", "yes", "on")
-    k["residual_accel"] = _vector3(k["residual_accel"], "residual_accel")
-    k["residual_jitter_dir"] = _vector3(k["residual_jitter_dir"], "residual_jitter_dir")
-    try:
-        k["residual_jitter"] = float(k["residual_jitter"])
-    except (TypeError, ValueError):
-        raise GransegError(f"knob 'residual_jitter' = {k['residual_jitter']!r} must be an amplitude in m/s^2; "
-                           "fix: e.g. --set residual_jitter=0.1") from None
-    if k["residual_jitter"] < 0:
-        raise GransegError("knob 'residual_jitter' must be >= 0 (an amplitude); fix: e.g. --set residual_jitter=0.1")
-    k["residual_jitter_period"] = _pos_number(k, "residual_jitter_period")
+    k.update(_WINDOW_SCHEMA.subset(knobs))
     if k["residual_jitter"] > 0 and not np.linalg.norm(k["residual_jitter_dir"]) > 0:
-        raise GransegError("knob 'residual_jitter_dir' must be a non-zero vector; fix: e.g. --set "
-                           "residual_jitter_dir='0 1 0'")
-    if k["window_chain"] not in ("moving", "static"):
-        raise GransegError(f"knob 'window_chain' = {k['window_chain']!r}; fix: use 'moving' (default) or 'static' "
-                           "(benchmark baseline only)")
+        raise GransegError("setting 'residual_jitter_dir' must be a non-zero vector when residual_jitter > 0; "
+                           "fix: e.g. --set residual_jitter_dir='0 1 0'")
     return k
 
 
@@ -709,27 +675,39 @@ class LiggghtsEngine(Engine):
     install_hint = "`apt-get install liggghts` (Debian/Ubuntu package; LIGGGHTS-PUBLIC 3.8)"
 
     @property
-    def default_knobs(self):
+    def settings(self):
+        from ..contact import CONTACT_SETTINGS
         lt = _track_module()
-        k = dict(lt.DEFAULT_KNOBS) if lt else {}
-        k.update(WINDOW_KNOBS)
-        k.update(CONTACT_KNOBS)
-        return k
+        return [*WINDOW_SETTINGS, *(lt.TRACK_SETTINGS if lt else []), *CONTACT_SETTINGS]
 
     def check_available(self):
         check_binary(base_command())
 
-    def resolve_knobs(self, knobs=None):
-        """Defaults updated by `knobs`, with every window, contact and track knob validated now, so bad input fails
-        before the runner creates the run directory."""
-        k = super().resolve_knobs(knobs)
+    def check_knobs(self, k):
+        """Cross-checks of the window and track layers (each setting itself is checked by the schema)."""
         resolve_window_knobs(k)
-        from ..contact import resolve_knobs as resolve_contact
-        resolve_contact(_contact_knobs(k))
         lt = _track_module()
         if lt:
             lt.resolve_track_knobs(k)
-        return k
+
+    def estimate(self, case, scene, n_spheres, duration_s, knobs):
+        """Frames, output bytes, memory and wall time of a run before it starts. Sizes measured on a Test II
+        window (708 spheres) per frame: dump 99 B/sphere + frame file 92 B/sphere; per VTK dump 225 B/sphere + 34 kB
+        of meshes; per restart 330 B/sphere. Time from the measured rate (RATE_PARTICLE_STEPS on one rank, 1.92x on
+        two) at the contact model's dt (wrapper.contact.hooke_parameters, which also checks the contact settings
+        against the case now). Memory: about 2 kB/sphere plus 0.3 GB for granseg itself (not measured per sphere)."""
+        dt = hooke_parameters(case, _contact_knobs(knobs)).dt
+        interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
+        n_frames = int(math.floor(duration_s / interval * (1 + 1e-12))) + 2
+        n_vtk = n_frames // knobs["vtk_every_frames"] + 1 if knobs["vtk"] else 0
+        n_restart = n_frames // knobs.get("restart_every_frames", 20) + 1
+        out = n_frames * (191.0 * n_spheres + 2000) + n_vtk * (225.0 * n_spheres + 34e3) + n_restart * 330.0 * n_spheres
+        ranks = max(1, int(knobs.get("np") or 1))
+        speedup = 1.0 if ranks == 1 else 0.96 * ranks
+        time_s = n_spheres * duration_s / dt / (RATE_PARTICLE_STEPS * speedup)
+        knob = "output_interval" if knobs["output_interval"] else "output_dtdagger"
+        return dict(n_frames=n_frames, output_bytes=out, output_knob=knob, mem_bytes=0.3e9 + 2e3 * n_spheres,
+                    time_s=time_s, dt_s=dt)
 
     def version(self):
         return liggghts_version()
@@ -980,17 +958,6 @@ def _track_module():
 
 
 def _contact_knobs(knobs):
-    """The contact knobs among `knobs`, strings converted to numbers."""
-    out = {}
-    for key in CONTACT_KNOBS:
-        v = (knobs or {}).get(key)
-        if v is None:
-            continue
-        if isinstance(v, str):
-            try:
-                v = float(v)
-            except ValueError:
-                raise GransegError(f"knob '{key}' = {v!r} must be a number; fix: e.g. --set "
-                                   f"{key}={CONTACT_KNOBS[key] or 1e-5}") from None
-        out[key] = v
-    return out
+    """The contact settings among `knobs` (None values dropped), converted and checked."""
+    from ..contact import _SCHEMA
+    return _SCHEMA.subset(knobs)

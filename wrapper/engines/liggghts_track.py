@@ -47,32 +47,36 @@ import numpy as np
 
 from ..errors import CaseError, GransegError
 from ..geometry.track import loop_frame, track_scene
-from .liggghts import read_dump  # one `dump custom` parser for both scenes
+from .liggghts import SHARED_SETTINGS, read_dump  # one `dump custom` parser for both scenes
+from .settings import Schema, Setting
 
 __all__ = [
-    "CHAIN_DESIGNS", "DEFAULT_KNOBS", "ChainLoop", "chain_loop", "pitch_steps", "resolve_track_knobs",
+    "CHAIN_DESIGNS", "DEFAULT_KNOBS", "TRACK_SETTINGS", "ChainLoop", "chain_loop", "pitch_steps", "resolve_track_knobs",
     "render_track_deck", "sphere_column_ridge", "TrackDeckInfo",
 ]
 
 CHAIN_DESIGNS = ("spheres", "sections", "static")
 
-#: Track-deck knobs and their defaults (units in the comments).
-DEFAULT_KNOBS = {
-    "chain": "spheres",           # chain design: "spheres" | "sections" | "static" (cost baseline, does not move)
-    "sphere_spacing": 0.25,       # centre spacing of the frozen spheres of a rod column, in rod diameters d [-]
-    "mesh_n_arc": 8,              # facets per rod half circle in STL meshes (wrapper.geometry.mesh) [-]
-    "residual_accel": "0 0 0",    # residual (KC-135 jitter) acceleration ax ay az on the grains [m/s^2], off by default
-    "output_interval": None,      # time between particle dumps [s]; default output_dtdagger * Y / U
-    "output_dtdagger": 0.5,       # time between particle dumps in units of Y / U [-]
-    "chain_dump_interval": None,  # time between chain-position dumps [s]; default output_interval
-    "vtk": True,                  # also write VTK (.vtu) particle dumps
-    "vtk_every_frames": 10,       # one VTK dump every this many particle dumps [-]
-    "skin": 0.5,                  # neighbour skin, in radii of the larger species [-]
-    "lost": "error",              # what LIGGGHTS does with a grain that leaves the box: "error" | "warn"
-    "thermo_every": 1000,         # thermo output every N steps [-]
-    "restart_every_pitches": 200,  # restart file every this many pitch times (0: only at the end) [-]
-    "restart_from": None,         # restart file track_<step>.restart to continue from (written by this deck)
-}
+#: settings only the track deck reads; with the shared ones (liggghts.SHARED_SETTINGS) they make TRACK_SETTINGS
+TRACK_ONLY_SETTINGS = [
+    Setting("chain", "choice", "spheres",
+            "chain design: spheres | sections | static (cost baseline, does not move)", choices=CHAIN_DESIGNS),
+    Setting("sphere_spacing", "float", 0.25,
+            "centre spacing of the frozen spheres of a rod column, in rod diameters d (ridges grow as spacing^2)",
+            gt=0, le=0.5),
+    Setting("chain_dump_interval", "float", None, "time between chain-position dumps; default output_interval",
+            "s", gt=0, optional=True),
+    Setting("lost", "choice", "error", "what LIGGGHTS does with a grain that leaves the box: error | warn",
+            choices=("error", "warn")),
+    Setting("thermo_every", "int", 1000, "thermo output every this many steps", ge=1),
+    Setting("restart_every_pitches", "int", 200, "restart file every this many pitch times (0: only at the end)",
+            ge=0),
+    Setting("restart_from", "text", None, "restart file track_<step>.restart to continue from (written by this "
+            "deck)", optional=True),
+]
+TRACK_SETTINGS = [*SHARED_SETTINGS, *TRACK_ONLY_SETTINGS]
+DEFAULT_KNOBS = {s.name: s.default for s in TRACK_SETTINGS}
+_TRACK_SCHEMA = Schema("liggghts", TRACK_SETTINGS)
 
 # LIGGGHTS types (1-based), as in wrapper.contact.TYPE_KEYS
 T_A, T_B, T_BUMPS, T_CHAIN, T_CAMERA, T_FAR = 1, 2, 3, 4, 5, 6
@@ -235,44 +239,10 @@ def base_reachable(d, s, r):
 
 
 def resolve_track_knobs(knobs=None):
-    """DEFAULT_KNOBS overlaid with the track knobs in `knobs` (other keys are left for other layers); validated."""
+    """DEFAULT_KNOBS overlaid with the track settings in `knobs` (other keys are left for other layers), each
+    checked against TRACK_SETTINGS."""
     k = dict(DEFAULT_KNOBS)
-    for key in DEFAULT_KNOBS:
-        if knobs and key in knobs and knobs[key] is not None:
-            k[key] = knobs[key]
-    if k["chain"] not in CHAIN_DESIGNS:
-        raise GransegError(f"knob 'chain' = {k['chain']!r} is not a chain design; fix: use one of "
-                           f"{', '.join(CHAIN_DESIGNS)} (e.g. --knob chain=spheres)")
-    sp = k["sphere_spacing"]
-    if isinstance(sp, bool) or not isinstance(sp, (int, float)) or not 0.0 < sp <= 0.5:
-        raise GransegError(f"knob 'sphere_spacing' = {sp!r} must be in (0, 0.5] rod diameters (ridges grow as "
-                           "spacing^2, the number of chain spheres as 1/spacing); fix: e.g. --knob sphere_spacing=0.25")
-    for key in ("mesh_n_arc", "vtk_every_frames", "thermo_every", "restart_every_pitches"):
-        v = k[key]
-        lo = {"mesh_n_arc": 2, "restart_every_pitches": 0}.get(key, 1)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v or v < lo:
-            raise GransegError(f"knob '{key}' = {v!r} must be a whole number >= {lo}; "
-                               f"fix: e.g. --knob {key}={DEFAULT_KNOBS[key]}")
-        k[key] = int(v)
-    g = k["residual_accel"]
-    if isinstance(g, str):
-        g = [float(v) for v in g.replace(",", " ").split()]
-    try:
-        g = tuple(float(v) for v in g)
-    except TypeError:
-        g = ()
-    if len(g) != 3:
-        raise GransegError(f"knob 'residual_accel' = {k['residual_accel']!r} must be three numbers ax ay az "
-                           "[m/s^2]; fix: e.g. --knob residual_accel='0 0.1 0'")
-    k["residual_accel"] = g
-    if k["lost"] not in ("error", "warn"):
-        raise GransegError(f"knob 'lost' = {k['lost']!r}; fix: use 'error' (default) or 'warn'")
-    for key in ("output_interval", "chain_dump_interval", "output_dtdagger"):
-        v = k[key]
-        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0):
-            raise GransegError(f"knob '{key}' = {v!r} must be a positive time [s]; fix: e.g. 0.002, or drop it")
-    if not k["skin"] > 0:
-        raise GransegError(f"knob 'skin' = {k['skin']!r} must be positive (radii); fix: e.g. 0.5")
+    k.update(_TRACK_SCHEMA.subset(knobs))
     return k
 
 

@@ -17,28 +17,46 @@ import numpy as np
 
 from ..errors import EngineError, GransegError, InstabilityError
 from .base import Engine
+from .settings import Setting
+
+try:   # the kernel's defaults: their one home
+    from reference_dem.simulate import OVERLAP_LIMIT, OVERLAP_TOLERANCE
+except ImportError:   # numba missing: the settings can still be listed; check_available names the fix
+    OVERLAP_LIMIT, OVERLAP_TOLERANCE = 0.1, 0.01
 
 #: case wall keys in the order of reference_dem.WALL_KEYS (stationary rods, chain rods, camera wall, far wall)
 CASE_WALL_KEYS = ("bumps", "chain", "camera_side", "far_side")
 
-DEFAULT_KNOBS = {
-    "overlap_tolerance": 0.01,    # largest overlap per step / smaller radius: sets dt = tol r_small / g_max
-    "skin": 1.0,                  # Verlet skin / smaller radius (1.0-1.5 fastest on Test II, see docs)
-    "output_dtdagger": 0.5,       # time between frames in t-dagger units (t U / Y)
-    "output_interval": 0.0,       # time between frames [s]; 0 = use output_dtdagger
-    "vtk": True,                  # write vtk/particles_NNNNNN.vtu
-    "vtk_every_frames": 1,        # one VTK file every this many frames
-    "gravity_x": 0.0,             # residual gravity [m/s^2] (window axes), off by default
-    "gravity_y": 0.0,
-    "gravity_z": 0.0,
-    "overlap_fail_factor": 4.0,   # stop when an overlap exceeds this multiple of overlap_tolerance (healthy runs
-                                  # peak at 1-2x over t+ 250; Test I with e = 0.2 clusters at 5x)
-    "overlap_limit": 0.1,         # ... or this fraction of the smaller radius, whatever the tolerance (hard spheres)
-    "collapse_rate": 0.3,         # stop above this many collisions per sphere per step (inelastic collapse)
-    "speed_limit_U": 20.0,        # stop when a sphere is faster than this multiple of U (energy without source)
-    "backtrack": True,            # resolve impacts as at first touch (exact binary impacts); false: at the overlap
-    "side_walls": True,           # false: no flat walls at z = +-Z/2; z periodic with period Z
-}
+#: the reference DEM's settings (`--set KEY=VALUE`); DEFAULT_KNOBS is derived from them
+SETTINGS = [
+    Setting("overlap_tolerance", "float", OVERLAP_TOLERANCE,
+            "largest overlap per step / smaller radius; sets dt = tol r_small / g_max (smaller: slower, safer)",
+            gt=0, lt=0.5),
+    Setting("skin", "float", 1.0, "Verlet skin / smaller radius (1.0-1.5 fastest on Test II)", gt=0),
+    Setting("output_dtdagger", "float", 0.5, "time between frames in t-dagger units (t U / Y)", gt=0),
+    Setting("output_interval", "float", 0.0, "time between frames; 0: use output_dtdagger", "s", ge=0),
+    Setting("vtk", "bool", True, "write vtk/particles_NNNNNN.vtu"),
+    Setting("vtk_every_frames", "int", 1, "one VTK file every this many frames", ge=1),
+    Setting("gravity_x", "float", 0.0, "residual gravity along x (window axes), off by default", "m/s^2"),
+    Setting("gravity_y", "float", 0.0, "residual gravity along y (across the gap)", "m/s^2"),
+    Setting("gravity_z", "float", 0.0, "residual gravity along z (across the cell depth)", "m/s^2"),
+    # healthy runs peak at 1-2x over t+ 250; Test I with e = 0.2 clusters at 5x
+    Setting("overlap_fail_factor", "float", 4.0,
+            "stop when an overlap exceeds this multiple of overlap_tolerance", gt=1),
+    Setting("overlap_limit", "float", OVERLAP_LIMIT,
+            "... or this fraction of the smaller radius, whatever the tolerance (hard spheres)", gt=0, lt=1),
+    Setting("collapse_rate", "float", 0.3, "stop above this many collisions per sphere per step (inelastic collapse)",
+            gt=0),
+    Setting("speed_limit_U", "float", 20.0, "stop when a sphere is faster than this multiple of U", gt=0),
+    Setting("backtrack", "bool", True, "resolve impacts as at first touch (exact binary impacts); false: at the overlap"),
+    Setting("side_walls", "bool", True, "flat walls at z = +-Z/2; false: z periodic with period Z"),
+]
+DEFAULT_KNOBS = {s.name: s.default for s in SETTINGS}
+
+#: measured speed of the kernel (README, Test II window on one core): particle-steps per second and the mean time
+#: step at overlap_tolerance 0.01 [s]; dt scales as tolerance x smaller radius / speed
+RATE_PARTICLE_STEPS = 1.7e7
+TEST_II_DT, TEST_II_R_SMALL, TEST_II_U = 28e-6, 0.0016, 0.9
 
 
 def impact_tables(case):
@@ -69,36 +87,10 @@ def _regular_phase(axes, pitch, Lx, name):
     return float(axes[0])
 
 
-def _knob_number(knobs, name, positive=True):
-    val = knobs[name]
-    try:
-        val = float(val)
-    except (TypeError, ValueError):
-        raise GransegError(f"reference setting '{name}' needs a number, got {val!r}") from None
-    if not math.isfinite(val) or (positive and val <= 0):
-        raise GransegError(f"reference setting '{name}' must be a finite{' positive' if positive else ''} number, "
-                           f"got {val!r}; default {DEFAULT_KNOBS[name]}")
-    return val
-
-
 def check_knobs(knobs):
-    """Validate the knobs; returns them with numbers as floats. Errors name the setting and its default."""
-    out = dict(knobs)
-    tol = _knob_number(out, "overlap_tolerance")
-    if tol >= 0.5:
-        raise GransegError(f"reference setting 'overlap_tolerance' = {tol} is too large: it is a fraction of the "
-                           f"smaller radius (overlap per step); use e.g. {DEFAULT_KNOBS['overlap_tolerance']}")
-    for k in ("skin", "output_dtdagger", "overlap_fail_factor", "overlap_limit", "collapse_rate", "speed_limit_U"):
-        out[k] = _knob_number(out, k)
-    for k in ("output_interval", "gravity_x", "gravity_y", "gravity_z"):
-        out[k] = _knob_number(out, k, positive=False)
-    if out["output_interval"] < 0:
-        raise GransegError("reference setting 'output_interval' must be >= 0 s (0: use output_dtdagger)")
-    if out["overlap_fail_factor"] <= 1:
-        raise GransegError("reference setting 'overlap_fail_factor' must be > 1 (a multiple of overlap_tolerance)")
-    out["vtk_every_frames"] = max(1, int(out["vtk_every_frames"]))
-    out["overlap_tolerance"] = tol
-    return out
+    """Every reference setting validated (wrapper.engines.settings); unknown names are errors."""
+    from .settings import COMMON, merged
+    return merged("reference", SETTINGS, COMMON).resolve(knobs)
 
 
 def output_times(duration_s, interval):
@@ -151,7 +143,7 @@ def window_arrays(case, scene, state):
 class ReferenceEngine(Engine):
     name = "reference"
     scenes = ("window",)
-    default_knobs = dict(DEFAULT_KNOBS)
+    settings = SETTINGS
 
     def check_available(self):
         try:
@@ -166,6 +158,21 @@ class ReferenceEngine(Engine):
             raise GransegError(f"engine 'reference' simulates the periodic window only, not the '{scene_kind}' "
                                "scene; use --scene window, or --engine liggghts for the whole track")
 
+    def estimate(self, case, scene, n_spheres, duration_s, knobs):
+        """Frames, output bytes, memory and wall time of a run before it starts. Sizes measured on Test II (708
+        spheres): a frame file 92 B/sphere, a VTK file 100 B/sphere, peak memory 0.38 GB (mostly numba); time from
+        the kernel's measured rate (RATE_PARTICLE_STEPS at mean dt 28 us), dt scaled with tolerance x radius / U."""
+        interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
+        n_frames = int(math.floor(duration_s / interval * (1 + 1e-12))) + 2
+        n_vtk = n_frames // knobs["vtk_every_frames"] + 1 if knobs["vtk"] else 0
+        out = n_frames * (92.0 * n_spheres + 1200) + n_vtk * (100.0 * n_spheres + 2000)
+        r_small = min(s.radius for s in case.species)
+        dt = TEST_II_DT * (knobs["overlap_tolerance"] / 0.01) * (r_small / TEST_II_R_SMALL) * (TEST_II_U / case.U)
+        time_s = n_spheres * duration_s / dt / RATE_PARTICLE_STEPS
+        knob = "output_interval" if knobs["output_interval"] else "output_dtdagger"
+        return dict(n_frames=n_frames, output_bytes=out, output_knob=knob, mem_bytes=0.4e9 + 2e3 * n_spheres,
+                    time_s=time_s, dt_s=dt)
+
     def version(self):
         import numba
         return f"reference_dem (numba {numba.__version__})"
@@ -175,7 +182,7 @@ class ReferenceEngine(Engine):
         """Map the case, window scene and initial state onto reference_dem arrays (input/reference_input.npz)."""
         if getattr(scene, "kind", None) != "window":
             self.check_scene(getattr(scene, "kind", "?"))
-        knobs = check_knobs(self.resolve_knobs(knobs))
+        knobs = self.resolve_knobs(knobs)
         a, geom = window_arrays(case, scene, state)
         interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
         times = output_times(duration_s, interval)

@@ -39,6 +39,7 @@ from scipy.optimize import brentq
 from .. import contact as _contact
 from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
 from .base import Engine
+from .settings import Setting
 
 __all__ = ["YadeEngine", "YadePair", "yade_contact_table", "yade_pair_settings", "replica_impact",
            "viscel_constants", "render_template", "YADE_MATERIALS"]
@@ -508,18 +509,41 @@ class YadeEngine(Engine):
     command_env = "GRANSEG_YADE_COMMAND"
     default_command = "yade"
     install_hint = "apt-get install yade (Debian/Ubuntu package 'yade')"
-    default_knobs = {
-        **_contact.DEFAULT_KNOBS,
-        "np": 1,                  # YADE threads (-j N)
-        "n_frames": 100,          # output frames over the run (ignored if output_interval is set)
-        "output_interval": None,  # time between frames [s]
-        "rod_strips": 16,         # facet strips per rod half-circle (edges on the cylinder)
-        "rod_calibration": True,  # correct rod-pair settings on YADE impacts before the run (about 12 s)
-        "verlet_fraction": 0.1,   # collider bound enlargement / smallest radius (YADE's default 0.5 is 5x slower)
-        "panel_fraction": 0.45,   # wall panel length / Lx (must stay below 0.5: YADE's periodic collider)
-        "vtk": True,              # write vtk/particles_NNNNNN.vtu for each frame
-        "max_overlap_fraction": 0.2,  # abort if any overlap exceeds this fraction of the smaller radius
-    }
+    settings = [
+        *_contact.CONTACT_SETTINGS,
+        Setting("np", "int", 1, "YADE threads (-j N, --np); at most the machine's cores unless --oversubscribe",
+                ge=1),
+        Setting("n_frames", "int", 100, "output frames over the run (ignored if output_interval is set)", ge=1),
+        Setting("output_interval", "float", None, "time between frames; default duration / n_frames", "s", gt=0,
+                optional=True),
+        Setting("rod_strips", "int", 16, "facet strips per rod half-circle (edges on the cylinder)", ge=1),
+        Setting("rod_calibration", "bool", True,
+                "correct rod-pair settings on YADE impacts before the run (about 12 s, cached)"),
+        # YADE's default 0.5 is 5x slower
+        Setting("verlet_fraction", "float", 0.1, "collider bound enlargement / smallest radius", gt=0, le=1),
+        Setting("panel_fraction", "float", 0.45,
+                "wall panel length / Lx (below 0.5: YADE's periodic collider)", gt=0, lt=0.5),
+        Setting("vtk", "bool", True, "write vtk/particles_NNNNNN.vtu for each frame"),
+        Setting("max_overlap_fraction", "float", 0.2,
+                "abort if any overlap exceeds this fraction of the smaller radius", gt=0),
+    ]
+    default_knobs = {s.name: s.default for s in settings}
+
+    def estimate(self, case, scene, n_spheres, duration_s, knobs):
+        """Frames, output bytes, memory and wall time before a run starts: a frame file 92 B/sphere, YADE's own
+        frame file ~100 B/sphere, a VTK file 100 B/sphere; time at the measured 2.7e6 particle-steps/s (README,
+        one thread) and the contact model's dt (which also checks the contact settings against the case now);
+        memory about 3 kB/sphere plus 0.3 GB (not measured per sphere)."""
+        dt = _contact.hooke_parameters(case, knobs).dt
+        if knobs["output_interval"]:
+            n_frames = int(duration_s / knobs["output_interval"]) + 2
+        else:
+            n_frames = knobs["n_frames"] + 1
+        out = n_frames * ((192.0 + (100.0 if knobs["vtk"] else 0.0)) * n_spheres + 2000)
+        time_s = n_spheres * duration_s / dt / 2.7e6
+        knob = "output_interval" if knobs["output_interval"] else "n_frames"
+        return dict(n_frames=n_frames, output_bytes=out, output_knob=knob, mem_bytes=0.3e9 + 3e3 * n_spheres,
+                    time_s=time_s, dt_s=dt)
 
     def check_scene(self, scene_kind):
         if scene_kind == "track":
@@ -546,16 +570,8 @@ class YadeEngine(Engine):
         if getattr(scene, "kind", "window") != "window":
             self.check_scene(getattr(scene, "kind", "?"))
         k = self.resolve_knobs(knobs)
-        threads = int(k["np"])
-        if threads < 1:
-            raise GransegError(f"YADE threads (--np / setting 'np') must be >= 1, got {k['np']}")
-        frac = float(k["panel_fraction"])
-        if not 0.0 < frac < 0.5:
-            raise GransegError(f"setting 'panel_fraction' = {frac}: wall panels must be shorter than half the "
-                               "periodic length (YADE's periodic collider); fix: use a value in (0, 0.5), e.g. 0.25")
-        if not 0.0 < float(k["verlet_fraction"]) <= 1.0:
-            raise GransegError(f"setting 'verlet_fraction' = {k['verlet_fraction']}: needs a value in (0, 1] "
-                               "(collider bound enlargement / smallest radius); fix: use 0.1")
+        threads = k["np"]   # every setting is checked by resolve_knobs (the schema above)
+        frac = k["panel_fraction"]
         rod_offsets, rod_history, cache_hit = {}, [], False
         if k["rod_calibration"]:
             rod_offsets, rod_history, cache_hit = cached_rod_offsets(case, k, run.input_dir / "rod_calibration",
@@ -565,9 +581,7 @@ class YadeEngine(Engine):
         if k["output_interval"]:
             frame_every = max(1, int(round(float(k["output_interval"]) / dt)))
         else:
-            n_frames = int(k["n_frames"])
-            if n_frames < 1:
-                raise GransegError(f"setting 'n_frames' must be >= 1, got {n_frames}")
+            n_frames = k["n_frames"]
             frame_every = max(1, n_steps // n_frames)
             n_steps = frame_every * max(1, int(round(n_steps / frame_every)))   # last step is a frame step
         x = np.asarray(state.x, float)
