@@ -113,7 +113,63 @@ PATHS = [
 ]
 
 # ---------------------------------------------------------------- engine settings and run sizes
+_HUGE = _write("huge.toml", 'base = "test-II"\n[cell]\nZ = 100.0\n')   # a 4 m deep window: ~1.8 million spheres
+_DENSE = _write("dense.toml", 'base = "test-II"\n[species.A]\nnu_window = 0.40\n[species.B]\nnu_window = 0.22\n')
+_RUN = ["run", "test-II"]
+_LIG = ["run", "test-II", "--engine", "liggghts"]
+_YADE = ["run", "test-II", "--engine", "yade"]
 SETTINGS = [
+    # durations, seeds, periods (every command that takes them)
+    Bad("duration-nan", _RUN + ["--duration", "nan"], ("--duration", "finite")),
+    Bad("duration-inf", _RUN + ["--duration", "inf"], ("--duration", "finite")),
+    Bad("duration-negative", _RUN + ["--duration", "-1"], ("--duration", "> 0")),
+    Bad("duration-zero-liggghts", _LIG + ["--duration", "0"], ("--duration",)),
+    Bad("seed-negative", _RUN + ["--seed", "-5"], ("--seed", ">= 0")),
+    Bad("periods-zero", _RUN + ["--periods", "0"], ("--periods",)),
+    Bad("crosscheck-duration-nan", ["crosscheck", "test-II", "--duration", "nan"], ("--duration",)),
+    Bad("crosscheck-duration-inf", ["crosscheck", "test-II", "--duration", "inf"], ("--duration",)),
+    Bad("crosscheck-seed-negative", ["crosscheck", "test-II", "--seed", "-5"], ("--seed",)),
+    Bad("crosscheck-from-past-end", ["crosscheck", "test-II", "--duration", "2", "--from", "5"], ("--from",)),
+    # booleans: only true/false, 1/0, yes/no, on/off
+    Bad("side-walls-maybe", _RUN + ["--set", "side_walls=maybe"], ("side_walls", "true/false", "yes/no")),
+    Bad("liggghts-vtk-maybe", _LIG + ["--set", "vtk=maybe"], ("vtk", "true/false")),
+    Bad("yade-rod-calibration-2", _YADE + ["--set", "rod_calibration=2"], ("rod_calibration", "true/false")),
+    # numbers: finite, in range, whole where counted
+    Bad("overlap-tolerance-zero", _RUN + ["--set", "overlap_tolerance=0"], ("overlap_tolerance", "> 0")),
+    Bad("overlap-tolerance-half", _RUN + ["--set", "overlap_tolerance=0.5"], ("overlap_tolerance", "< 0.5")),
+    Bad("output-interval-nan", _RUN + ["--set", "output_interval=nan"], ("output_interval", "finite")),
+    Bad("liggghts-output-interval-nan", _LIG + ["--set", "output_interval=nan"], ("output_interval", "finite")),
+    Bad("liggghts-output-dtdagger-negative", _LIG + ["--set", "output_dtdagger=-1"], ("output_dtdagger",)),
+    Bad("string-for-number", _RUN + ["--set", "skin=big"], ("skin", "not a number")),
+    Bad("integer-not-whole", _RUN + ["--set", "vtk_every_frames=1.5"], ("vtk_every_frames", "whole")),
+    Bad("overlap-fail-factor-one", _RUN + ["--set", "overlap_fail_factor=1"], ("overlap_fail_factor", "> 1")),
+    Bad("liggghts-overlap-fraction", _LIG + ["--set", "overlap_fraction=0.3"], ("overlap_fraction", "< 0.2")),
+    Bad("liggghts-residual-accel-two", _LIG + ["--set", "residual_accel=0 1"], ("residual_accel", "three")),
+    Bad("liggghts-window-chain-choice", _LIG + ["--set", "window_chain=rotating"], ("window_chain", "moving")),
+    Bad("yade-panel-fraction", _YADE + ["--set", "panel_fraction=0.7"], ("panel_fraction", "< 0.5")),
+    Bad("max-output-gb-zero", _RUN + ["--set", "max_output_gb=0"], ("max_output_gb",)),
+    # unknown names: did you mean
+    Bad("typo-setting", _RUN + ["--set", "overlap_tolerence=0.01"], ("overlap_tolerence", "did you mean",
+                                                                     "'overlap_tolerance'")),
+    Bad("liggghts-typo-setting", _LIG + ["--set", "chian=spheres"], ("chian", "did you mean 'chain'")),
+    Bad("crosscheck-setting-typo", ["crosscheck", "test-II", "--set", "liggghts.skinn=1"], ("skinn", "'skin'")),
+    Bad("crosscheck-bool", ["crosscheck", "test-II", "--set", "reference.side_walls=maybe"], ("side_walls",)),
+    Bad("crosscheck-engine-not-run", ["crosscheck", "test-II", "--set", "yade.np=1"], ("yade", "--engines")),
+    # cores
+    Bad("np-zero", _LIG + ["--np", "0"], ("--np", ">= 1")),
+    Bad("np-oversubscribed", _LIG + ["--np", "64"], ("--np", "cores", "--oversubscribe")),
+    Bad("yade-np-oversubscribed", _YADE + ["--set", "np=64"], ("np", "--oversubscribe")),
+    Bad("np-for-reference", _RUN + ["--np", "2"], ("--np", "reference")),
+    # sizes: output volume and sphere count, refused with the estimate and the setting to change
+    Bad("output-volume-reference", _RUN + ["--set", "output_interval=1e-9"], ("GB", "output_interval",
+                                                                                "max_output_gb")),
+    Bad("output-volume-liggghts", _LIG + ["--set", "output_interval=1e-9"], ("GB", "output_interval",
+                                                                               "max_output_gb")),
+    Bad("output-volume-yade", _YADE + ["--set", "n_frames=1000000000"], ("GB", "n_frames", "max_output_gb")),
+    Bad("huge-case-max-spheres", ["run", "huge.toml"], ("spheres", "max_spheres"), _HUGE),
+    Bad("huge-case-max-spheres-liggghts", ["run", "huge.toml", "--engine", "liggghts"], ("max_spheres",), _HUGE),
+    # the packing failure names a case field the user can change (no setting the CLI rejects)
+    Bad("packing-fails-names-case-field", ["run", "dense.toml", "--periods", "1"], ("nu_window", "lower"), _DENSE),
 ]
 
 # ---------------------------------------------------------------- run directories given to analysis commands

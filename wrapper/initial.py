@@ -475,10 +475,13 @@ def make_initial_state(case, scene, seed=12345, nu=None, fluct=DEFAULT_FLUCT, ga
                                    int(max_sweeps), int(patience), skin)
     if worst >= tol:
         nu_tot = sum(nu)
+        # name what the user can change: the case fields (max_sweeps is an argument of this function, no setting)
+        field = "nu_window" if scene.kind == "window" else "nu"
         raise CaseError("nu", f"could not place {nA} + {nB} spheres without overlap at nu = {nu_tot:.3f} "
                         f"(after {sweeps} sweeps the largest overlap is {worst * 1e6:.1f} um)",
-                        "lower the volume fractions (the rods and walls leave less room than random close packing "
-                        "of the nominal volume), or raise max_sweeps")
+                        f"lower the case's volume fractions (species.A.{field} and species.B.{field}; the rods and "
+                        "walls leave less room than random close packing of the nominal volume)"
+                        + ("" if max_sweeps == MAX_SWEEPS else f", or pass a larger max_sweeps than {max_sweeps}"))
     # velocities: linear shear along the chain plus Maxwellian fluctuations
     U = case.U
     v = rng.normal(0.0, fluct * U, size=(N, 3))

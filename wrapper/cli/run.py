@@ -43,6 +43,8 @@ def _run(args):
     # the cheapest engine that can do the scene (docs/benchmarks.md, section 5)
     engine = args.engine or ("liggghts" if args.scene == "track" else "reference")
     if args.np is not None:
+        if args.np < 1:
+            raise GransegError(f"--np = {args.np} must be >= 1 (MPI ranks / threads); fix: use --np 1")
         if "np" not in get_engine(engine).schema:
             raise GransegError(f"--np: engine '{engine}' runs on one core and has no ranks or threads to set; "
                                "fix: remove --np")
