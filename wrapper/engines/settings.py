@@ -47,7 +47,7 @@ class Setting:
     def range_text(self):
         """The allowed values in words, e.g. '> 0 and < 0.5', 'true/false', 'spheres | sections'."""
         if self.kind == "bool":
-            return "true/false"
+            return "true/false, 1/0, yes/no, on/off"
         if self.kind == "choice":
             return " | ".join(self.choices)
         if self.kind == "text":

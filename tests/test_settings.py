@@ -1,0 +1,182 @@
+"""The settings schema (wrapper/engines/settings.py) and how engines and the runner use it."""
+from __future__ import annotations
+
+import math
+import os
+
+import pytest
+
+from wrapper.engines import engine_names, get_engine
+from wrapper.engines.settings import COMMON, Schema, Setting, check_duration, check_seed
+from wrapper.errors import GransegError
+
+S = Schema("demo", [
+    Setting("flag", "bool", True, "a switch"),
+    Setting("tol", "float", 0.01, "a tolerance", gt=0, lt=0.5),
+    Setting("count", "int", 10, "a count", ge=1),
+    Setting("every", "float", None, "an interval", "s", gt=0, optional=True),
+    Setting("mode", "choice", "a", "a mode", choices=("a", "b")),
+    Setting("g", "vector3", (0.0, 0.0, 0.0), "a vector", "m/s^2"),
+])
+
+
+@pytest.mark.parametrize("word,value", [("true", True), ("TRUE", True), ("1", True), ("yes", True), ("On", True),
+                                        ("false", False), ("0", False), ("no", False), ("OFF", False),
+                                        (True, True), (False, False), (1, True), (0, False)])
+def test_booleans_accept_the_documented_words(word, value):
+    assert S.resolve({"flag": word})["flag"] is value
+
+
+@pytest.mark.parametrize("word", ["maybe", "", "2", "tru", "y", 2, 0.5, None])
+def test_other_booleans_are_errors_naming_the_words(word):
+    with pytest.raises(GransegError, match=r"'flag'.*true/false, 1/0, yes/no, on/off"):
+        S.resolve({"flag": word})
+
+
+@pytest.mark.parametrize("raw,typed", [("0.2", 0.2), (0.2, 0.2), ("1e-3", 1e-3), (" 0.49 ", 0.49)])
+def test_numbers_convert(raw, typed):
+    assert S.resolve({"tol": raw})["tol"] == typed
+
+
+@pytest.mark.parametrize("raw", ["0", 0, "0.5", "-1", "nan", "inf", "-inf", "abc", True, [0.1]])
+def test_numbers_outside_the_range_or_not_finite_are_errors(raw):
+    with pytest.raises(GransegError, match=r"'tol'.*fix: use e\.g\. --set tol=0\.01"):
+        S.resolve({"tol": raw})
+
+
+def test_integers_must_be_whole_and_come_back_as_int():
+    assert S.resolve({"count": "20"})["count"] == 20 and isinstance(S.resolve({"count": "2e1"})["count"], int)
+    assert isinstance(S.resolve({"count": 3.0})["count"], int)
+    for bad in ("2.5", 2.5, "0", "nan"):
+        with pytest.raises(GransegError, match="'count'"):
+            S.resolve({"count": bad})
+
+
+def test_optional_settings_take_none_and_keep_their_range():
+    assert S.resolve({})["every"] is None
+    assert S.resolve({"every": "none"})["every"] is None
+    assert S.resolve({"every": "0.25"})["every"] == 0.25
+    with pytest.raises(GransegError, match="'every'.*--set every=none"):
+        S.resolve({"every": "0"})
+
+
+def test_choices_and_vectors():
+    assert S.resolve({"mode": "b"})["mode"] == "b"
+    with pytest.raises(GransegError, match="'mode'.*a, b"):
+        S.resolve({"mode": "c"})
+    assert S.resolve({"g": "0, 0.1 0"})["g"] == (0.0, 0.1, 0.0)
+    assert S.resolve({"g": [0, 0, -9.81]})["g"] == (0.0, 0.0, -9.81)
+    for bad in ("0 1", "0 0 nan", "a b c", 3.0):
+        with pytest.raises(GransegError, match="'g'"):
+            S.resolve({"g": bad})
+
+
+def test_unknown_setting_names_the_nearest_and_the_known_ones():
+    with pytest.raises(GransegError, match=r"no setting 'tols' \(did you mean 'tol'\?\); known settings: count, every"):
+        S.resolve({"tols": 1})
+    with pytest.raises(GransegError) as exc:
+        S.resolve({"zzzz": 1})
+    assert "did you mean" not in str(exc.value)
+
+
+def test_check_returns_only_the_user_values_typed():
+    assert S.check({"flag": "no", "count": "3"}) == {"flag": False, "count": 3}
+    assert S.resolve({"flag": "no"}) == {**S.defaults(), "flag": False}
+
+
+def test_a_setting_declared_twice_differently_is_refused():
+    with pytest.raises(ValueError):
+        Schema("x", [Setting("a", "int", 1, "one"), Setting("a", "int", 2, "two")])
+
+
+@pytest.mark.parametrize("name", engine_names())
+def test_every_engine_default_passes_its_own_schema_and_is_listed(name):
+    eng = get_engine(name)
+    resolved = eng.resolve_knobs()
+    assert resolved == eng.schema.resolve(eng.schema.defaults())   # defaults are valid and stable
+    for s in COMMON:
+        assert s.name in resolved
+    table = eng.schema.table()
+    for s in eng.schema:
+        assert s.name in table and s.meaning in table
+        assert s.meaning and s.kind
+
+
+def test_defaults_have_one_home():
+    from reference_dem.simulate import OVERLAP_TOLERANCE
+    import inspect
+    from reference_dem import simulate
+    assert get_engine("reference").default_knobs["overlap_tolerance"] == OVERLAP_TOLERANCE == 0.01
+    assert inspect.signature(simulate).parameters["overlap_tolerance"].default == OVERLAP_TOLERANCE
+    # the settings LIGGGHTS' window and track decks share are declared once (the same objects)
+    from wrapper.engines import liggghts, liggghts_track
+    shared = {s.name: s for s in liggghts.SHARED_SETTINGS}
+    for s in liggghts_track.TRACK_SETTINGS:
+        if s.name in shared:
+            assert s is shared[s.name]
+
+
+def test_duration_and_seed_checks():
+    assert check_duration("2.5") == 2.5 and check_duration(None) is None
+    for bad in ("nan", float("inf"), 0, -1, "x"):
+        with pytest.raises(GransegError, match="--duration"):
+            check_duration(bad)
+    assert check_seed(0) == 0
+    for bad in (-5, 1.5, True, 2 ** 64):
+        with pytest.raises(GransegError, match="--seed"):
+            check_seed(bad)
+
+
+def test_cores_check_and_its_exceptions(monkeypatch):
+    eng = get_engine("liggghts")
+    cores = os.cpu_count() or 1
+    monkeypatch.delenv("GRANSEG_LIGGGHTS_COMMAND", raising=False)
+    eng.check_cores({"np": cores})
+    with pytest.raises(GransegError, match="--oversubscribe"):
+        eng.check_cores({"np": cores + 1})
+    eng.check_cores({"np": cores + 1}, oversubscribe=True)
+    monkeypatch.setenv("GRANSEG_LIGGGHTS_COMMAND", "srun liggghts")   # the user's own launcher places the ranks
+    eng.check_cores({"np": cores + 1})
+
+
+def test_knobs_set_is_recorded_typed_and_read_back(tmp_path):
+    """The record keeps the user's settings as given (typed) next to the resolved ones; analysis reads them."""
+    from wrapper.analysis.run import _knobs_set
+    from wrapper.cases import load_case
+    from wrapper.runner import run
+    rd = run(load_case("test-II"), "reference", t_dagger=0.5, out=tmp_path / "r", progress=False,
+             knobs={"vtk": "no", "output_dtdagger": "0.25"}, command=["granseg", "run", "--set", "vtk=maybe"])
+    assert rd.record["knobs_set"] == {"vtk": False, "output_dtdagger": 0.25}
+    assert rd.record["knobs"]["vtk"] is False and rd.record["knobs"]["overlap_tolerance"] == 0.01
+    assert _knobs_set(rd.record) == {"vtk": False, "output_dtdagger": 0.25}   # not re-parsed from the command
+    assert rd.record["estimate"]["n_spheres"] == rd.record["stats"]["n_grains"]
+    assert rd.record["estimate"]["n_frames"] >= rd.n_frames
+    old = {k: v for k, v in rd.record.items() if k != "knobs_set"}   # a run recorded before knobs_set existed
+    assert _knobs_set(old) == {"vtk": "maybe"}
+
+
+def test_output_estimate_is_an_upper_bound_of_a_real_run(tmp_path):
+    """The reference DEM's output estimate is within a factor 1.5 above what a short run writes."""
+    from wrapper.cases import load_case
+    from wrapper.runner import run
+    rd = run(load_case("test-II"), "reference", t_dagger=1.0, out=tmp_path / "r", progress=False,
+             knobs={"output_dtdagger": "0.1"})
+    written = sum(p.stat().st_size for d in (rd.frames_dir, rd.vtk_dir) for p in d.iterdir())
+    est = rd.record["estimate"]["output_bytes"]
+    assert written <= est <= 1.5 * written, (written, est)
+    assert math.isfinite(rd.record["estimate"]["time_s"])
+
+
+def test_huge_case_is_refused_before_packing_and_large_one_is_announced(tmp_path, capsys):
+    from wrapper.cases import load_case
+    from wrapper.runner import build_scene, check_size
+    case = load_case("test-II")
+    eng = get_engine("reference")
+    scene = build_scene(case, "window")
+    k = eng.resolve_knobs({"max_spheres": 1000})
+    with pytest.raises(GransegError, match="max_spheres"):
+        check_size(eng, case, scene, 1001, 1.0, k)
+    est = check_size(eng, case, scene, 200_000, 0.01, eng.resolve_knobs())
+    line = capsys.readouterr().err.strip()
+    assert "200,000 spheres" in line and "memory" in line and "of simulation" in line
+    assert est["mem_bytes"] > 0 and est["time_s"] > 0
