@@ -276,6 +276,7 @@ def check_duration(value, option="--duration"):
 
 def check_seed(value, option="--seed"):
     """A seed of the initial state: a whole number >= 0."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < 0 or value >= 2 ** 63:
+    import numbers
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= int(value) < 2 ** 63:
         raise GransegError(f"{option} = {value!r} must be a whole number >= 0; fix: use e.g. {option} 12345")
-    return value
+    return int(value)
