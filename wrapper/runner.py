@@ -165,21 +165,21 @@ def check_size(eng, case, scene, n_spheres, duration_s, knobs, progress=True):
     if progress and (n_spheres > NOTE_SPHERES or est.get("time_s", 0) > NOTE_TIME_S
                      or est.get("mem_bytes", 0) > NOTE_MEM_BYTES):
         print(f"granseg: note: {name} run of {n_spheres:,} spheres, {est.get('n_frames', 0):,} frames: about "
-              f"{_size(est.get('mem_bytes'))} of memory, {gb:.2g} GB of output"
+              f"{_size(est.get('mem_bytes'))} of memory, {gb:.3g} GB of output"
               + (f", {_duration(est['time_s'])} of simulation" if est.get("time_s") else "")
-              + " (estimates; see `granseg settings`)", file=sys.stderr, flush=True)
+              + " (rough estimates from measured rates)", file=sys.stderr, flush=True)
     return est
 
 
 def _size(b):
     if not b:
         return "?"
-    return f"{b / 1e9:.2g} GB" if b >= 1e9 else f"{b / 1e6:.0f} MB"
+    return f"{b / 1e9:.3g} GB" if b >= 1e9 else f"{b / 1e6:.0f} MB"
 
 
 def _duration(s):
     if s >= 86400:
-        return f"{s / 86400:.2g} days"
+        return f"{s / 86400:.3g} days"
     if s >= 3600:
-        return f"{s / 3600:.2g} h"
-    return f"{s / 60:.2g} min" if s >= 60 else f"{s:.0f} s"
+        return f"{s / 3600:.3g} h"
+    return f"{s / 60:.3g} min" if s >= 60 else f"{s:.0f} s"

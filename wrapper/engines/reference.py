@@ -162,6 +162,9 @@ class ReferenceEngine(Engine):
         """Frames, output bytes, memory and wall time of a run before it starts. Sizes measured on Test II (708
         spheres): a frame file 92 B/sphere, a VTK file 100 B/sphere, peak memory 0.38 GB (mostly numba); time from
         the kernel's measured rate (RATE_PARTICLE_STEPS at mean dt 28 us), dt scaled with tolerance x radius / U."""
+        if getattr(scene, "kind", None) == "window":   # write_input's scene checks, made before any output exists
+            _regular_phase(scene.chain_x0, scene.chain_pitch, scene.Lx, "chain")
+            _regular_phase(scene.stationary_x, scene.stationary_pitch, scene.Lx, "stationary")
         interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
         n_frames = int(math.floor(duration_s / interval * (1 + 1e-12))) + 2
         n_vtk = n_frames // knobs["vtk_every_frames"] + 1 if knobs["vtk"] else 0

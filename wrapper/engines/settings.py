@@ -252,7 +252,8 @@ def merged(engine, *groups):
 # ---------------------------------------------------------------- settings every engine has
 #: limits checked by the runner before a run directory is created (wrapper/runner.py)
 COMMON = [
-    Setting("max_output_gb", "float", 4.0,
+    # a default LIGGGHTS track run (27 000 spheres, 500 frames, dumps kept) writes about 3 GB
+    Setting("max_output_gb", "float", 10.0,
             "refuse a run whose estimated output (frames + VTK files) exceeds this size", "GB", gt=0),
     Setting("max_spheres", "int", 1_000_000,
             "refuse a run with more spheres than this (the initial packing alone would take long)", "-", ge=1),
