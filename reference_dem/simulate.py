@@ -565,8 +565,9 @@ def _failure_message(status, culprit, value, knobs, persistent=0.0):
     # looks like clustering; a smaller step does help then (Test II fails at 0.3, runs at 0.01)
     coarse = tol > OVERLAP_TOLERANCE * (1 + 1e-9)
     if status == FAIL_OVERLAP and persistent > 0.05 and coarse:
+        limit = min(knobs["overlap_fail_factor"] * tol, knobs["overlap_limit"])
         return (f"overlap reached {value:.3g} of the smaller radius, past min(overlap_fail_factor x tolerance, "
-                f"overlap_limit) = {min(knobs['overlap_fail_factor'] * tol, knobs['overlap_limit']):.3g} (sphere {culprit}), "
+                f"overlap_limit) = {limit:.3g} (sphere {culprit}), "
                 f"with {100 * persistent:.0f} % of the sphere impacts between spheres already in contact, at "
                 f"overlap_tolerance = {tol:g}, above the default {OVERLAP_TOLERANCE:g}: steps this long let spheres "
                 "overlap deeply and meet again while still in contact",

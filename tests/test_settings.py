@@ -180,3 +180,40 @@ def test_huge_case_is_refused_before_packing_and_large_one_is_announced(tmp_path
     line = capsys.readouterr().err.strip()
     assert "200,000 spheres" in line and "memory" in line and "of simulation" in line
     assert est["mem_bytes"] > 0 and est["time_s"] > 0
+
+
+def test_failure_advice_is_true_for_a_coarse_tolerance(tmp_path):
+    """Test II at overlap_tolerance 0.3 stops with overlaps among spheres in contact; the advice must be to lower
+    the tolerance (it runs at the default 0.01), not that a smaller step does not cure it."""
+    from wrapper.cases import load_case
+    from wrapper.errors import InstabilityError
+    from wrapper.runner import run
+    case = load_case("test-II")
+    with pytest.raises(InstabilityError) as exc:
+        run(case, "reference", t_dagger=2.0, out=tmp_path / "coarse", progress=False,
+            knobs={"overlap_tolerance": "0.3", "vtk": "false"})
+    msg = str(exc.value)
+    assert "'overlap_tolerance'" in msg and "a smaller step does help" in msg and "does not cure" not in msg
+    rd = run(case, "reference", t_dagger=2.0, out=tmp_path / "default", progress=False, knobs={"vtk": "false"})
+    assert rd.status == "complete"
+
+
+def test_failure_advice_at_the_default_tolerance_still_blames_clustering():
+    from reference_dem.simulate import FAIL_COLLAPSE, FAIL_OVERLAP, _failure_message
+    k = dict(overlap_tolerance=0.01, overlap_fail_factor=4.0, overlap_limit=0.1, collapse_rate=0.3, speed_limit=1.0)
+    what, knob, advice = _failure_message(FAIL_OVERLAP, 3, 0.05, k, persistent=0.2)
+    assert "clustering" in what and "does not cure" in advice
+    what, knob, advice = _failure_message(FAIL_OVERLAP, 3, 0.5, dict(k, overlap_tolerance=0.05), persistent=0.2)
+    assert knob == "overlap_tolerance" and "does help" in advice
+    what, knob, advice = _failure_message(FAIL_COLLAPSE, 3, 1.0, dict(k, overlap_tolerance=0.05))
+    assert knob == "overlap_tolerance" and "lower it" in advice
+    assert _failure_message(FAIL_COLLAPSE, 3, 1.0, k)[1] == "collapse_rate"
+
+
+def test_settings_command_lists_every_setting_from_the_schema(capsys):
+    from wrapper.cli import main
+    assert main(["settings", "liggghts"]) == 0
+    out = capsys.readouterr().out
+    for s in get_engine("liggghts").schema:
+        assert f"  {s.name} " in out and s.meaning in out
+    assert "overlap_fraction" in out and "default 0.005" in out and "> 0 and < 0.2" in out

@@ -48,7 +48,8 @@ SETTINGS = [
     Setting("collapse_rate", "float", 0.3, "stop above this many collisions per sphere per step (inelastic collapse)",
             gt=0),
     Setting("speed_limit_U", "float", 20.0, "stop when a sphere is faster than this multiple of U", gt=0),
-    Setting("backtrack", "bool", True, "resolve impacts as at first touch (exact binary impacts); false: at the overlap"),
+    Setting("backtrack", "bool", True,
+            "resolve impacts as at first touch (exact binary impacts); false: at the overlap"),
     Setting("side_walls", "bool", True, "flat walls at z = +-Z/2; false: z periodic with period Z"),
 ]
 DEFAULT_KNOBS = {s.name: s.default for s in SETTINGS}
