@@ -124,9 +124,10 @@ def _yade(case, pairs, fractions, workdir, knobs):
 def _reference(case, pairs, fractions, knobs):
     """Reference DEM impacts through reference_dem.simulate (one or two spheres, real stepping and walls)."""
     from reference_dem import Box, Window, simulate
+    from reference_dem.simulate import OVERLAP_TOLERANCE
     from ..engines.reference import impact_tables, CASE_WALL_KEYS
     from ..geometry import window_scene
-    tol = float((knobs or {}).get("overlap_tolerance", 0.01))
+    tol = float((knobs or {}).get("overlap_tolerance", OVERLAP_TOLERANCE))
     pair_tab, wall_tab = impact_tables(case)
     sp = {s.name: (k, s) for k, s in enumerate(case.species)}
     scene = window_scene(case)

@@ -57,7 +57,7 @@ DEFAULT_KNOBS = {s.name: s.default for s in SETTINGS}
 #: measured speed of the kernel (README, Test II window on one core): particle-steps per second and the mean time
 #: step at overlap_tolerance 0.01 [s]; dt scales as tolerance x smaller radius / speed
 RATE_PARTICLE_STEPS = 1.7e7
-TEST_II_DT, TEST_II_R_SMALL, TEST_II_U = 28e-6, 0.0016, 0.9
+TEST_II_DT, TEST_II_TOL, TEST_II_R_SMALL, TEST_II_U = 28e-6, 0.01, 0.0016, 0.9
 
 
 def impact_tables(case):
@@ -171,7 +171,7 @@ class ReferenceEngine(Engine):
         n_vtk = n_frames // knobs["vtk_every_frames"] + 1 if knobs["vtk"] else 0
         out = n_frames * (92.0 * n_spheres + 1200) + n_vtk * (100.0 * n_spheres + 2000)
         r_small = min(s.radius for s in case.species)
-        dt = TEST_II_DT * (knobs["overlap_tolerance"] / 0.01) * (r_small / TEST_II_R_SMALL) * (TEST_II_U / case.U)
+        dt = TEST_II_DT * (knobs["overlap_tolerance"] / TEST_II_TOL) * (r_small / TEST_II_R_SMALL) * (TEST_II_U / case.U)
         time_s = n_spheres * duration_s / dt / RATE_PARTICLE_STEPS
         knob = "output_interval" if knobs["output_interval"] else "output_dtdagger"
         return dict(n_frames=n_frames, output_bytes=out, output_knob=knob, mem_bytes=0.4e9 + 2e3 * n_spheres,
