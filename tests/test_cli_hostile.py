@@ -125,6 +125,8 @@ SETTINGS = [
     Bad("duration-negative", _RUN + ["--duration", "-1"], ("--duration", "> 0")),
     Bad("duration-zero-liggghts", _LIG + ["--duration", "0"], ("--duration",)),
     Bad("seed-negative", _RUN + ["--seed", "-5"], ("--seed", ">= 0")),
+    Bad("seed-not-a-number", _RUN + ["--seed", "abc"], ("--seed",)),
+    Bad("duration-with-unit", _RUN + ["--duration", "30s"], ("--duration", "t-dagger")),
     Bad("periods-zero", _RUN + ["--periods", "0"], ("--periods",)),
     Bad("crosscheck-duration-nan", ["crosscheck", "test-II", "--duration", "nan"], ("--duration",)),
     Bad("crosscheck-duration-inf", ["crosscheck", "test-II", "--duration", "inf"], ("--duration",)),

@@ -14,11 +14,11 @@ def register(sub):
     add_case_argument(p)
     p.add_argument("--engines", default="reference,liggghts",
                    help="comma-separated engines; the first is the reference of the comparison")
-    p.add_argument("--duration", type=float, default=30.0, help="simulated t-dagger for every engine (default 30)")
+    p.add_argument("--duration", type=str, default=30.0, help="simulated t-dagger for every engine (default 30)")
     p.add_argument("--from", dest="t_from", type=float, default=None, metavar="TDAGGER",
                    help="start of the averaging window (default: second half of the runs)")
     p.add_argument("--slices", type=int, default=12, help="slices across the gap (default 12)")
-    p.add_argument("--seed", type=int, default=12345)
+    p.add_argument("--seed", type=str, default=12345)
     p.add_argument("--set", action="append", metavar="ENGINE.KEY=VALUE",
                    help="engine setting, e.g. liggghts.dt_factor=0.02 (repeatable)")
     p.add_argument("--out", default=None, help="output folder (default runs/crosscheck-CASE)")
@@ -30,8 +30,9 @@ def _crosscheck(args):
     from ..crosscheck import crosscheck
     from ..engines.settings import check_duration, check_seed
     from ..runner import preflight
-    check_duration(args.duration)
-    check_seed(args.seed)
+    # parsed here, not by argparse, so a bad value is one line naming the option and the fix
+    args.duration = check_duration(args.duration)
+    args.seed = check_seed(args.seed)
     if args.t_from is not None and not (math.isfinite(args.t_from) and 0 <= args.t_from < args.duration):
         raise GransegError(f"--from = {args.t_from!r} must be a t-dagger in [0, --duration = {args.duration:g}); "
                            "fix: use e.g. --from 10, or leave it out (second half of the runs)")

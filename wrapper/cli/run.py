@@ -16,10 +16,10 @@ def register(sub):
                    help="simulation engine (default: reference for the window, liggghts for the track)")
     p.add_argument("--scene", default="window", choices=["window", "track"],
                    help="periodic observation window (theory comparisons) or full track (experiments)")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=str, default=None,
                    help="simulated t-dagger = t U / Y (default: the case's Table 2 value)")
     p.add_argument("--out", default=None, help="run directory (default runs/CASE-ENGINE-SCENE)")
-    p.add_argument("--seed", type=int, default=12345, help="seed of the initial state")
+    p.add_argument("--seed", type=str, default=12345, help="seed of the initial state")
     p.add_argument("--periods", type=int, default=None,
                    help="window length in common rod periods (default: nearest to the paper's 34 mm)")
     p.add_argument("--np", type=int, default=None,
@@ -37,8 +37,9 @@ def _run(args):
     from ..engines import get_engine
     from ..engines.settings import check_duration, check_seed
     from ..runner import run
-    check_duration(args.duration)
-    check_seed(args.seed)
+    # parsed here, not by argparse, so a bad value is one line naming the option and the fix
+    args.duration = check_duration(args.duration)
+    args.seed = check_seed(args.seed)
     knobs = parse_knobs(args.set)
     # the cheapest engine that can do the scene (docs/benchmarks.md, section 5)
     engine = args.engine or ("liggghts" if args.scene == "track" else "reference")

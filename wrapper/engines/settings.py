@@ -276,8 +276,10 @@ def check_duration(value, option="--duration"):
 
 
 def check_seed(value, option="--seed"):
-    """A seed of the initial state: a whole number >= 0."""
+    """A seed of the initial state: a whole number >= 0 (an int, or its digits from the command line)."""
     import numbers
+    if isinstance(value, str) and value.strip().isdigit():   # from the command line
+        value = int(value)
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= int(value) < 2 ** 63:
         raise GransegError(f"{option} = {value!r} must be a whole number >= 0; fix: use e.g. {option} 12345")
     return int(value)
