@@ -23,9 +23,9 @@ def register(sub):
     p.add_argument("--engine", default="liggghts", choices=engine_names(), help="engine whose input to render")
     p.add_argument("--scene", default="window", choices=["window", "track"], help="periodic window or full track")
     p.add_argument("--out", required=True, help="folder to write (becomes a run directory, not run)")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", default=None,
                    help="simulated t-dagger = t U / Y (default: the case's Table 2 value)")
-    p.add_argument("--seed", type=int, default=12345, help="seed of the initial state")
+    p.add_argument("--seed", default=12345, help="seed of the initial state (a whole number >= 0)")
     p.add_argument("--periods", type=int, default=None, help="window length in common rod periods")
     p.add_argument("--np", type=int, default=None, help="MPI ranks / threads the deck is prepared for")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="engine setting (repeatable)")
@@ -34,7 +34,7 @@ def register(sub):
     e = sub.add_parser("extend", help="continue a run (LIGGGHTS, reference DEM) from its last complete state to a "
                                       "longer duration")
     e.add_argument("run_dir", help="run directory written by `granseg run`")
-    e.add_argument("--duration", type=float, required=True, help="new total simulated t-dagger = t U / Y")
+    e.add_argument("--duration", required=True, help="new total simulated t-dagger = t U / Y from t = 0")
     e.set_defaults(func=_extend)
 
 
@@ -47,9 +47,9 @@ def render_deck(case, engine, scene_kind, out, t_dagger=None, knobs=None, seed=1
     eng = get_engine(engine) if isinstance(engine, str) else engine
     eng.check_scene(scene_kind)
     knobs = eng.resolve_knobs(knobs)
-    t_dagger = case.t_dagger if t_dagger is None else float(t_dagger)
-    if not t_dagger > 0:
-        raise GransegError(f"--duration must be > 0 (t-dagger = t U / Y), got {t_dagger}")
+    from ..engines.settings import check_duration, check_seed
+    t_dagger = case.t_dagger if t_dagger is None else check_duration(t_dagger)
+    seed = check_seed(seed)
     scene = build_scene(case, scene_kind, n_periods=n_periods)
     state = make_initial_state(case, scene, seed=seed)
     duration_s = t_dagger * case.time_scale
