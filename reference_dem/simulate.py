@@ -537,7 +537,7 @@ class Box:
 
 @dataclass
 class Result:
-    """Outcome of simulate(): final state (copies), status ('ok' or a failure name), message, stats dict."""
+    """Outcome of simulate(): final state (copies), status ('ok', 'interrupted' or a failure name), message, stats."""
     t: float
     x: np.ndarray
     v: np.ndarray
@@ -605,7 +605,7 @@ def _check_table(name, tab, shape):
 def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_impact=None, t_end=0.0,
              output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=0.005, skin=1.0,
              gravity=(0.0, 0.0, 0.0), overlap_fail_factor=4.0, collapse_rate=0.3, speed_limit=None,
-             max_chunk=None, max_steps=None, backtrack=True, overlap_limit=OVERLAP_LIMIT):
+             max_chunk=None, max_steps=None, backtrack=True, overlap_limit=OVERLAP_LIMIT, stop=None):
     """Run the hard-sphere simulation from t0 to t_end [s].
 
     x, v, omega (N, 3) [m, m/s, rad/s] (copied, not modified); radius, mass (N,) [m, kg]; species (N,) int in
@@ -621,6 +621,9 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     time). backtrack: resolve each impact as at first touch, traced back along the ballistic flight, and move the
     spheres on as an event-driven simulation would (default; binary impacts then follow Walton's operator exactly
     at any tolerance); False resolves it at the detected overlap (line of centres at detection).
+    stop(): polled before every chunk (and so after every output); a truthy return ends the run there with status
+    "interrupted" (e.g. a flag set by a signal handler: the kernel itself cannot be interrupted). Polling changes
+    nothing in the trajectory.
     Returns a Result; a failure is reported in Result.status/message (never raised) with the state at the moment
     of failure.
     """
@@ -704,6 +707,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     wall0 = time.perf_counter()
     max_steps = int(max_steps) if max_steps is not None else 2 ** 62
     stopped = False
+    interrupted = False
     # Load (or compile) the kernel before stepping: a call with max_steps = 0 only does the entry work and
     # leaves the state untouched. Its time is start-up (numba cache load, ~0.05-0.1 s), counted in wall_time_s
     # but kept out of the loop rates particle_steps_per_s and collisions_per_s.
@@ -729,6 +733,9 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     targets = outs if (outs and outs[-1] == t_end) else outs + [t_end]
     for t_target in targets:
         while t < t_target and status == OK and not stopped:
+            if stop is not None and stop():
+                interrupted = True
+                break
             t_stop = t_target if max_chunk is None else min(t_target, t + max_chunk)
             steps_left = max_steps - int(stats[S_STEPS])
             if steps_left <= 0:
@@ -745,7 +752,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
                     status, value = FAIL_ENERGY, e1 / e0 - 1
             if progress is not None:
                 progress(t, stats_dict())
-        if status != OK or stopped:
+        if status != OK or stopped or interrupted:
             break
         if callback is not None and t_target in outs:
             if callback(t, x, v, w, stats_dict()):
@@ -753,6 +760,8 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     st = stats_dict()
     st["kinetic_energy_J"] = kinetic_energy(v, w, mass, radius)
     st["kinetic_energy_initial_J"] = e0
+    if status == OK and interrupted:
+        return Result(t, x, v, w, "interrupted", f"interrupted at t = {t:.6g} s", st)
     if status == OK:
         return Result(t, x, v, w, "ok", "", st)
     persistent = stats[S_PERSIST] / stats[S_PP] if stats[S_PP] else 0.0

@@ -75,8 +75,9 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
         eng.write_input(rd, case, scene, state, duration_s, knobs)
         eng.execute(rd, progress=progress)
         eng.read_results(rd)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         rd.finish("interrupted", "interrupted by the user", {"wall_time_s": time.perf_counter() - t0})
+        exc.granseg_run = rd   # the CLI names the run, its frames and how to continue
         raise
     except GransegError as exc:
         rd.finish("failed", str(exc), {"wall_time_s": time.perf_counter() - t0})

@@ -27,19 +27,50 @@ def build_parser():
 
 
 def main(argv=None):
+    from ..engines.process import signals_interrupt
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
+    # SIGTERM and SIGHUP (the terminal closing) stop a command like Ctrl-C: the run records "interrupted"
+    with signals_interrupt():
+        try:
+            return int(args.func(args) or 0)
+        except GransegError as exc:
+            print(f"granseg: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as exc:
+            print(interrupt_message(exc), file=sys.stderr)
+            return 130
+
+
+def interrupt_message(exc):
+    """The one line printed for an interrupt: which run was recorded how, the frames kept, and how to go on
+    (`granseg extend` only for engines that have it)."""
+    # Ctrl-C goes without saying; name SIGTERM / SIGHUP (the signal handlers pass its name)
+    sig = str(exc.args[0]) if exc.args and str(exc.args[0]) in ("SIGTERM", "SIGHUP") else ""
+    head = f"granseg: interrupted{' by ' + sig if sig else ''}"
+    run = getattr(exc, "granseg_run", None)
+    if run is None:
+        return head
     try:
-        return int(args.func(args) or 0)
-    except GransegError as exc:
-        print(f"granseg: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("granseg: interrupted", file=sys.stderr)
-        return 130
+        n = run.n_frames
+        times = run.times if n else []
+        ts = run.case.time_scale
+        kept = f"{n} frame{'' if n == 1 else 's'} kept" + (f" (t-dagger {times[0] / ts:g} to {times[-1] / ts:g})" if n else "")
+        msg = f"{head}: {run.path} recorded as {run.status}; {kept}"
+        from ..engines import get_engine
+        engine = get_engine(run.record.get("engine", ""))
+        can = hasattr(engine, "extend") and getattr(engine, "can_extend", lambda r: True)(run)
+        t_dagger = run.record.get("t_dagger")
+        if n and can and t_dagger:
+            msg += f"; continue with: granseg extend {run.path} --duration {float(t_dagger):g}"
+        elif n:
+            msg += "; `granseg profiles` analyses them"
+        return msg
+    except Exception:   # noqa: BLE001 -- the interrupt is the news; a damaged record must not hide it
+        return f"{head}: {run.path}"
 
 
 if __name__ == "__main__":  # pragma: no cover

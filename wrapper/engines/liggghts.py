@@ -15,8 +15,8 @@ import math
 import os
 import re
 import shlex
+import functools
 import shutil
-import subprocess
 import time
 from pathlib import Path
 
@@ -25,6 +25,7 @@ import numpy as np
 from ..contact import TYPE_KEYS, N_TYPES, DEFAULT_KNOBS as CONTACT_KNOBS, hooke_parameters, psi1_crossover, type_index
 from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
 from .base import Engine
+from .process import probe_output, run_process
 
 DONE_MARKER = "GRANSEG_DECK_COMPLETE"   # printed by the last line of every deck (templates/liggghts/_done.j2)
 MPI_LAUNCHERS = ("mpirun", "mpiexec", "srun", "aprun", "orterun")
@@ -174,43 +175,15 @@ def run_liggghts(deck, workdir, screen, log, np_ranks=None, timeout=None, on_lin
     # -echo screen: the last command echoed before an ERROR is the offending deck line
     cmd += ["-in", str(Path(deck).resolve()), "-echo", "screen", "-screen", str(Path(screen).resolve()),
             "-log", str(Path(log).resolve())]
-    t0 = time.perf_counter()
     Path(screen).write_text("")
-    with open(Path(screen).with_suffix(".stdout"), "w") as out:
-        proc = subprocess.Popen(cmd, cwd=str(workdir), stdout=out, stderr=subprocess.STDOUT)
-        pos = 0
-        buf = ""
-        try:
-            while True:
-                try:
-                    rc = proc.wait(timeout=0.5)
-                except subprocess.TimeoutExpired:
-                    rc = None
-                if on_line is not None:
-                    with open(screen, "r", errors="replace") as fh:
-                        fh.seek(pos)
-                        chunk = fh.read()
-                        pos = fh.tell()
-                    buf += chunk
-                    *lines, buf = buf.split("\n")
-                    for ln in lines:
-                        on_line(ln)
-                if rc is not None:
-                    break
-                if timeout is not None and time.perf_counter() - t0 > timeout:
-                    proc.kill()
-                    proc.wait()
-                    raise EngineError(f"LIGGGHTS exceeded the time limit of {timeout:.0f} s and was stopped; "
-                                      f"log tail:\n{_tail(screen)}")
-        except BaseException:
-            if proc.poll() is None:
-                proc.terminate()
-                try:
-                    proc.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-            raise
-    elapsed = time.perf_counter() - t0
+    # the engine's own stdout (mostly duplicates of the screen file, plus MPI launcher messages) goes to .stdout
+    fin = run_process(cmd, workdir, Path(screen).with_suffix(".stdout"), on_line=on_line, follow=screen,
+                      timeout=timeout)
+    if fin.timed_out:
+        raise EngineError(f"LIGGGHTS exceeded the time limit of {timeout:.0f} s and was stopped; "
+                          f"log tail:\n{_tail(screen)}")
+    rc = fin.returncode
+    elapsed = fin.elapsed_s
     text = Path(screen).read_text(errors="replace")
     extra = Path(screen).with_suffix(".stdout").read_text(errors="replace")
     deck_text = Path(deck).read_text()
@@ -234,17 +207,21 @@ def run_liggghts(deck, workdir, screen, log, np_ranks=None, timeout=None, on_lin
 _LOOP_RE = re.compile(r"^Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", re.M)
 
 
+@functools.lru_cache(maxsize=8)
+def _probe(argv):
+    """Output of a probe command (cached: the version is asked several times per run)."""
+    return probe_output(list(argv), timeout=20)
+
+
 def loop_times(screen_text):
     """The `Loop time` lines of a LIGGGHTS screen: list of (seconds, procs, steps, atoms)."""
     return [(float(a), int(b), int(c), int(d)) for a, b, c, d in _LOOP_RE.findall(screen_text)]
 
 
 def liggghts_version():
-    """Version string from `liggghts -h` (first line naming LIGGGHTS), or ''."""
-    try:
-        out = subprocess.run(base_command() + ["-h"], capture_output=True, text=True, timeout=20).stdout
-    except (OSError, subprocess.TimeoutExpired):
-        return ""
+    """Version string from `liggghts -h` (first line naming LIGGGHTS), or ''. Runs in a temporary directory with
+    `-log none`: LIGGGHTS writes log.liggghts into its working directory otherwise."""
+    out = _probe(tuple(base_command()) + ("-log", "none", "-h"))
     for ln in out.splitlines():
         if "LIGGGHTS" in ln:
             return ln.strip()
@@ -733,6 +710,20 @@ class LiggghtsEngine(Engine):
 
     def version(self):
         return liggghts_version()
+
+    def can_extend(self, run):
+        """True if `extend` finds a complete restart file to continue `run` from (the CLI's advice after an
+        interrupt must be true)."""
+        info = run.record.get("liggghts") or {}
+        track = info.get("scene") == "track"
+        dump_dir = Path(info.get("dump_dir") or run.path / "dump")
+        folder, pattern = (dump_dir, "track_*.restart") if track else (run.path / "restart", "window_*.restart")
+        restarts = sorted(folder.glob(pattern), key=_step_of)
+        try:
+            return bool(restarts) and bool(_last_complete_restart(run, restarts, dump_dir,
+                                                                  "grains_*.dump" if track else "dump_*.txt"))
+        except GransegError:
+            return False
 
     # ---- protocol
     def write_input(self, run, case, scene, state, duration_s, knobs):

@@ -242,8 +242,13 @@ class ReferenceEngine(Engine):
                                     refresh=False)
                 bar.refresh()
 
+        from .process import DeferredInterrupt
         t0 = time.perf_counter()
-        with open(run.log_path, "a") as log:
+        # Ctrl-C, SIGTERM and SIGHUP only set a flag while the kernel runs (an exception raised inside a numba call
+        # surfaces as a SystemError); simulate polls it between chunks, and the interrupt is raised below once the
+        # frames reached so far are on disk
+        interrupt = DeferredInterrupt()
+        with open(run.log_path, "a") as log, interrupt:
             log.write(f"reference DEM: {info['n_spheres']} spheres, window Lx = {info['Lx']} m, "
                       f"duration {duration} s ({duration / ts:g} t-dagger), knobs {k}\n")
             try:
@@ -256,7 +261,7 @@ class ReferenceEngine(Engine):
                                overlap_limit=k["overlap_limit"],
                                speed_limit=k["speed_limit_U"] * abs(info["U"]) if info["U"] else None,
                                backtrack=bool(k.get("backtrack", True)),
-                               max_chunk=min(info["output_interval_s"], 0.1 * ts))
+                               max_chunk=min(info["output_interval_s"], 0.1 * ts), stop=interrupt)
             except ValueError as exc:   # the kernel's input checks (e.g. a window too short for the cell list)
                 raise GransegError(f"reference DEM cannot run this input: {exc} -- fix: use a longer window "
                                    "(--periods) or a smaller 'skin'") from None
@@ -273,6 +278,8 @@ class ReferenceEngine(Engine):
         stats = run.record.get("stats", {})
         stats.update({k2: v for k2, v in st.items() if k2 != "t"})
         run.update(stats=stats)
+        if res.status == "interrupted" or res.ok:
+            interrupt.raise_if_requested()   # (also a signal that came as the last frame was being written)
         if not res.ok:
             raise InstabilityError(f"{res.message} at t-dagger = {res.t / ts:.3f}", st["failure_knob"],
                                    st["failure_advice"] + f"; {run.n_frames} frames written so far are kept")

@@ -24,12 +24,13 @@ Flat boundaries are thin Box panels shorter than half the periodic length.
 """
 from __future__ import annotations
 
+import contextlib
+import functools
 import json
 import math
 import os
 import re
-import subprocess
-import time
+import tempfile
 from dataclasses import dataclass, asdict
 from pathlib import Path
 
@@ -39,6 +40,7 @@ from scipy.optimize import brentq
 from .. import contact as _contact
 from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
 from .base import Engine
+from .process import probe_output, run_process
 
 __all__ = ["YadeEngine", "YadePair", "yade_contact_table", "yade_pair_settings", "replica_impact",
            "viscel_constants", "render_template", "YADE_MATERIALS"]
@@ -271,6 +273,12 @@ def _contact_context(case, pairs):
     return dict(materials=list(YADE_MATERIALS), densities=densities, pair_rows=rows)
 
 
+@functools.lru_cache(maxsize=8)
+def _probe(argv):
+    """Output of a probe command (cached: write_input asks for the version several times)."""
+    return probe_output(list(argv), timeout=60)
+
+
 def _yade_traceback(text, limit=40):
     """The Python traceback (or last lines) in YADE's output, for error messages."""
     lines = text.splitlines()
@@ -283,7 +291,8 @@ def _yade_traceback(text, limit=40):
 def run_yade_script(script, cwd, threads=1, log_path=None, on_line=None, timeout=None):
     """Run `yade -n -x script` (plus `-j threads`) in `cwd` and return its combined output.
 
-    on_line(line) is called for each output line (progress parsing). Raises EngineNotFound if the command is
+    on_line(line) is called for each output line (progress parsing). The output is written to log_path (default:
+    a temporary file, removed afterwards). timeout [s]: stop YADE past it. Raises EngineNotFound if the command is
     missing and EngineError with YADE's traceback if the script fails.
     """
     eng = YadeEngine()
@@ -294,35 +303,23 @@ def run_yade_script(script, cwd, threads=1, log_path=None, on_line=None, timeout
     # Spinning OpenMP workers collapse when the machine is busier than its cores (measured, Test II window, 2
     # threads at a load of 7 on 2 cores: 27.5 s spinning vs 5.0 s passive); a user may export another policy.
     env.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    log = open(log_path, "w") if log_path else None
-    out = []
-    proc = None
-    try:
-        proc = subprocess.Popen(cmd, cwd=str(cwd), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                bufsize=1, env=env, stdin=subprocess.DEVNULL)
-        t0 = time.monotonic()
-        for line in proc.stdout:
-            out.append(line)
-            if log:
-                log.write(line)
-                log.flush()
-            if on_line:
-                on_line(line.rstrip("\n"))
-            if timeout and time.monotonic() - t0 > timeout:
-                proc.kill()
-                raise EngineError(f"YADE ran longer than {timeout} s; killed")
-        rc = proc.wait()
-    except FileNotFoundError:
-        raise EngineNotFound(f"engine 'yade': command '{cmd[0]}' not found. Fix: apt-get install yade, or set "
-                             "GRANSEG_YADE_COMMAND to the full command") from None
-    except KeyboardInterrupt:
-        if proc is not None:
-            proc.kill()
-        raise
-    finally:
-        if log:
-            log.close()
-    text = "".join(out)
+    # YADE's Python writes to a file, not a terminal: unbuffered, so progress lines arrive as they are printed
+    env["PYTHONUNBUFFERED"] = "1"
+    with contextlib.ExitStack() as stack:
+        if log_path is None:
+            tmp = stack.enter_context(tempfile.TemporaryDirectory(prefix="granseg-yade-"))
+            log = Path(tmp) / "log.txt"
+        else:
+            log = Path(log_path)
+        try:
+            fin = run_process(cmd, cwd, log, on_line=on_line, timeout=timeout, env=env)
+        except FileNotFoundError:
+            raise EngineNotFound(f"engine 'yade': command '{cmd[0]}' not found. Fix: apt-get install yade, or set "
+                                 "GRANSEG_YADE_COMMAND to the full command") from None
+        text = log.read_text(errors="replace")
+    if fin.timed_out:
+        raise EngineError(f"YADE ran longer than {timeout} s and was stopped; output tail:\n{_yade_traceback(text)}")
+    rc = fin.returncode
     if rc != 0 or "Traceback (most recent call last)" in text:
         where = f" (full output: {log_path})" if log_path else ""
         raise EngineError(f"YADE script {script} failed with exit code {rc}{where}:\n{_yade_traceback(text)}")
@@ -529,11 +526,8 @@ class YadeEngine(Engine):
         super().check_scene(scene_kind)
 
     def version(self):
-        try:
-            out = subprocess.run(self.command() + ["--version"], capture_output=True, text=True, timeout=60)
-        except (OSError, subprocess.TimeoutExpired):
-            return ""
-        m = re.search(r"Yade version:\s*(\S+)", out.stdout + out.stderr)
+        """YADE's version from `yade --version` (run in a temporary directory; cached per command), or ''."""
+        m = re.search(r"Yade version:\s*(\S+)", _probe(tuple(self.command()) + ("--version",)))
         return m.group(1) if m else ""
 
     # ---- protocol ----
@@ -627,6 +621,13 @@ class YadeEngine(Engine):
         try:
             run_yade_script(run.input_dir / "window.py", run.path, threads=threads, log_path=run.log_path,
                             on_line=on_line)
+        except KeyboardInterrupt:
+            # interrupted: the frames YADE finished stay readable in frames/ too
+            try:
+                self.read_results(run)
+            except Exception:   # noqa: BLE001 -- the interrupt is the one to report
+                pass
+            raise
         except EngineError:
             # keep what was simulated: frames written before the failure stay readable in frames/
             try:
