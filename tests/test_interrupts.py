@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from wrapper.rundir import RunDir
@@ -176,3 +177,123 @@ def test_sigkill_of_granseg_takes_the_engine_down(tmp_path, engine, np_):
         if st.proc.poll() is None:
             os.killpg(st.proc.pid, signal.SIGKILL)
     assert not any(st.cwd.iterdir())
+
+
+def test_sigterm_and_sighup_to_granseg_record_interrupted_reference(tmp_path):
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        sub = tmp_path / sig.name
+        sub.mkdir()
+        st = Started(sub, "reference")
+        try:
+            st.wait_running()
+            os.kill(st.proc.pid, sig)
+            rc, err = st.finish()
+        finally:
+            if st.proc.poll() is None:
+                os.killpg(st.proc.pid, signal.SIGKILL)
+        check_interrupted(st, rc, err, signame=sig.name)   # stderr is a file, not a terminal: the line is kept
+
+
+# ---------------------------------------------------------------- the pieces, without a granseg run
+def _children(pid):
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat.rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.append(int(d.name))
+    return out
+
+
+def test_death_signal_takes_the_child_down_with_its_parent(tmp_path):
+    code = ("import sys; from wrapper.engines.process import run_process; "
+            f"run_process(['sleep', '60'], {str(tmp_path)!r}, {str(tmp_path / 'log.txt')!r})")
+    parent = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    try:
+        t0 = time.monotonic()
+        while not _children(parent.pid) and time.monotonic() - t0 < 20:
+            time.sleep(0.05)
+        kids = _children(parent.pid)
+        assert kids, "run_process did not start its child"
+        parent.kill()
+        parent.wait()
+        t0 = time.monotonic()
+        alive = kids
+        while alive and time.monotonic() - t0 < 3:
+            alive = [k for k in kids if Path(f"/proc/{k}/cmdline").exists()
+                     and Path(f"/proc/{k}/cmdline").read_bytes()]
+            time.sleep(0.05)
+        for k in alive:
+            os.kill(k, signal.SIGKILL)
+        assert not alive, "the child outlived its SIGKILLed parent"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+
+
+def test_timeout_stops_and_reports(tmp_path):
+    from wrapper.engines.process import run_process
+    fin = run_process(["sh", "-c", "echo started; exec sleep 30"], tmp_path, tmp_path / "log.txt", timeout=0.5,
+                      grace=2.0)
+    assert fin.timed_out and fin.elapsed_s < 5 and fin.returncode == -signal.SIGTERM
+    assert (tmp_path / "log.txt").read_text() == "started\n"
+
+
+def test_lines_are_followed_to_the_end(tmp_path):
+    from wrapper.engines.process import run_process
+    seen = []
+    fin = run_process(["sh", "-c", "for i in 1 2 3; do echo line $i; sleep 0.3; done; printf tail"], tmp_path,
+                      tmp_path / "log.txt", on_line=seen.append)
+    assert fin.returncode == 0 and not fin.timed_out
+    assert seen == ["line 1", "line 2", "line 3", "tail"]
+
+
+@pytest.mark.liggghts
+def test_liggghts_version_leaves_the_working_directory_alone(tmp_path, monkeypatch):
+    from wrapper.engines import liggghts
+    monkeypatch.chdir(tmp_path)
+    liggghts._probe.cache_clear()
+    assert "LIGGGHTS" in liggghts.liggghts_version()
+    assert not any(tmp_path.iterdir())   # `liggghts -h` alone writes log.liggghts here
+
+
+@pytest.mark.yade
+def test_yade_version_leaves_the_working_directory_alone(tmp_path, monkeypatch):
+    from wrapper.engines import yade
+    monkeypatch.chdir(tmp_path)
+    yade._probe.cache_clear()
+    assert yade.YadeEngine().version()
+    assert not any(tmp_path.iterdir())
+
+
+def test_stop_hook_ends_the_kernel_between_chunks_without_changing_the_trajectory():
+    from reference_dem import Box, simulate
+    from test_reference_dem import lattice_state, sphere_mass
+    x, v, w, r, sp = lattice_state(5, 0.025, [1.6e-3, 1.98e-3], seed=4)
+    m = sphere_mass(r)
+    pair = np.empty((2, 2, 3))
+    pair[:] = (0.9, 0.1, 0.3)
+    times = np.linspace(0, 0.05, 11)
+
+    def frames_of(stop):
+        got = []
+        res = simulate(x, v, w, r, m, sp, Box(0.025, 0.025, 0.025), pair, t_end=0.05, output_times=times,
+                       max_chunk=0.002, stop=stop,
+                       callback=lambda t, x_, v_, w_, st: got.append((t, x_.copy(), v_.copy(), w_.copy())))
+        return res, got
+
+    full_res, full = frames_of(None)
+    assert full_res.ok and len(full) == 11
+    polls = []
+    res, part = frames_of(lambda: polls.append(1) or len(polls) > 12)   # stop at the 13th poll (0.002 s chunks)
+    assert res.status == "interrupted" and "interrupted" in res.message
+    assert 0 < res.t < 0.05 and 1 <= len(part) < 11
+    for (ta, xa, va, wa), (tb, xb, vb, wb) in zip(part, full):
+        assert ta == tb
+        np.testing.assert_array_equal(xa, xb)
+        np.testing.assert_array_equal(va, vb)
+        np.testing.assert_array_equal(wa, wb)
