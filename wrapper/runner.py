@@ -76,7 +76,9 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
         eng.execute(rd, progress=progress)
         eng.read_results(rd)
     except KeyboardInterrupt as exc:
-        rd.finish("interrupted", "interrupted by the user", {"wall_time_s": time.perf_counter() - t0})
+        sig = str(exc.args[0]) if exc.args and str(exc.args[0]) in ("SIGTERM", "SIGHUP") else ""
+        rd.finish("interrupted", f"stopped by {sig}" if sig else "interrupted by the user",
+                  {"wall_time_s": time.perf_counter() - t0})
         exc.granseg_run = rd   # the CLI names the run, its frames and how to continue
         raise
     except GransegError as exc:

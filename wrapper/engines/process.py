@@ -223,7 +223,7 @@ def signals_interrupt():
 class DeferredInterrupt:
     """Context manager for in-process kernels that must not be interrupted mid-call (numba): while active,
     SIGINT, SIGTERM and SIGHUP only set a flag; the kernel loop polls `requested` (or calls the object) between
-    chunks and stops cleanly, and the caller then raises KeyboardInterrupt (`raise_if_requested`). Ignored
+    chunks and stops cleanly, and the caller then raises KeyboardInterrupt(signal_name). Ignored
     signals stay ignored; outside the main thread it does nothing (signals reach the main thread only)."""
 
     def __init__(self):
@@ -258,6 +258,7 @@ class DeferredInterrupt:
         self._old = {}
         return False
 
-    def raise_if_requested(self):
-        if self.signum is not None:
-            raise KeyboardInterrupt(signal.Signals(self.signum).name)
+    @property
+    def signal_name(self):
+        """'SIGINT', 'SIGTERM', ... of the first signal caught ('SIGINT' if none)."""
+        return signal.Signals(self.signum or signal.SIGINT).name

@@ -278,8 +278,8 @@ class ReferenceEngine(Engine):
         stats = run.record.get("stats", {})
         stats.update({k2: v for k2, v in st.items() if k2 != "t"})
         run.update(stats=stats)
-        if res.status == "interrupted" or res.ok:
-            interrupt.raise_if_requested()   # (also a signal that came as the last frame was being written)
+        if res.status == "interrupted" or (res.ok and interrupt.requested):   # (or as the last frame was written)
+            raise KeyboardInterrupt(interrupt.signal_name)
         if not res.ok:
             raise InstabilityError(f"{res.message} at t-dagger = {res.t / ts:.3f}", st["failure_knob"],
                                    st["failure_advice"] + f"; {run.n_frames} frames written so far are kept")
