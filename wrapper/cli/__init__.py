@@ -58,7 +58,9 @@ def interrupt_message(exc):
         n = run.n_frames
         times = run.times if n else []
         ts = run.case.time_scale
-        kept = f"{n} frame{'' if n == 1 else 's'} kept" + (f" (t-dagger {times[0] / ts:g} to {times[-1] / ts:g})" if n else "")
+        kept = f"{n} frame{'' if n == 1 else 's'} kept"
+        if n:
+            kept += f" (t-dagger {times[0] / ts:.4g} to {times[-1] / ts:.4g})"
         msg = f"{head}: {run.path} recorded as {run.status}; {kept}"
         from ..engines import get_engine
         engine = get_engine(run.record.get("engine", ""))
