@@ -18,6 +18,13 @@ from .outdir import check_claim
 from .rundir import RunDir
 
 
+def _interrupted(rd, exc, stats):
+    """Record an interrupt (Ctrl-C, or SIGTERM/SIGHUP, whose name the signal handlers pass) on run `rd`."""
+    sig = str(exc.args[0]) if exc.args and str(exc.args[0]) in ("SIGTERM", "SIGHUP") else ""
+    rd.finish("interrupted", f"stopped by {sig}" if sig else "interrupted by the user", stats)
+    exc.granseg_run = rd   # the CLI names the run, its frames and how to continue
+
+
 def build_scene(case, scene_kind, n_periods=None):
     """The scene geometry object for 'window' or 'track'."""
     from .geometry import window_scene, track_scene
@@ -94,8 +101,8 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
         with rd.heartbeat():
             eng.execute(rd, progress=progress)
             eng.read_results(rd)
-    except KeyboardInterrupt:
-        rd.finish("interrupted", "interrupted by the user", {"wall_time_s": time.perf_counter() - t0})
+    except KeyboardInterrupt as exc:
+        _interrupted(rd, exc, {"wall_time_s": time.perf_counter() - t0})
         raise
     except GransegError as exc:
         rd.finish("failed", str(exc), {"wall_time_s": time.perf_counter() - t0})
@@ -229,8 +236,8 @@ def extend(rd, t_dagger, progress=True, command=None):
     try:
         with rd.heartbeat():
             eng.extend(rd, t_dagger, progress=progress)
-    except KeyboardInterrupt:
-        rd.finish("interrupted", "interrupted by the user", {"extend_wall_s": time.perf_counter() - t0})
+    except KeyboardInterrupt as exc:
+        _interrupted(rd, exc, {"extend_wall_s": time.perf_counter() - t0})
         raise
     except GransegError as exc:
         rd.finish("failed", str(exc), {"extend_wall_s": time.perf_counter() - t0})
