@@ -105,3 +105,12 @@ def test_what_commands_write_into_a_run_is_its_own_and_overwrite_clears_it(tmp_p
     (tmp_path / "mine.txt").write_text("mine")
     assert main(["run", "test-II", "--duration", "0.05", "--out", "r", "--overwrite"]) == 0
     assert not (tmp_path / "r" / "profiles.csv").exists() and (tmp_path / "mine.txt").exists()
+
+
+def test_output_of_an_older_granseg_is_named_as_such(tmp_path):
+    old = tmp_path / "old-run"
+    old.mkdir()
+    (old / "record.json").write_text('{"format": "granseg-run/1"}')
+    with pytest.raises(OutputDirError, match="older granseg"):
+        _run(old, overwrite=True)
+    assert (old / "record.json").exists()

@@ -73,6 +73,18 @@ def foreign_entries(path):
     return out
 
 
+def _older_granseg_output(path):
+    """True for a folder that looks like granseg output from before manifests (a run record or a demo report)."""
+    rec = Path(path) / "record.json"
+    try:
+        if rec.is_file() and json.loads(rec.read_text()).get("format", "").startswith("granseg-run/"):
+            return True
+    except (OSError, ValueError, AttributeError):
+        pass
+    return (Path(path) / "report.html").is_file() and "granseg" in (Path(path) / "report.html").read_text(
+        errors="replace")[:2000]
+
+
 def _refuse_special(path, option):
     cwd = Path.cwd().resolve()
     real = path.resolve()
@@ -109,6 +121,10 @@ def check_claim(path, *, option="--out", overwrite=False, busy_file=None):
         return path
     if read_manifest(path) is None:
         shown = ", ".join(sorted(names)[:5]) + (", ..." if len(names) > 5 else "")
+        if _older_granseg_output(path):
+            raise OutputDirError(f"{option} {path} was written by an older granseg that kept no list of its files "
+                                 f"({shown}), so granseg cannot tell them from yours and will not clear it -- fix: "
+                                 "remove the folder yourself, or give a new folder")
         raise OutputDirError(f"{option} {path} already holds files granseg did not write ({shown}); granseg never "
                              f"writes into or clears such a folder, with or without --overwrite -- fix: give a new "
                              "folder")
