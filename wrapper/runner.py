@@ -9,6 +9,7 @@ import json
 import math
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,11 +19,28 @@ from .outdir import check_claim
 from .rundir import RunDir
 
 
-def _interrupted(rd, exc, stats):
-    """Record an interrupt (Ctrl-C, or SIGTERM/SIGHUP, whose name the signal handlers pass) on run `rd`."""
-    sig = str(exc.args[0]) if exc.args and str(exc.args[0]) in ("SIGTERM", "SIGHUP") else ""
-    rd.finish("interrupted", f"stopped by {sig}" if sig else "interrupted by the user", stats)
-    exc.granseg_run = rd   # the CLI names the run, its frames and how to continue
+@contextmanager
+def _recorded(rd, wall_key):
+    """Run the block as the current segment of run `rd`, with a heartbeat, and record how it ended: "complete",
+    "failed" (with the message), or "interrupted" (Ctrl-C, or SIGTERM/SIGHUP, whose name the signal handlers
+    pass); the wall time goes to stats[wall_key] [s]. Exceptions propagate."""
+    t0 = time.perf_counter()
+    try:
+        with rd.heartbeat():
+            yield
+    except KeyboardInterrupt as exc:
+        sig = str(exc.args[0]) if exc.args and str(exc.args[0]) in ("SIGTERM", "SIGHUP") else ""
+        rd.finish("interrupted", f"stopped by {sig}" if sig else "interrupted by the user",
+                  {wall_key: time.perf_counter() - t0})
+        exc.granseg_run = rd   # the CLI names the run, its frames and how to continue
+        raise
+    except GransegError as exc:
+        rd.finish("failed", str(exc), {wall_key: time.perf_counter() - t0})
+        raise
+    except Exception as exc:
+        rd.finish("failed", f"internal error: {exc!r}", {wall_key: time.perf_counter() - t0})
+        raise
+    rd.finish("complete", "", {wall_key: time.perf_counter() - t0})
 
 
 def build_scene(case, scene_kind, n_periods=None):
@@ -94,23 +112,11 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
                        case_source=case_source, knobs_set=pre.knobs_set)
     # the size estimate the run was admitted with
     rd.update(run_key=key, initial_digest=state_digest(state), estimate=pre.estimate)
-    t0 = time.perf_counter()
-    try:
+    with _recorded(rd, "wall_time_s"):
         state.save(rd.input_dir / "initial.npz")
         eng.write_input(rd, case, scene, state, duration_s, knobs)
-        with rd.heartbeat():
-            eng.execute(rd, progress=progress)
-            eng.read_results(rd)
-    except KeyboardInterrupt as exc:
-        _interrupted(rd, exc, {"wall_time_s": time.perf_counter() - t0})
-        raise
-    except GransegError as exc:
-        rd.finish("failed", str(exc), {"wall_time_s": time.perf_counter() - t0})
-        raise
-    except Exception as exc:
-        rd.finish("failed", f"internal error: {exc!r}", {"wall_time_s": time.perf_counter() - t0})
-        raise
-    rd.finish("complete", "", {"wall_time_s": time.perf_counter() - t0})
+        eng.execute(rd, progress=progress)
+        eng.read_results(rd)
     return rd
 
 
@@ -232,20 +238,8 @@ def extend(rd, t_dagger, progress=True, command=None):
                                "reached; fix: give a longer --duration (the new total t-dagger from t = 0)")
     eng.check_available()
     rd.begin_segment(command, t_dagger, resumed_from=status)
-    t0 = time.perf_counter()
-    try:
-        with rd.heartbeat():
-            eng.extend(rd, t_dagger, progress=progress)
-    except KeyboardInterrupt as exc:
-        _interrupted(rd, exc, {"extend_wall_s": time.perf_counter() - t0})
-        raise
-    except GransegError as exc:
-        rd.finish("failed", str(exc), {"extend_wall_s": time.perf_counter() - t0})
-        raise
-    except Exception as exc:
-        rd.finish("failed", f"internal error: {exc!r}", {"extend_wall_s": time.perf_counter() - t0})
-        raise
-    rd.finish("complete", "", {"extend_wall_s": time.perf_counter() - t0})
+    with _recorded(rd, "extend_wall_s"):
+        eng.extend(rd, t_dagger, progress=progress)
     return rd
 
 
