@@ -3,9 +3,13 @@ averaging window in every engine; profiles compared slice by slice in units of t
 
 This is what the reference DEM exists for: where a soft-sphere engine departs from the hard-sphere reference beyond
 noise, the report names the quantity, species and slices.
+
+One engine failing does not stop the others: the engines that finished are compared (the first of them is the
+reference of the comparison), and each failure is kept with its message and log (CrosscheckResult.failures).
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -13,22 +17,24 @@ import numpy as np
 import pandas as pd
 
 from .errors import GransegError
+from .report import Failure
 
 Z_LIMIT = 3.0   # |difference| / combined standard error beyond which a slice counts as a disagreement
 
 
 @dataclass
 class CrosscheckResult:
-    runs: dict                  # engine -> RunDir
-    profiles: dict              # engine -> AnalysisResult (wrapper.analysis.run)
-    detail: pd.DataFrame        # per engine pair, slice, species, quantity: diff, se, z
+    runs: dict                  # engine -> RunDir, engines whose run finished
+    profiles: dict              # engine -> AnalysisResult (wrapper.analysis.run), engines compared
+    detail: pd.DataFrame        # per engine pair, slice, species, quantity: diff, se, z (empty: nothing compared)
     summary: pd.DataFrame       # per engine pair, species, quantity: rms_diff, rms_z, max_abs_z, agree
-    figure: Path
-    verdict: list = field(default_factory=list)   # one line per compared engine
+    figure: Path | None         # None when no engine finished
+    verdict: list = field(default_factory=list)   # one line per compared engine, failure and caution
+    failures: dict = field(default_factory=dict)  # engine -> report.Failure (its run or its profiles failed)
 
     @property
     def agree(self):
-        return bool(len(self.summary)) and bool(self.summary.agree.all())
+        return not self.failures and bool(len(self.summary)) and bool(self.summary.agree.all())
 
 
 def disagreements(detail, z_limit=Z_LIMIT):
@@ -69,14 +75,32 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
     out_dir = Path(out_dir)
     scene = build_scene(case, "window", n_periods=n_periods)
     state = make_initial_state(case, scene, seed=seed)
-    runs, profiles = {}, {}
+    runs, profiles, failures = {}, {}, {}
     for e in engines:
-        runs[e] = run(case, adapters[e], "window", t_dagger=t_dagger, out=out_dir / e, knobs=knobs.get(e),
-                      seed=seed, state=state, n_periods=n_periods, reuse=reuse, progress=progress)
-        profiles[e] = run_profiles(runs[e].path, t_from_dagger=t_from_dagger, n_slices=n_slices, n_blocks=n_blocks)
-    ref = engines[0]
+        # any exception of one engine (user error or bug) is kept and the others go on; Ctrl-C still stops all
+        step = "run"
+        try:
+            runs[e] = run(case, adapters[e], "window", t_dagger=t_dagger, out=out_dir / e, knobs=knobs.get(e),
+                          seed=seed, state=state, n_periods=n_periods, reuse=reuse, progress=progress)
+            step = "profiles"
+            profiles[e] = run_profiles(runs[e].path, t_from_dagger=t_from_dagger, n_slices=n_slices,
+                                       n_blocks=n_blocks)
+        except Exception as exc:
+            Failure.reraise_interrupt(exc)
+            failures[e] = Failure.of(f"cross-check: {e} {step}", exc, out_dir / e)
+            if progress:
+                print(f"[crosscheck] FAILED: {failures[e].line()}", file=sys.stderr, flush=True)
+    done = [e for e in engines if e in profiles]
     details, summaries, verdict = [], [], []
-    for e in engines[1:]:
+    for e, f in failures.items():
+        verdict.append(f"{e} failed ({f.what.split()[-1]}), not compared: {f.message.strip().splitlines()[0]}")
+    if len(done) < 2:
+        verdict.append(f"nothing compared: fewer than two engines finished ({', '.join(done) or 'none'} of "
+                       f"{', '.join(engines)})")
+    elif done[0] != engines[0]:
+        verdict.append(f"{engines[0]} failed, so {done[0]} is the reference of the comparison")
+    ref = done[0] if done else None
+    for e in done[1:]:
         det = compare_profiles(profiles[e].table, profiles[ref].table)
         det.insert(0, "engine", e)
         det.insert(1, "reference", ref)
@@ -94,7 +118,7 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
         else:
             verdict.append(f"{e} vs {ref}: {n_ok}/{n_q} quantities agree (rms z < 2); beyond {Z_LIMIT:g} standard "
                            f"errors: " + ("; ".join(bad) if bad else "none"))
-    for e in engines:
+    for e in done:
         for note in profiles[e].notes:   # e.g. too few frames for the error blocks: z-scores are then inflated
             verdict.append(f"caution ({e}): {note}")
         st = profiles[e].steadiness
@@ -104,11 +128,20 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
             verdict.append(f"caution ({e}): still drifting over the averaging window ({items}); their standard "
                            "errors are underestimated and their z-scores overstate disagreement -- run longer "
                            "(--duration) to settle them")
-    detail = pd.concat(details, ignore_index=True)
-    summary = pd.concat(summaries, ignore_index=True)
+    detail = pd.concat(details, ignore_index=True) if details else pd.DataFrame()
+    summary = pd.concat(summaries, ignore_index=True) if summaries else pd.DataFrame(columns=["agree"])
     out_dir.mkdir(parents=True, exist_ok=True)
-    detail.to_csv(out_dir / "crosscheck_detail.csv", index=False, float_format="%.6g")
-    summary.to_csv(out_dir / "crosscheck_summary.csv", index=False, float_format="%.6g")
-    fig = plot_compare([(profiles[e].table, profiles[e].meta) for e in engines], out_dir / "crosscheck.png")
+    outputs = {"crosscheck_detail.csv": detail if details else None,
+               "crosscheck_summary.csv": summary if summaries else None}
+    for name, df in outputs.items():
+        if df is None:   # a previous cross-check's table here would now be read as this one's
+            (out_dir / name).unlink(missing_ok=True)
+        else:
+            df.to_csv(out_dir / name, index=False, float_format="%.6g")
+    fig = None
+    if done:
+        fig = Path(plot_compare([(profiles[e].table, profiles[e].meta) for e in done], out_dir / "crosscheck.png"))
+    else:
+        (out_dir / "crosscheck.png").unlink(missing_ok=True)
     (out_dir / "crosscheck_verdict.txt").write_text("\n".join(verdict) + "\n")
-    return CrosscheckResult(runs, profiles, detail, summary, Path(fig), verdict)
+    return CrosscheckResult(runs, profiles, detail, summary, fig, verdict, failures)

@@ -3,8 +3,11 @@ from __future__ import annotations
 
 import html
 import os
+import traceback
+from dataclasses import dataclass
 from pathlib import Path
 
+from .errors import GransegError
 from .rundir import atomic_write_text
 
 _STYLE = """
@@ -15,7 +18,52 @@ th, td { border: 1px solid #bbb; padding: 3px 8px; text-align: right; } th { bac
 img { max-width: 100%; border: 1px solid #ddd; margin: 0.4em 0; }
 .note { color: #555; font-size: 0.9em; } .fail { color: #a00; font-weight: bold; } .pass { color: #070; }
 pre { background: #f6f6f6; padding: 0.6em; overflow-x: auto; }
+.failure { border-left: 4px solid #a00; padding: 0.2em 0.8em; margin: 0.8em 0; background: #fff6f6; }
 """
+
+
+@dataclass
+class Failure:
+    """One step of a job that failed while the rest went on: what failed, the message, where to look.
+
+    what: the step, e.g. "cross-check: yade run"; message: the error (a GransegError's text, or "internal error:
+    ..." for a bug); run_dir / log: the run directory and its engine log when the step had one; detail: the
+    traceback of an internal error (for a bug report), else ""."""
+    what: str
+    message: str
+    run_dir: Path | None = None
+    log: Path | None = None
+    detail: str = ""
+
+    @classmethod
+    def of(cls, what, exc, run_dir=None):
+        """The Failure of `exc` raised by step `what`; run_dir: the step's run directory, if it made one."""
+        if isinstance(exc, GransegError):
+            msg, detail = str(exc), ""
+        else:   # not a user error: keep the traceback, it is what a bug report needs
+            msg = f"internal error: {type(exc).__name__}: {exc}"
+            detail = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+        rd = Path(run_dir).absolute() if run_dir is not None and Path(run_dir).is_dir() else None
+        log = rd / "log.txt" if rd is not None and (rd / "log.txt").is_file() else None
+        return cls(what, msg, rd, log, detail)
+
+    @staticmethod
+    def reraise_interrupt(exc):
+        """Raise KeyboardInterrupt if `exc` was caused by one (e.g. a compiled kernel turning Ctrl-C into a
+        SystemError): a step that degrades on failure must still stop on Ctrl-C."""
+        seen = set()
+        e = exc
+        while e is not None and id(e) not in seen:
+            if isinstance(e, KeyboardInterrupt):
+                raise KeyboardInterrupt from exc
+            seen.add(id(e))
+            e = e.__cause__ or e.__context__
+
+    def line(self):
+        """One line for the terminal: what failed, the first line of the message, the log."""
+        first = (self.message.strip().splitlines() or [""])[0]
+        where = f" (log: {self.log})" if self.log else (f" (run directory: {self.run_dir})" if self.run_dir else "")
+        return f"{self.what} failed: {first}{where}"
 
 
 class Report:
@@ -40,6 +88,18 @@ class Report:
         rel = os.path.relpath(Path(path), self.out_dir)
         self.parts.append(f'<figure><img src="{html.escape(rel)}" alt="{html.escape(caption)}">'
                           f"<figcaption class=note>{html.escape(caption)}</figcaption></figure>")
+
+    def failure(self, f):
+        """A Failure as a boxed paragraph: what failed, its log (linked relative to the page), the message."""
+        parts = [f"<div class=failure><p class=fail>FAILED: {html.escape(f.what)}</p>"]
+        for label, p in (("log", f.log), ("run directory", f.run_dir if f.log is None else None)):
+            if p is not None:
+                rel = os.path.relpath(Path(p).absolute(), self.out_dir.absolute())
+                parts.append(f'<p class=note>{label}: <a href="{html.escape(rel)}">{html.escape(str(p))}</a></p>')
+        parts.append(f"<pre>{html.escape(f.message)}</pre>")
+        if f.detail:
+            parts.append(f"<details><summary>traceback</summary><pre>{html.escape(f.detail)}</pre></details>")
+        self.parts.append("".join(parts) + "</div>")
 
     def table(self, df, caption="", float_format="{:.4g}"):
         """A pandas DataFrame as an HTML table."""
