@@ -42,6 +42,26 @@ def _read_toml(path):
         return tomllib.loads(Path(path).read_text() if not hasattr(path, "read_text") else path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(str(path), f"is not valid TOML ({exc})", "fix the syntax at the position shown") from None
+    except UnicodeDecodeError:
+        raise CaseError(str(path), "is not a text file", "give a TOML case file (UTF-8 text)") from None
+    except OSError as exc:
+        raise CaseError(str(path), f"cannot be read ({exc.strerror})",
+                        "give a case file you can read, or fix its permissions") from None
+
+
+#: top-level tables a case file without `base` must define itself ([walls] has defaults)
+_REQUIRED = ("experiment", "species.A", "species.B", "cell", "materials", "pairs")
+
+
+def _missing_tables(d):
+    """The required tables (see _REQUIRED) a case dictionary lacks, in order, as 'species.B' style names."""
+    out = []
+    for name in _REQUIRED:
+        top, _, sub = name.partition(".")
+        t = d.get(top)
+        if not isinstance(t, dict) or (sub and not isinstance(t.get(sub), dict)):
+            out.append(name)
+    return out
 
 
 def list_cases():
@@ -102,13 +122,26 @@ def load_case(name_or_path, overrides=None):
     overrides: optional dict merged last (same structure as the TOML).
     Returns a validated `Case`; raises `CaseError` naming the field and the fix.
     """
+    if not str(name_or_path).strip():
+        raise CaseError("case", "is empty", f"give a built-in name {[n for n, _ in list_cases()]} or a TOML file")
     p = Path(str(name_or_path))
     if p.suffix == ".toml" or p.exists():
+        if p.is_dir():
+            raise CaseError("case", f"'{p}' is a directory, not a case file",
+                            f"give a TOML case file (e.g. {p / 'case.toml'}) or a built-in name "
+                            f"{[n for n, _ in list_cases()]}")
         if not p.is_file():
-            raise CaseError("case", f"case file '{p}' does not exist", "give a built-in name or an existing TOML file")
+            raise CaseError("case", f"case file '{p}' does not exist",
+                            f"give a built-in name {[n for n, _ in list_cases()]} or an existing TOML file")
         user = _read_toml(p)
         base = user.pop("base", None)
-        d = _merge(_builtin_dict(base, "base"), user) if base else user
+        if base is None:
+            missing = _missing_tables(user)
+            if missing:   # report what is absent, not the first number the validator happens to look for
+                raise CaseError(str(p), "has no 'base' and lacks " + ", ".join(f"[{m}]" for m in missing),
+                                'add base = "test-II" (or "test-I") to start from a built-in case, or define '
+                                "every missing table")
+        d = _merge(_builtin_dict(base, "base"), user) if base is not None else user
         d.setdefault("name", p.stem)
     else:
         d = _builtin_dict(str(name_or_path))

@@ -1,6 +1,8 @@
 """`granseg crosscheck CASE --engines reference,liggghts[,yade] [--duration TDAGGER]`."""
 from __future__ import annotations
 
+import sys
+
 from ..cases import load_case
 from ..errors import GransegError
 from ._common import add_case_argument, parse_knobs
@@ -41,5 +43,10 @@ def _crosscheck(args):
         print(f"{e:10s} {rd.path}  wall {st.get('wall_time_s', float('nan')):8.1f} s")
     for line in res.verdict:
         print(line)
-    print(f"wrote {res.figure} and {res.figure.parent / 'crosscheck_summary.csv'}")
+    if res.figure is not None:
+        print(f"wrote {res.figure}" + (f" and {res.figure.parent / 'crosscheck_summary.csv'}" if len(res.summary)
+                                       else ""))
+    if res.failures:   # the engines that finished were compared; exit 1: partly failed
+        print(f"granseg: crosscheck partly failed: {', '.join(res.failures)} failed (see above)", file=sys.stderr)
+        return 1
     return 0
