@@ -121,7 +121,73 @@ RUNDIRS = [
 ]
 
 # ---------------------------------------------------------------- messages that must be true
+_RUN_CACHE = {}
+
+
+def _reference_run(rel, *extra):
+    """A real finished reference-DEM run (t-dagger 1, default frames) at `rel`: made once per session, copied."""
+    def setup(d):
+        key = tuple(extra)
+        if key not in _RUN_CACHE:
+            import tempfile
+            src = Path(tempfile.mkdtemp(prefix="granseg-hostile-run-")) / "run"
+            res = granseg(["run", "test-II", "--engine", "reference", "--duration", "1", *extra,
+                           "--out", str(src)], src.parent)
+            assert res.returncode == 0, res.stderr[-2000:]
+            _RUN_CACHE[key] = src
+        import shutil
+        shutil.copytree(_RUN_CACHE[key], Path(d) / rel, symlinks=True)
+    return setup
+
+
+def _mkdir(rel):
+    return lambda d: (Path(d) / rel).mkdir(parents=True)
+
+
+_NO_BASE = 'name = "mine"\n[species.A]\nmaterial = "acrylic"\nradius = 0.0016\nnu = 0.1\nnu_window = 0.1\n'
+
 MESSAGES = [
+    # case files: say what the input is and what is actually missing
+    Bad("case-is-a-directory", ["case", "show", "mycase"], ("mycase", "directory", "toml"), _mkdir("mycase")),
+    Bad("case-toml-name-is-a-directory", ["theory", "x.toml", "--out", "t.csv"], ("x.toml", "directory"),
+        _mkdir("x.toml")),
+    Bad("case-without-base-lacks-species-B", ["case", "show", "mine.toml"], ("species.B", "base", "test-II"),
+        _write("mine.toml", _NO_BASE)),
+    Bad("case-without-base-lacks-tables", ["theory", "mine.toml", "--out", "t.csv"],
+        ("experiment", "cell", "materials", "pairs", "base"), _write("mine.toml", "[species.A]\nradius = 0.0016\n")),
+    Bad("case-empty-name", ["case", "show", ""], ("empty", "test-II")),
+    Bad("case-binary-file", ["case", "show", "bin.toml"], ("bin.toml", "text"),
+        lambda d: (Path(d) / "bin.toml").write_bytes(bytes(range(256)))),
+    Bad("case-file-missing", ["mesh", "nosuch.toml", "--out", "m"], ("nosuch.toml", "does not exist")),
+    Bad("crosscheck-case-is-a-directory", ["crosscheck", "mycase", "--engines", "reference,liggghts", "--out", "cc"],
+        ("mycase", "directory"), _mkdir("mycase")),
+    # analysis commands on folders that are not runs, or runs that cannot answer
+    Bad("profiles-on-a-user-folder", ["profiles", "mydata"], ("mydata", "record.json", "granseg run"),
+        _user_folder("mydata")),
+    Bad("profiles-missing-dir", ["profiles", "nosuch"], ("nosuch", "not a directory")),
+    Bad("render-missing-dir", ["render", "nosuch", "--frame", "last", "--out", "x.png"], ("nosuch", "directory")),
+    Bad("compare-user-folder", ["compare", "mydata", "--theory", "--out", "fig.png"], ("mydata", "record.json"),
+        _user_folder("mydata")),
+    Bad("compare-run-and-missing", ["compare", "runs/r", "nosuch", "--out", "fig.png"], ("nosuch",),
+        _reference_run("runs/r")),
+    Bad("camera-without-frames-at-1/F", ["camera", "runs/r"], ("output_interval", "500 Hz"),
+        _reference_run("runs/r")),
+    Bad("development-on-a-window-run", ["development", "runs/r"], ("window", "track"), _reference_run("runs/r")),
+    Bad("render-frame-out-of-range", ["render", "runs/r", "--frame", "999", "--out", "x.png"], ("999", "last"),
+        _reference_run("runs/r")),
+    Bad("render-frame-not-a-number", ["render", "runs/r", "--frame", "abc", "--out", "x.png"], ("abc", "last"),
+        _reference_run("runs/r")),
+    Bad("profiles-from-past-the-end", ["profiles", "runs/r", "--from", "100"], ("100", "--from"),
+        _reference_run("runs/r")),
+    # the demo refuses bad input before it writes anything
+    Bad("demo-case-is-a-directory", ["demo", "--case", "mycase", "--out", "d"], ("mycase", "directory"),
+        _mkdir("mycase")),
+    Bad("demo-duration-nan", ["demo", "--duration", "nan", "--out", "d"], ("--duration", "nan")),
+    Bad("demo-crosscheck-duration-negative", ["demo", "--crosscheck-duration", "-1", "--out", "d"],
+        ("--crosscheck-duration",)),
+    Bad("demo-one-engine", ["demo", "--engines", "reference", "--out", "d"], ("--engines", "two")),
+    Bad("demo-unknown-engine", ["demo", "--engines", "reference,nosuch", "--out", "d"], ("nosuch",)),
+    Bad("demo-setting-without-engine", ["demo", "--set", "skin=1", "--out", "d"], ("skin", "engine")),
 ]
 
 ALL = CASES + PATHS + SETTINGS + RUNDIRS + MESSAGES

@@ -66,7 +66,7 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
 
     engines = list(engines)
     if len(engines) < 2:
-        raise GransegError("--engines needs at least two engines to compare, e.g. reference,liggghts")
+        raise GransegError("--engines needs at least two engines to compare; give e.g. --engines reference,liggghts")
     adapters = {e: get_engine(e) for e in engines}
     for a in adapters.values():
         a.check_scene("window")

@@ -74,7 +74,8 @@ def _engines(engines):
     if engines is not None:
         engines = [e for e in engines if e]
         if len(engines) < 2:
-            raise GransegError("--engines needs at least two engines to compare, e.g. reference,liggghts")
+            raise GransegError("--engines needs at least two engines to compare; give e.g. "
+                               "--engines reference,liggghts")
         for e in engines:
             a = get_engine(e)
             a.check_scene("window")
@@ -109,9 +110,9 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
     from .theory import solve_window
 
     t_ref, t_cross = durations or DURATIONS["quick" if quick else "full"]
-    for label, t in (("reference", t_ref), ("cross-check", t_cross)):
-        if not (isinstance(t, (int, float)) and math.isfinite(t) and t > 0):
-            raise GransegError(f"demo {label} duration must be a finite t-dagger > 0, got {t!r}; give e.g. 2")
+    for flag, t in (("--duration (reference run)", t_ref), ("--crosscheck-duration", t_cross)):
+        if isinstance(t, bool) or not (isinstance(t, (int, float)) and math.isfinite(t) and t > 0):
+            raise GransegError(f"demo {flag} must be a finite t-dagger > 0, got {t!r}; give e.g. 2")
     case = load_case(case_name)
     engines, engine_notes = _engines(engines)
     knobs = {e: dict(k) for e, k in (knobs or {}).items()}

@@ -120,7 +120,8 @@ def resolve_frame_index(run, spec):
         try:
             spec = int(s)
         except ValueError:
-            raise RenderError(f"--frame must be an integer or 'last', got {spec!r}") from None
+            raise RenderError(f"--frame must be an integer or 'last', got {spec!r}; give e.g. --frame 0 or "
+                              "--frame last") from None
     if isinstance(spec, (bool, float)) or not isinstance(spec, (int, np.integer)):
         raise RenderError(f"frame index must be an integer or 'last', got {spec!r}")
     i = int(spec)

@@ -42,7 +42,7 @@ def _demo(args):
     knobs = {}
     for k, v in parse_knobs(args.set).items():
         if "." not in k:
-            raise GransegError(f"--set {k}={v}: name the engine, e.g. liggghts.{k}={v}")
+            raise GransegError(f"--set {k}={v}: give the engine too, e.g. --set reference.{k}={v}")
         eng, key = k.split(".", 1)
         knobs.setdefault(eng, {})[key] = v
     t_ref, t_cross = DURATIONS["quick" if args.quick else "full"]
