@@ -123,3 +123,20 @@ def test_ctrl_c_still_interrupts_the_demo(tmp_path):
     assert not (tmp_path / "d" / "report.html").exists()
     from wrapper.rundir import RunDir
     assert RunDir.open(tmp_path / "d" / "crosscheck" / "liggghts").status == "interrupted"
+
+
+@pytest.mark.yade
+def test_crosscheck_cli_keeps_going_when_an_engine_fails(tmp_path, monkeypatch, capsys):
+    """`granseg crosscheck` with YADE's command exiting non-zero: the reference run finishes, YADE's failure is
+    printed and written to the verdict, nothing is compared (one engine left), exit 1, no stale tables."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("GRANSEG_YADE_COMMAND", "false")
+    status = main(["crosscheck", "test-II", "--engines", "reference,yade", "--duration", "1", "--out", "cc"])
+    cap = capsys.readouterr()
+    assert status == 1
+    assert "yade failed (run)" in cap.out and "fewer than two engines finished (reference of reference, yade)" \
+        in cap.out
+    assert "crosscheck partly failed: yade" in cap.err
+    verdict = (tmp_path / "cc" / "crosscheck_verdict.txt").read_text()
+    assert "yade failed" in verdict and (tmp_path / "cc" / "crosscheck.png").is_file()
+    assert not (tmp_path / "cc" / "crosscheck_summary.csv").exists()
