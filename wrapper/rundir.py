@@ -147,7 +147,7 @@ class RunDir:
         if not rp.is_file():
             there = sorted(p.name for p in path.iterdir())[:10]
             raise RunDirError(f"{path} has no record.json (it holds {there or 'nothing'}); "
-                              "it is not a granseg run directory; give one written by `granseg run`")
+                              "it is not a granseg run directory")
         try:
             rec = json.loads(rp.read_text())
         except json.JSONDecodeError as exc:
