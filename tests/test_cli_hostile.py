@@ -183,6 +183,7 @@ MESSAGES = [
     Bad("demo-case-is-a-directory", ["demo", "--case", "mycase", "--out", "d"], ("mycase", "directory"),
         _mkdir("mycase")),
     Bad("demo-duration-nan", ["demo", "--duration", "nan", "--out", "d"], ("--duration", "nan")),
+    Bad("demo-duration-not-a-number", ["demo", "--duration", "30s", "--out", "d"], ("--duration", "30s")),
     Bad("demo-crosscheck-duration-negative", ["demo", "--crosscheck-duration", "-1", "--out", "d"],
         ("--crosscheck-duration",)),
     Bad("demo-one-engine", ["demo", "--engines", "reference", "--out", "d"], ("--engines", "two")),

@@ -26,14 +26,22 @@ def register(sub):
     p.add_argument("--engines", default=None,
                    help="cross-check engines, comma-separated (default reference and each installed external "
                         "engine: liggghts, yade)")
-    p.add_argument("--duration", type=float, default=None, metavar="TDAGGER",
+    # durations are parsed by granseg, not argparse, so a bad value is one line naming the option
+    p.add_argument("--duration", default=None, metavar="TDAGGER",
                    help="reference DEM run, t-dagger (default 250; 40 with --quick)")
-    p.add_argument("--crosscheck-duration", type=float, default=None, metavar="TDAGGER",
+    p.add_argument("--crosscheck-duration", default=None, metavar="TDAGGER",
                    help="cross-check runs, t-dagger for every engine (default 20; 4 with --quick)")
     p.add_argument("--set", action="append", metavar="ENGINE.KEY=VALUE",
                    help="engine setting for every run of that engine, e.g. liggghts.dt_factor=0.02 (repeatable)")
     p.add_argument("--no-reuse", action="store_true", help="recompute even finished identical runs")
     p.set_defaults(func=_demo)
+
+
+def _tdagger(flag, text):
+    try:
+        return float(text)
+    except ValueError:
+        raise GransegError(f"{flag} = {text!r} is not a number; give a t-dagger, e.g. {flag} 2") from None
 
 
 def _demo(args):
@@ -46,8 +54,9 @@ def _demo(args):
         eng, key = k.split(".", 1)
         knobs.setdefault(eng, {})[key] = v
     t_ref, t_cross = DURATIONS["quick" if args.quick else "full"]
-    durations = (t_ref if args.duration is None else args.duration,
-                 t_cross if args.crosscheck_duration is None else args.crosscheck_duration)
+    durations = (t_ref if args.duration is None else _tdagger("--duration", args.duration),
+                 t_cross if args.crosscheck_duration is None else _tdagger("--crosscheck-duration",
+                                                                            args.crosscheck_duration))
     res = demo(args.case, args.out, quick=args.quick, engines=engines, reuse=not args.no_reuse,
                durations=durations, knobs=knobs)
     print(f"report: {res.report.absolute()}")
