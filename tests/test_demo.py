@@ -140,3 +140,23 @@ def test_crosscheck_cli_keeps_going_when_an_engine_fails(tmp_path, monkeypatch, 
     verdict = (tmp_path / "cc" / "crosscheck_verdict.txt").read_text()
     assert "yade failed" in verdict and (tmp_path / "cc" / "crosscheck.png").is_file()
     assert not (tmp_path / "cc" / "crosscheck_summary.csv").exists()
+
+
+@pytest.mark.liggghts
+def test_demo_goes_on_when_the_reference_profiles_fail(tmp_path, monkeypatch, capsys):
+    """A reference run too short for its profiles (t-dagger 0.4: one frame in the averaging window) fails the
+    profiles step for real; the render of that run, the theory and the cross-check still run (LIGGGHTS' command
+    exits non-zero, so the cross-check has one engine and compares nothing); each failure is in the report."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("GRANSEG_LIGGGHTS_COMMAND", "false")
+    status = main(["demo", "--engines", "reference,liggghts", "--duration", "0.4", "--crosscheck-duration", "0.6",
+                   "--out", "d"])
+    capsys.readouterr()
+    assert status == 1
+    report = tmp_path / "d" / "report.html"
+    html = report.read_text()
+    assert "FAILED: profiles of the reference run" in html and "at least 2 are needed" in html
+    assert "FAILED: reference DEM run" not in html and "FAILED: cross-check: liggghts run" in html
+    assert "render_reference.png" in html and "Theory summary" in html and "no overlay" in html
+    for u in _links(report):
+        assert (report.parent / u).exists(), u
