@@ -188,6 +188,9 @@ MESSAGES = [
         ("--crosscheck-duration",)),
     Bad("demo-one-engine", ["demo", "--engines", "reference", "--out", "d"], ("--engines", "two")),
     Bad("demo-unknown-engine", ["demo", "--engines", "reference,nosuch", "--out", "d"], ("nosuch",)),
+    Bad("demo-setting-for-an-engine-not-run", ["demo", "--engines", "reference,liggghts", "--set", "yade.np=2",
+                                               "--out", "d"], ("yade", "--engines")),
+    Bad("demo-out-is-a-file", ["demo", "--out", "notes.txt"], ("notes.txt", "file"), _write("notes.txt", "mine\n")),
     Bad("demo-setting-without-engine", ["demo", "--set", "skin=1", "--out", "d"], ("skin", "engine")),
 ]
 

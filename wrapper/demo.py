@@ -118,7 +118,12 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
     knobs = {e: dict(k) for e, k in (knobs or {}).items()}
     for e, k in knobs.items():
         get_engine(e).resolve_knobs(k)   # an unknown engine or setting is refused before anything is written
+        if e not in engines and e != "reference":   # the reference DEM always runs (step 1)
+            raise GransegError(f"--set {e}.{next(iter(k), 'KEY')}=...: engine '{e}' does not run in this demo "
+                               f"(engines {','.join(engines)}); fix: add it to --engines or remove the setting")
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise GransegError(f"--out {out} is a file, not a folder; give a new folder, e.g. --out granseg-demo")
     out.mkdir(parents=True, exist_ok=True)
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
