@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 from ..cases import load_case
 from ..errors import GransegError
@@ -59,5 +60,10 @@ def _crosscheck(args):
         print(f"{e:10s} {rd.path}  wall {st.get('wall_time_s', float('nan')):8.1f} s")
     for line in res.verdict:
         print(line)
-    print(f"wrote {res.figure} and {res.figure.parent / 'crosscheck_summary.csv'}")
+    if res.figure is not None:
+        print(f"wrote {res.figure}" + (f" and {res.figure.parent / 'crosscheck_summary.csv'}" if len(res.summary)
+                                       else ""))
+    if res.failures:   # the engines that finished were compared; exit 1: partly failed
+        print(f"granseg: crosscheck partly failed: {', '.join(res.failures)} failed (see above)", file=sys.stderr)
+        return 1
     return 0
