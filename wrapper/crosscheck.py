@@ -72,7 +72,8 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
         a.check_scene("window")
         a.check_available()
     knobs = knobs or {}
-    out_dir = Path(out_dir)
+    from .outdir import claim
+    out_dir = claim(out_dir, "crosscheck")   # new, or a cross-check folder granseg wrote (finished runs reused)
     scene = build_scene(case, "window", n_periods=n_periods)
     state = make_initial_state(case, scene, seed=seed)
     runs, profiles, failures = {}, {}, {}
@@ -144,4 +145,6 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
     else:
         (out_dir / "crosscheck.png").unlink(missing_ok=True)
     (out_dir / "crosscheck_verdict.txt").write_text("\n".join(verdict) + "\n")
+    from .outdir import adopt_watched
+    adopt_watched()      # the tables and figure written here are listed in the folder's manifest
     return CrosscheckResult(runs, profiles, detail, summary, fig, verdict, failures)

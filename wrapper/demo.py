@@ -121,10 +121,9 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
         if e not in engines and e != "reference":   # the reference DEM always runs (step 1)
             raise GransegError(f"--set {e}.{next(iter(k), 'KEY')}=...: engine '{e}' does not run in this demo "
                                f"(engines {','.join(engines)}); fix: add it to --engines or remove the setting")
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise GransegError(f"--out {out} is a file, not a folder; give a new folder, e.g. --out granseg-demo")
-    out.mkdir(parents=True, exist_ok=True)
+    from .outdir import claim
+    # a new folder, or a demo folder granseg wrote (its finished runs are reused); never a folder of the user's
+    out = claim(out_dir, "demo")
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
     timings, failures = {}, []
@@ -270,6 +269,8 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
             head.failure(f)
         rep.parts[failures_at:failures_at] = head.parts
     path = rep.write()
+    from .outdir import adopt_watched
+    adopt_watched()      # every file this demo wrote is listed in its folder's manifest (API callers too)
     print(f"[demo] wrote {path}")
     return DemoResult(out, path, Path(overlay) if overlay is not None else None, renders.get("reference"),
                       timings, failures)
