@@ -25,6 +25,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -46,6 +47,8 @@ NOT_RUN = {
 SHORT_DURATION = {"reference": 2.0, "liggghts": 0.6, "yade": 0.3}
 #: the cross-check runs every engine for one duration: LIGGGHTS' minimum
 SHORT_CROSSCHECK = 0.6
+#: `extend` gives a new total: twice the shortened reference run it continues (the README extends runs/ref)
+SHORT_EXTEND = 2 * SHORT_DURATION["reference"]
 #: the quick demo (`make demo-quick`), shortened the same way; the cross-check on reference and LIGGGHTS (YADE's
 #: cross-check from a relative path runs in the README's crosscheck line above)
 DEMO_ARGS = ["demo", "--quick", "--engines", "reference,liggghts", "--duration", "2", "--crosscheck-duration", "0.6",
@@ -76,6 +79,8 @@ def shortened(cmd):
         short = SHORT_DURATION[engine]
     elif args[0] == "crosscheck":
         short = SHORT_CROSSCHECK
+    elif args[0] == "extend":
+        short = SHORT_EXTEND
     else:
         return args
     if "--duration" in args:
@@ -118,6 +123,7 @@ def test_shortening_changes_only_the_duration():
     assert shortened("granseg run test-II --engine liggghts --duration 20 --out runs/lig") == \
         ["run", "test-II", "--engine", "liggghts", "--duration", "0.6", "--out", "runs/lig"]
     assert shortened("granseg run test-II --out runs/x") == ["run", "test-II", "--out", "runs/x", "--duration", "2"]
+    assert shortened("granseg extend runs/ref --duration 300") == ["extend", "runs/ref", "--duration", "4"]
     assert shortened("granseg profiles runs/ref") == ["profiles", "runs/ref"]
 
 
@@ -148,6 +154,10 @@ def test_readme_commands_run_verbatim_from_a_fresh_cwd(tmp_path):
     # what the README's comments promise
     assert (cwd / "runs/ref/profiles.csv").is_file() and (cwd / "runs/cam/camera.csv").is_file()
     assert (cwd / "runs/crosscheck-test-II/crosscheck_summary.csv").is_file()
+    from wrapper.rundir import RunDir
+    ref, again = RunDir.open(cwd / "runs/ref"), RunDir.open(cwd / "runs/ref-again")
+    assert [s["status"] for s in ref.record["segments"]] == ["complete", "complete"]
+    assert ref.n_frames == again.n_frames and np.array_equal(ref.frame(-1).x, again.frame(-1).x)
     print("\n".join(f"{t:6.1f} s  granseg {c}" for t, c in timings))
 
 
