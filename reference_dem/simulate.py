@@ -590,6 +590,9 @@ def _failure_message(status, culprit, value, knobs, persistent=0.0):
     if status == FAIL_ESCAPE:
         return (f"sphere {culprit} left the domain (centre at y = {value:.6g} m or beyond a side wall or inside "
                 "a rod)", "overlap_tolerance", "lower it; an impact was missed")
+    if status == FAIL_SPEED and knobs.get("at_start"):
+        return (f"sphere {culprit} moves at {value:.3g} m/s from the start, above speed_limit = "
+                f"{knobs['speed_limit']:.3g} m/s", "speed_limit", "raise it above the initial speeds")
     if status == FAIL_SPEED:
         return (f"sphere {culprit} reached {value:.3g} m/s, above speed_limit = {knobs['speed_limit']:.3g} m/s: "
                 "kinetic energy grew without a source", "overlap_tolerance",
@@ -770,6 +773,9 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
                     dt_mean=float((t - t0) / steps_here) if steps_here else 0.0)
 
     targets = outs if (outs and outs[-1] == t_end) else outs + [t_end]
+    if float(speeds.max()) > speed_limit:      # the limit is below the start: no energy grew, say so
+        status, culprit, value = FAIL_SPEED, int(np.argmax(speeds)), float(speeds.max())
+        knobs["at_start"] = True
     for t_target in targets:
         while t < t_target and status == OK and not stopped:
             if stop is not None and stop():

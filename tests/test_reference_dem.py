@@ -358,6 +358,9 @@ def test_escape_and_collapse_and_speed_are_detected():
     res = simulate(xs, vs, ws, rs, sphere_mass(rs), sps, Box(0.026, 0.026, 0.026), np.tile([0.9, 0.1, 0.3], (2, 2, 1)),
                    t_end=0.01, speed_limit=0.05)
     assert res.status == "speed" and "speed_limit" in res.message
+    # a limit below the starting speeds is said to be that, not "kinetic energy grew"
+    assert np.linalg.norm(vs, axis=1).max() > 0.05
+    assert "from the start" in res.message and res.stats["failure_knob"] == "speed_limit" and res.t == 0.0
 
 
 def test_bad_input_is_rejected():

@@ -331,8 +331,16 @@ class ReferenceEngine(Engine):
         if res.status == "interrupted" or (res.ok and interrupt.requested):   # (or as the last frame was written)
             raise KeyboardInterrupt(interrupt.signal_name)
         if not res.ok:
-            raise InstabilityError(f"{res.message} at t-dagger = {res.t / ts:.3f}", st["failure_knob"],
-                                   st["failure_advice"] + f"; {run.n_frames} frames written so far are kept")
+            knob, advice = st["failure_knob"], st["failure_advice"]
+            if st.get("failure") == "speed":   # the kernel's speed_limit [m/s] is this adapter's speed_limit_U x U
+                if knob == "speed_limit":
+                    knob, advice = "speed_limit_U", (f"now {k['speed_limit_U']:g} x U; raise it above the initial "
+                                                     "speeds")
+                else:
+                    advice = (f"lower it; if such speeds are physical, raise the setting speed_limit_U (now "
+                              f"{k['speed_limit_U']:g} x U)")
+            raise InstabilityError(f"{res.message} at t-dagger = {res.t / ts:.3f}", knob,
+                                   advice + f"; {run.n_frames} frames written so far are kept")
 
     def extend(self, run, t_dagger, progress=True):
         """Continue the run from its last frame (a frame holds the whole state: x, v, omega) to the total duration
