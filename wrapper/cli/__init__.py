@@ -11,8 +11,36 @@ import sys
 from ..errors import GransegError
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors, like every other granseg error: what is wrong and the fix (exit 2)."""
+
+    def error(self, message):
+        print(f"granseg: error: {self.prog}: {message} -- fix: see `{self.prog} --help`", file=sys.stderr)
+        sys.exit(2)
+
+
+def _unknown_options(parser, args, extra):
+    """One-line error for arguments the command does not take, suggesting the nearest option names."""
+    import difflib
+    command = parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and getattr(args, "command", None) in action.choices:
+            command = action.choices[args.command]
+    known = [o for a in command._actions for o in a.option_strings]
+    hints = []
+    for word in extra:
+        if word.startswith("-"):
+            near = difflib.get_close_matches(word.split("=", 1)[0], known, n=1, cutoff=0.6)
+            if near:
+                hints.append(f"{near[0]} (for {word})")
+    fix = f"did you mean {', '.join(hints)}?" if hints else f"see `{command.prog} --help`"
+    print(f"granseg: error: {command.prog}: unrecognized arguments: {' '.join(extra)} -- fix: {fix}",
+          file=sys.stderr)
+    return 2
+
+
 def build_parser():
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="granseg",
         description="Granular segregation in the race-track shear cell: cases, meshes, engine runs (reference DEM, "
                     "LIGGGHTS, YADE), profiles, kinetic theory, figures. SI units; case files in TOML.")
@@ -29,7 +57,9 @@ def build_parser():
 def main(argv=None):
     from ..engines.process import signals_interrupt
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        return _unknown_options(parser, args, extra)
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
