@@ -101,6 +101,11 @@ def _refuse_special(path, option):
             raise OutputDirError(f"{option} {path} {what} -- fix: give a folder path that is not a file")
 
 
+def _shown(names):
+    """The first few of `names` for a message."""
+    return ", ".join(names[:5]) + (", ..." if len(names) > 5 else "")
+
+
 def check_claim(path, *, option="--out", overwrite=False, busy_file=None):
     """Check that folder `path` can be claimed (see `claim`) without writing anything; returns its absolute path.
 
@@ -120,7 +125,7 @@ def check_claim(path, *, option="--out", overwrite=False, busy_file=None):
     if not names:
         return path
     if read_manifest(path) is None:
-        shown = ", ".join(sorted(names)[:5]) + (", ..." if len(names) > 5 else "")
+        shown = _shown(sorted(names))
         if _older_granseg_output(path):
             raise OutputDirError(f"{option} {path} was written by an older granseg that kept no list of its files "
                                  f"({shown}), so granseg cannot tell them from yours and will not clear it -- fix: "
@@ -130,7 +135,7 @@ def check_claim(path, *, option="--out", overwrite=False, busy_file=None):
                              "folder")
     foreign = foreign_entries(path)
     if foreign:
-        shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
+        shown = _shown(foreign)
         raise OutputDirError(f"{option} {path} holds files granseg did not write ({shown}); granseg will not mix "
                              "its output with them, with or without --overwrite -- fix: move them out, or give a "
                              "new folder")
@@ -165,11 +170,11 @@ def remove_owned(path):
     path = Path(path)
     foreign = foreign_entries(path)
     if foreign:
-        raise OutputDirError(f"{path} holds files granseg did not write ({', '.join(foreign[:5])}); nothing was "
+        raise OutputDirError(f"{path} holds files granseg did not write ({_shown(foreign)}); nothing was "
                              "removed -- fix: move them out first")
     with _lock:
         man = read_manifest(path)
-        for name, kind in sorted(man["entries"].items()):
+        for name in sorted(man["entries"]):
             p = path / name
             if p.is_symlink() or p.is_file():
                 p.unlink()
@@ -191,8 +196,6 @@ def note_written(path, kind=None):
     for parent in path.parents:
         if (parent / MANIFEST).is_file():
             rel = path.relative_to(parent).parts
-            if not rel:
-                return
             name = rel[0]
             if name == MANIFEST:
                 return
@@ -203,8 +206,6 @@ def note_written(path, kind=None):
                 if man is not None and man["entries"].get(name) != kind:
                     man["entries"][name] = kind
                     _write_manifest(parent, man)
-            return
-        if parent == path.parents[-1]:
             return
 
 
