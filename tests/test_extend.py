@@ -42,6 +42,7 @@ def test_reference_extension_is_bit_for_bit_the_uninterrupted_run(case, tmp_path
     assert [s["status"] for s in segs] == ["complete", "complete"]
     assert [s["t_dagger"] for s in segs] == [0.15, 0.3] and segs[1]["exact_continuation"] is True
     assert segs[1]["t_dagger_from"] == pytest.approx(0.15)
+    assert all(s["wall_s"] is not None and s["wall_s"] > 0 for s in segs)
 
 
 def test_died_run_is_reported_and_continues(case, tmp_path):

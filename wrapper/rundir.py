@@ -216,9 +216,9 @@ class RunDir:
         self.record.update(fields)
         self.save_record()
 
-    def finish(self, status="complete", message="", stats=None):
+    def finish(self, status="complete", message="", stats=None, wall_s=None):
         """Mark the run finished ("complete", "failed" or "interrupted") with a message and statistics; closes
-        the current segment of the history."""
+        the current segment of the history, whose wall time [s] is `wall_s` (default stats["wall_time_s"])."""
         if status not in STATUSES[1:]:
             raise ValueError(f"status must be one of {STATUSES[1:]}, got {status!r}")
         self.record["stats"].update(stats or {})
@@ -227,7 +227,7 @@ class RunDir:
             seg = segs[-1]
             seg.update(finished=_now(), status=status, message=message, n_frames=self.n_frames,
                        t_dagger_reached=self._t_dagger_reached())
-            seg["wall_s"] = (stats or {}).get("wall_time_s", seg.get("wall_s"))
+            seg["wall_s"] = wall_s if wall_s is not None else (stats or {}).get("wall_time_s", seg.get("wall_s"))
         self.update(status=status, message=message, finished=_now(), n_frames=self.n_frames)
 
     def begin_segment(self, command, t_dagger, **extra):
@@ -240,15 +240,12 @@ class RunDir:
                     pid_start=_proc_start(os.getpid()), cwd=os.getcwd())
 
     def _t_dagger_reached(self):
-        try:
-            ts = self.record["case"]["experiment"]["U"] / self.record["case"]["cell"]["Y"]
-        except (KeyError, TypeError, ZeroDivisionError):
-            return None
+        """t-dagger of the last frame (0 without frames, None if that frame is unreadable)."""
         paths = self.frame_paths()
         if not paths:
             return 0.0
         try:
-            return self._load(paths[-1]).t * ts
+            return self._load(paths[-1], time_only=True) / self.case.time_scale
         except RunDirError:
             return None
 

@@ -24,23 +24,28 @@ def _recorded(rd, wall_key):
     """Run the block as the current segment of run `rd`, with a heartbeat, and record how it ended: "complete",
     "failed" (with the message), or "interrupted" (Ctrl-C, or SIGTERM/SIGHUP, whose name the signal handlers
     pass); the wall time goes to stats[wall_key] [s]. Exceptions propagate."""
+    from .engines.process import interrupt_signal
     t0 = time.perf_counter()
+
+    def end(status, message):
+        wall = time.perf_counter() - t0
+        rd.finish(status, message, {wall_key: wall}, wall_s=wall)
+
     try:
         with rd.heartbeat():
             yield
     except KeyboardInterrupt as exc:
-        sig = str(exc.args[0]) if exc.args and str(exc.args[0]) in ("SIGTERM", "SIGHUP") else ""
-        rd.finish("interrupted", f"stopped by {sig}" if sig else "interrupted by the user",
-                  {wall_key: time.perf_counter() - t0})
+        sig = interrupt_signal(exc)
+        end("interrupted", f"stopped by {sig}" if sig else "interrupted by the user")
         exc.granseg_run = rd   # the CLI names the run, its frames and how to continue
         raise
     except GransegError as exc:
-        rd.finish("failed", str(exc), {wall_key: time.perf_counter() - t0})
+        end("failed", str(exc))
         raise
     except Exception as exc:
-        rd.finish("failed", f"internal error: {exc!r}", {wall_key: time.perf_counter() - t0})
+        end("failed", f"internal error: {exc!r}")
         raise
-    rd.finish("complete", "", {wall_key: time.perf_counter() - t0})
+    end("complete", "")
 
 
 def build_scene(case, scene_kind, n_periods=None):
@@ -53,12 +58,16 @@ def build_scene(case, scene_kind, n_periods=None):
     raise GransegError(f"unknown scene '{scene_kind}'; choose 'window' or 'track'")
 
 
-def state_digest(state):
-    """Hash of an initial state's arrays (x, v, omega, species, radius) [hex, 20 characters]."""
-    h = hashlib.sha256()
+def _hash_state(h, state):
+    """Feed an initial state's arrays (x, v, omega, species, radius) to hashlib object `h`; returns `h`."""
     for a in (state.x, state.v, state.omega, state.species, state.radius):
         h.update(a.tobytes())
-    return h.hexdigest()[:20]
+    return h
+
+
+def state_digest(state):
+    """Hash of an initial state's arrays [hex, 20 characters]."""
+    return _hash_state(hashlib.sha256(), state).hexdigest()[:20]
 
 
 def run_key(case, engine_name, scene_kind, t_dagger, knobs, seed, n_periods, state):
@@ -69,9 +78,7 @@ def run_key(case, engine_name, scene_kind, t_dagger, knobs, seed, n_periods, sta
     h = hashlib.sha256(json.dumps({"case": case.digest(), "engine": engine_name, "scene": scene_kind,
                                    "t_dagger": t_dagger, "knobs": knobs, "seed": seed, "n_periods": n_periods},
                                   sort_keys=True, default=str).encode())
-    for a in (state.x, state.v, state.omega, state.species, state.radius):
-        h.update(a.tobytes())
-    return h.hexdigest()[:20]
+    return _hash_state(h, state).hexdigest()[:20]
 
 
 def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, seed=12345, state=None,

@@ -89,7 +89,8 @@ def interrupt_message(exc):
     """The one line printed for an interrupt: which run was recorded how, the frames kept, and how to go on
     (`granseg extend` only for engines that have it)."""
     # Ctrl-C goes without saying; name SIGTERM / SIGHUP (the signal handlers pass its name)
-    sig = str(exc.args[0]) if exc.args and str(exc.args[0]) in ("SIGTERM", "SIGHUP") else ""
+    from ..engines.process import interrupt_signal
+    sig = interrupt_signal(exc)
     head = f"granseg: interrupted{' by ' + sig if sig else ''}"
     run = getattr(exc, "granseg_run", None)
     if run is None:

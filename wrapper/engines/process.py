@@ -192,6 +192,12 @@ def _hangup_silences_terminal(signum):
     os.close(null)
 
 
+def interrupt_signal(exc):
+    """'SIGTERM' or 'SIGHUP' for a KeyboardInterrupt raised by those signals' handlers ('' for Ctrl-C)."""
+    sig = str(exc.args[0]) if exc.args else ""
+    return sig if sig in ("SIGTERM", "SIGHUP") else ""
+
+
 def _raise_interrupt(signum, frame):
     _hangup_silences_terminal(signum)
     raise KeyboardInterrupt(signal.Signals(signum).name)

@@ -362,8 +362,7 @@ class ReferenceEngine(Engine):
             raise GransegError(f"{run.path}: the last frame's spheres are not the run's input spheres; it cannot be "
                                "continued -- fix: rebuild the run with `granseg rerun`")
         ts = run.case.time_scale
-        duration_s = float(t_dagger) * ts
-        duration_s = on_grid(duration_s, info["output_interval_s"])
+        duration_s = on_grid(float(t_dagger) * ts, info["output_interval_s"])
         times = output_times(duration_s, info["output_interval_s"])
         times = times[times > last.t * (1 + 1e-12)]
         a.update(x=last.x, v=last.v, omega=last.omega, output_times=times)
