@@ -19,6 +19,17 @@ def parse_knobs(items):
     return out
 
 
+def parse_engine_knobs(items):
+    """['ENGINE.KEY=VALUE', ...] -> {engine: {key: value}} (values stay strings; each engine validates them)."""
+    out = {}
+    for k, v in parse_knobs(items).items():
+        if "." not in k:
+            raise GransegError(f"--set {k}={v}: give the engine too, e.g. --set reference.{k}={v}")
+        eng, key = k.split(".", 1)
+        out.setdefault(eng, {})[key] = v
+    return out
+
+
 def analysis_out(args):
     """Folder for an analysis command's outputs: --out-dir (claimed as an output folder: new, empty, or written by
     granseg) or, by default, the run directory itself. Call it after the analysis has succeeded."""

@@ -6,7 +6,7 @@ import sys
 
 from ..cases import load_case
 from ..errors import GransegError
-from ._common import add_case_argument, parse_knobs
+from ._common import add_case_argument, parse_engine_knobs
 
 
 def register(sub):
@@ -40,15 +40,12 @@ def _crosscheck(args):
     if args.slices < 2:
         raise GransegError(f"--slices = {args.slices} must be >= 2 (slices across the gap); fix: use e.g. --slices 12")
     engines = [e.strip() for e in args.engines.split(",") if e.strip()]
-    knobs = {}
-    for k, v in parse_knobs(args.set).items():
-        if "." not in k:
-            raise GransegError(f"--set {k}={v}: name the engine, e.g. liggghts.{k}={v}")
-        eng, key = k.split(".", 1)
+    knobs = parse_engine_knobs(args.set)
+    for eng, kv in knobs.items():
         if eng not in engines:
-            raise GransegError(f"--set {k}={v}: engine '{eng}' is not in --engines {','.join(engines)}; fix: use "
-                               f"one of {', '.join(f'{e}.{key}' for e in engines)}")
-        knobs.setdefault(eng, {})[key] = v
+            key = next(iter(kv))
+            raise GransegError(f"--set {eng}.{key}={kv[key]}: engine '{eng}' is not in --engines "
+                               f"{','.join(engines)}; fix: use one of {', '.join(f'{e}.{key}' for e in engines)}")
     case = load_case(args.case)
     # every engine's settings, sizes and binary before the first run starts
     for e in engines:

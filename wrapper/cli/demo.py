@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import sys
 
-from ..errors import GransegError
-from ._common import parse_knobs
+from ._common import parse_engine_knobs
 
 #: exit status of a demo whose report was written but some of whose steps failed
 PARTLY_FAILED = 1
@@ -37,26 +36,16 @@ def register(sub):
     p.set_defaults(func=_demo)
 
 
-def _tdagger(flag, text):
-    try:
-        return float(text)
-    except ValueError:
-        raise GransegError(f"{flag} = {text!r} is not a number; give a t-dagger, e.g. {flag} 2") from None
-
 
 def _demo(args):
     from ..demo import DURATIONS, demo
+    from ..engines.settings import check_duration
     engines = [e.strip() for e in args.engines.split(",")] if args.engines else None
-    knobs = {}
-    for k, v in parse_knobs(args.set).items():
-        if "." not in k:
-            raise GransegError(f"--set {k}={v}: give the engine too, e.g. --set reference.{k}={v}")
-        eng, key = k.split(".", 1)
-        knobs.setdefault(eng, {})[key] = v
+    knobs = parse_engine_knobs(args.set)
     t_ref, t_cross = DURATIONS["quick" if args.quick else "full"]
-    durations = (t_ref if args.duration is None else _tdagger("--duration", args.duration),
-                 t_cross if args.crosscheck_duration is None else _tdagger("--crosscheck-duration",
-                                                                            args.crosscheck_duration))
+    durations = (t_ref if args.duration is None else check_duration(args.duration),
+                 t_cross if args.crosscheck_duration is None else check_duration(args.crosscheck_duration,
+                                                                                 "--crosscheck-duration"))
     res = demo(args.case, args.out, quick=args.quick, engines=engines, reuse=not args.no_reuse,
                durations=durations, knobs=knobs)
     print(f"report: {res.report.absolute()}")
