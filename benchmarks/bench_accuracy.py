@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_accuracy.py [--case test-II] [--duration 3] [--from 1] [--engine ...]
 
-Same sweep as `granseg bench accuracy` (wrapper.bench.accuracy.DEFAULT_POINTS); runs go to --work (reused when
+Same sweep as `granseg bench accuracy` (granseg.bench.accuracy.DEFAULT_POINTS); runs go to --work (reused when
 their inputs match), the table and chart to benchmarks/results/accuracy_<case>.csv/.png and a JSON summary.
 """
 import argparse
@@ -27,8 +27,8 @@ def main():
     ap.add_argument("--no-impacts", action="store_true")
     ap.add_argument("--tag", default="", help="suffix of the result files")
     args = ap.parse_args()
-    from wrapper.bench.accuracy import DEFAULT_POINTS, Point, accuracy_sweep, plot_chart
-    from wrapper.cases import load_case
+    from granseg.bench.accuracy import DEFAULT_POINTS, Point, accuracy_sweep, plot_chart
+    from granseg.cases import load_case
     case = load_case(args.case)
     engines = args.engine.split(",")
     t0 = time.time()

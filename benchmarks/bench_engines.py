@@ -19,10 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from wrapper.cases import load_case
-from wrapper.demo import engine_speed
-from wrapper.initial import make_initial_state
-from wrapper.runner import build_scene, run
+from granseg.cases import load_case
+from granseg.demo import engine_speed
+from granseg.initial import make_initial_state
+from granseg.runner import build_scene, run
 
 DURATIONS = {"reference": 10.0, "liggghts": 1.0, "yade": 0.5}   # t-dagger per repeat
 LOOP_RATE_KEYS = ("particle_steps_per_s", "yade_particle_steps_per_s")  # each engine's own loop-only rate

@@ -25,9 +25,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from wrapper.cases import load_case          # noqa: E402
-from wrapper.runner import run                # noqa: E402
-from wrapper.engines.liggghts import liggghts_version   # noqa: E402
+from granseg.cases import load_case          # noqa: E402
+from granseg.runner import run                # noqa: E402
+from granseg.engines.liggghts import liggghts_version   # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "liggghts_window.json"
 RESULTS_IMPACTS = Path(__file__).resolve().parent / "results" / "liggghts_impacts.json"
@@ -37,8 +37,8 @@ CHART_FRACTIONS = (0.05, 0.1, 0.25, 0.4, 0.6, 0.8, 0.9, 1.0, 1.1, 1.25, 1.5, 2.0
 
 def bench_impacts(cases, out):
     """Real LIGGGHTS impacts over CHART_FRACTIONS x psi_c for every pair; deviation from Walton by regime."""
-    from wrapper.contact import psi1_crossover
-    from wrapper.engines.liggghts import run_impacts
+    from granseg.contact import psi1_crossover
+    from granseg.engines.liggghts import run_impacts
     rec = dict(benchmark="LIGGGHTS single impacts against Walton's model", liggghts=liggghts_version(),
                fractions=list(CHART_FRACTIONS), cases={})
     with tempfile.TemporaryDirectory(prefix="bench_impacts_") as tmp:

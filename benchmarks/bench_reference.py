@@ -23,9 +23,9 @@ import numpy as np
 
 
 def build(case, n_periods, seed):
-    from wrapper.engines.reference import window_arrays
-    from wrapper.geometry import window_scene
-    from wrapper.initial import make_initial_state
+    from granseg.engines.reference import window_arrays
+    from granseg.geometry import window_scene
+    from granseg.initial import make_initial_state
     from reference_dem import Window
     scene = window_scene(case, n_periods=n_periods)
     state = make_initial_state(case, scene, seed=seed)
@@ -66,9 +66,9 @@ def main(argv=None):
     ap.add_argument("--full", action="store_true", help="also one run of t-dagger = 250 on the default window")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "reference.json"))
     args = ap.parse_args(argv)
-    from wrapper.cases import load_case
-    from wrapper.engines.reference import DEFAULT_KNOBS
-    from wrapper.geometry import window_scene
+    from granseg.cases import load_case
+    from granseg.engines.reference import DEFAULT_KNOBS
+    from granseg.geometry import window_scene
     tol = args.tol if args.tol is not None else DEFAULT_KNOBS["overlap_tolerance"]
     skin = args.skin if args.skin is not None else DEFAULT_KNOBS["skin"]
     case = load_case(args.case)

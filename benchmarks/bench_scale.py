@@ -1,5 +1,5 @@
 """Cost against number of spheres (issue 9): the periodic window 2..32 common rod periods per engine, exponent
-of cost ~ N^a fitted (wrapper.bench.scale).
+of cost ~ N^a fitted (granseg.bench.scale).
 
     .venv/bin/python benchmarks/bench_scale.py [--engine reference,liggghts,yade] [--periods 2,4,8,16,32] [--np N]
 
@@ -8,7 +8,7 @@ Writes benchmarks/results/scale.json, scale.csv and scale.png.
     .venv/bin/python benchmarks/bench_scale.py --track-ranks 1,2 [--repeats 2] [--steps 500] [--warmup 50]
 
 Full track instead (LIGGGHTS, Test II bed of make_initial_state): short runs on each rank count, interleaved
-(1, 2, 1, 2, ...) in one invocation so both see the same machine load (wrapper.bench.scale.track_rank_point);
+(1, 2, 1, 2, ...) in one invocation so both see the same machine load (granseg.bench.scale.track_rank_point);
 writes benchmarks/results/scale_track_liggghts.json/.csv. Nothing is fitted.
 """
 import argparse
@@ -55,9 +55,9 @@ def main():
     args = ap.parse_args()
     if args.track_ranks:
         return track_ranks(args)
-    from wrapper.bench.calibrate import write_csv
-    from wrapper.bench.scale import scale_sweep
-    from wrapper.cases import load_case
+    from granseg.bench.calibrate import write_csv
+    from granseg.bench.scale import scale_sweep
+    from granseg.cases import load_case
     case = load_case(args.case)
     t0 = time.time()
     rows, fits = scale_sweep(case, args.engine.split(","), args.work, [int(p) for p in args.periods.split(",")],
@@ -78,13 +78,13 @@ def main():
 def track_ranks(args):
     """LIGGGHTS full track on 1..n ranks, interleaved repeats; medians per rank count and the speed-up."""
     import statistics
-    from wrapper.bench.calibrate import write_csv
-    from wrapper.bench.scale import track_rank_point
-    from wrapper.cases import load_case
-    from wrapper.contact import hooke_parameters
-    from wrapper.engines.liggghts import liggghts_version
-    from wrapper.geometry import track_scene
-    from wrapper.initial import make_initial_state
+    from granseg.bench.calibrate import write_csv
+    from granseg.bench.scale import track_rank_point
+    from granseg.cases import load_case
+    from granseg.contact import hooke_parameters
+    from granseg.engines.liggghts import liggghts_version
+    from granseg.geometry import track_scene
+    from granseg.initial import make_initial_state
     case = load_case(args.case)
     scene = track_scene(case)
     state = make_initial_state(case, scene, seed=args.seed)

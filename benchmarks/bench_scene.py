@@ -63,12 +63,12 @@ def main():
         return window_vs_track(args)
     if args.t_from is None:
         args.t_from = 20.0
-    from wrapper.analysis.compare import compare_profiles
-    from wrapper.analysis.run import run_profiles
-    from wrapper.bench.calibrate import write_csv
-    from wrapper.bench.metrics import output_knobs, run_contact_stats
-    from wrapper.cases import load_case
-    from wrapper.runner import run
+    from granseg.analysis.compare import compare_profiles
+    from granseg.analysis.run import run_profiles
+    from granseg.bench.calibrate import write_csv
+    from granseg.bench.metrics import output_knobs, run_contact_stats
+    from granseg.cases import load_case
+    from granseg.runner import run
     case = load_case(args.case)
     periods = [int(p) for p in args.periods.split(",")]
     profs, rows = {}, []
@@ -108,14 +108,14 @@ def main():
 
 def side_walls(args):
     """Side walls on/off (issue 9, "model no more than a scene needs"): DEM runs and theory, see the module doc."""
-    from wrapper.analysis.compare import compare_profiles, rms_vs_theory
-    from wrapper.analysis.run import run_profiles
-    from wrapper.bench.calibrate import write_csv
-    from wrapper.bench.metrics import output_knobs
-    from wrapper.bench.scene import QUANTITIES, rms_z
-    from wrapper.cases import load_case
-    from wrapper.runner import run
-    from wrapper.theory import TheoryOptions, solve_window
+    from granseg.analysis.compare import compare_profiles, rms_vs_theory
+    from granseg.analysis.run import run_profiles
+    from granseg.bench.calibrate import write_csv
+    from granseg.bench.metrics import output_knobs
+    from granseg.bench.scene import QUANTITIES, rms_z
+    from granseg.cases import load_case
+    from granseg.runner import run
+    from granseg.theory import TheoryOptions, solve_window
     case = load_case(args.case)
     n = int(args.periods.split(",")[0])
     variants = [("walls", True, args.seed), ("walls_seed2", True, args.seed2), ("no_walls", False, args.seed),
@@ -174,9 +174,9 @@ def side_walls(args):
 
 
 def window_vs_track(args):
-    """Periodic window vs full track for the developed profiles (wrapper.bench.scene.window_vs_track)."""
-    from wrapper.bench.scene import format_window_vs_track, window_vs_track as compare, write_window_vs_track
-    from wrapper.errors import GransegError
+    """Periodic window vs full track for the developed profiles (granseg.bench.scene.window_vs_track)."""
+    from granseg.bench.scene import format_window_vs_track, window_vs_track as compare, write_window_vs_track
+    from granseg.errors import GransegError
     try:
         res = compare(args.track, args.work, n_periods=int(args.periods.split(",")[0]), t_from=args.t_from,
                       n_slices=args.slices, seed=args.seed, seed2=args.seed2, progress=lambda m: print(m, flush=True))

@@ -1,4 +1,4 @@
-"""Stability map (issue 9): run every probe of wrapper.bench.stability.DEFAULT_PROBES and record, per probe, whether
+"""Stability map (issue 9): run every probe of granseg.bench.stability.DEFAULT_PROBES and record, per probe, whether
 the run finished, which detection fired (error class and knob), and the frames' energy growth, overlaps and
 multi-contacts; completed runs crossing the limits are flagged as missed detections.
 
@@ -20,8 +20,8 @@ def main():
     ap.add_argument("--probe", action="append")
     ap.add_argument("--work", default="/tmp/granseg_bench_stability")
     args = ap.parse_args()
-    from wrapper.bench.calibrate import write_csv
-    from wrapper.bench.stability import DEFAULT_PROBES, ENERGY_GROWTH_LIMIT, OVERLAP_LIMIT, stability_map
+    from granseg.bench.calibrate import write_csv
+    from granseg.bench.stability import DEFAULT_PROBES, ENERGY_GROWTH_LIMIT, OVERLAP_LIMIT, stability_map
     t0 = time.time()
     rows = stability_map(DEFAULT_PROBES, args.work, names=set(args.probe) if args.probe else None,
                          progress=lambda m: print(m, flush=True))

@@ -2,7 +2,7 @@
 
 For each chain design (a static STL chain as the cost baseline, frozen-sphere columns at several spacings, STL
 section meshes re-placed every pitch) it renders the production deck for the full Test II (or Test I) bed
-(`wrapper.initial.make_initial_state`, default contact parameters and time step), runs a few pitch times serially
+(`granseg.initial.make_initial_state`, default contact parameters and time step), runs a few pitch times serially
 and records
 
 * cost: CPU seconds and wall seconds per step (LIGGGHTS "Loop time" summed over the pitch runs, plus the whole
@@ -32,12 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
-from wrapper.cases import load_case
-from wrapper.contact import hooke_parameters
-from wrapper.engines import liggghts_track as lt
-from wrapper.engines.liggghts import liggghts_version, run_liggghts
-from wrapper.geometry import track_scene
-from wrapper.initial import make_initial_state
+from granseg.cases import load_case
+from granseg.contact import hooke_parameters
+from granseg.engines import liggghts_track as lt
+from granseg.engines.liggghts import liggghts_version, run_liggghts
+from granseg.geometry import track_scene
+from granseg.initial import make_initial_state
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

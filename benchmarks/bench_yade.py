@@ -20,10 +20,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from wrapper.cases import load_case
-from wrapper.engines.yade import YadeEngine, yade_contact_table
-from wrapper.initial import make_initial_state
-from wrapper.runner import build_scene, run
+from granseg.cases import load_case
+from granseg.engines.yade import YadeEngine, yade_contact_table
+from granseg.initial import make_initial_state
+from granseg.runner import build_scene, run
 
 
 def main(argv=None):
@@ -73,8 +73,8 @@ def main(argv=None):
 
 def impacts(out):
     """Single impacts of every pair of both paper cases; prints e and beta against Walton's targets."""
-    from wrapper import contact
-    from wrapper.engines.yade import calibrate_rod_pairs, run_impacts
+    from granseg import contact
+    from granseg.engines.yade import calibrate_rod_pairs, run_impacts
     fractions = (0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.5, 3.0)
     rows = []
     for name in ("test-I", "test-II"):

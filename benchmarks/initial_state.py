@@ -1,4 +1,4 @@
-"""How fast the initial-state generator reaches the target solid fractions (wrapper.initial).
+"""How fast the initial-state generator reaches the target solid fractions (granseg.initial).
 
 For each built-in case: the periodic window (default length, and 16 periods for the scaling studies) at the
 fully developed fractions (Fig 6) and the full race track at the cell means (Table 2). Prints a table and writes
@@ -13,9 +13,9 @@ import platform
 import time
 from pathlib import Path
 
-from wrapper.cases import load_case
-from wrapper.geometry import track_scene, window_scene
-from wrapper.initial import clearances, make_initial_state
+from granseg.cases import load_case
+from granseg.geometry import track_scene, window_scene
+from granseg.initial import clearances, make_initial_state
 
 OUT = Path(__file__).resolve().parent / "results" / "initial_state.json"
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from wrapper.analysis.camera import VirtualCamera, camera_strip_edges
-from wrapper.analysis.profiles import AnalysisError
+from granseg.analysis.camera import VirtualCamera, camera_strip_edges
+from granseg.analysis.profiles import AnalysisError
 
 LX, Y, Z, W = 0.034, 0.029, 0.04, 0.025
 RA, RB = 1.6e-3, 1.98e-3

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from wrapper.analysis.development import FlowDevelopment, track_abscissa
+from granseg.analysis.development import FlowDevelopment, track_abscissa
 
 L, RC, Y, Z = 0.419, 0.062, 0.029, 0.04
 

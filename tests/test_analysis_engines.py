@@ -4,9 +4,9 @@ camera representing the interior (section 4)."""
 import numpy as np
 import pytest
 
-from wrapper.analysis import camera_vs_interior, run_camera, run_profiles
-from wrapper.cases import load_case
-from wrapper.runner import run
+from granseg.analysis import camera_vs_interior, run_camera, run_profiles
+from granseg.cases import load_case
+from granseg.runner import run
 
 
 @pytest.fixture(scope="module")

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from wrapper.analysis.geometry import disk_strip_areas, sphere_slab_volumes
-from wrapper.analysis.profiles import AnalysisError, TransverseProfiles, relative_number_fraction, slice_edges
-from wrapper.analysis.stats import jackknife
+from granseg.analysis.geometry import disk_strip_areas, sphere_slab_volumes
+from granseg.analysis.profiles import AnalysisError, TransverseProfiles, relative_number_fraction, slice_edges
+from granseg.analysis.stats import jackknife
 
 LX, Y, Z = 0.04, 0.029, 0.04
 U = 1.0

@@ -7,13 +7,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wrapper.analysis.compare import camera_vs_interior, compare_profiles, rms_vs_theory, summarize_comparison
-from wrapper.analysis.run import run_camera, run_development, run_profiles
-from wrapper.cases import load_case
-from wrapper.cli import main
-from wrapper.errors import GransegError, RunDirError
-from wrapper.geometry import track_scene, window_scene
-from wrapper.rundir import RunDir
+from granseg.analysis.compare import camera_vs_interior, compare_profiles, rms_vs_theory, summarize_comparison
+from granseg.analysis.run import run_camera, run_development, run_profiles
+from granseg.cases import load_case
+from granseg.cli import main
+from granseg.errors import GransegError, RunDirError
+from granseg.geometry import track_scene, window_scene
+from granseg.rundir import RunDir
 
 CASE = load_case("test-II")
 SIGMA = 0.05      # m/s, fluctuation velocity of the synthetic gas

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from wrapper.bench import calibrate as cal
-from wrapper.cases import load_case
-from wrapper.errors import GransegError
+from granseg.bench import calibrate as cal
+from granseg.cases import load_case
+from granseg.errors import GransegError
 
 
 @pytest.fixture(scope="module")
@@ -86,15 +86,15 @@ def test_calibrate_writes_csv_png_and_rejects_bad_input(case2, tmp_path):
 
 
 def test_calibrate_cli_errors():
-    from wrapper.cli import main
+    from granseg.cli import main
     assert main(["calibrate", "--engine", "nope", "--out", "/tmp/unused"]) == 2
     assert main(["calibrate", "--engine", "reference", "--fractions", "a,b", "--out", "/tmp/unused"]) == 2
 
 
 # ---------------------------------------------------------------- stability: the runner's detection must fire
-from wrapper.bench import stability as stab  # noqa: E402
-from wrapper.bench.metrics import frame_contacts  # noqa: E402
-from wrapper.errors import InstabilityError  # noqa: E402
+from granseg.bench import stability as stab  # noqa: E402
+from granseg.bench.metrics import frame_contacts  # noqa: E402
+from granseg.errors import InstabilityError  # noqa: E402
 
 
 def _probe(tmp_path, **kw):
@@ -138,7 +138,7 @@ def test_reference_baseline_is_stable_and_overlaps_within_tolerance(tmp_path):
 
 
 def test_case_variant_and_dense_start_error():
-    from wrapper.cases import load_case
+    from granseg.cases import load_case
     c = load_case("test-II")
     v = stab.case_variant(c, {"nu_scale": 1.6, "e": 0.5})
     assert v.species[0].nu == pytest.approx(1.6 * c.species[0].nu)
@@ -166,7 +166,7 @@ def test_frame_contacts_counts_periodic_overlaps():
 # ---------------------------------------------------------------- speed-accuracy, scale
 def test_pareto_front_marks_only_undominated_points():
     import pandas as pd
-    from wrapper.bench.accuracy import pareto_front
+    from granseg.bench.accuracy import pareto_front
     df = pd.DataFrame(dict(kind=["reference", "point", "point", "point", "point"],
                            wall_s_per_tdagger=[9.0, 1.0, 2.0, 3.0, 2.5], rmsz=[0.0, 5.0, 1.0, 0.5, 2.0]))
     assert list(pareto_front(df)) == [False, True, True, True, False]
@@ -175,7 +175,7 @@ def test_pareto_front_marks_only_undominated_points():
 def test_accuracy_sweep_smoke_reference(tmp_path):
     """Reference-only sweep (short): the coarse tolerance deviates more than the noise floor allows for nothing,
     every row has a cost, the reference row has zero deviation, and rerunning reuses the runs."""
-    from wrapper.bench.accuracy import Point, accuracy_sweep, plot_chart
+    from granseg.bench.accuracy import Point, accuracy_sweep, plot_chart
     case = load_case("test-II")
     pts = [Point("reference", {"overlap_tolerance": 0.2}), Point("reference", {"overlap_tolerance": 0.01})]
     df = accuracy_sweep(case, tmp_path, pts, t_dagger=0.6, t_from=0.2, n_slices=6, impacts=False)
@@ -190,7 +190,7 @@ def test_accuracy_sweep_smoke_reference(tmp_path):
 
 
 def test_fit_exponent_recovers_power_law():
-    from wrapper.bench.scale import fit_exponent
+    from granseg.bench.scale import fit_exponent
     n = np.array([100, 200, 400, 800])
     a, c = fit_exponent(n, 3e-4 * n ** 1.1)
     assert a == pytest.approx(1.1) and c == pytest.approx(3e-4)

@@ -1,9 +1,9 @@
 """Benchmarks of issue 9 "Scale" and "Model no more than a scene needs": the LIGGGHTS full-track rank timing
-(wrapper.bench.scale.track_rank_point, a real LIGGGHTS run of a few steps) and its screen parser."""
+(granseg.bench.scale.track_rank_point, a real LIGGGHTS run of a few steps) and its screen parser."""
 import pytest
 
-from wrapper.bench.scale import parse_loop_times, track_rank_point
-from wrapper.errors import GransegError
+from granseg.bench.scale import parse_loop_times, track_rank_point
+from granseg.errors import GransegError
 
 SCREEN = """Setting up run ...
 Loop time of 0.0847538 on 2 procs for 50 steps with 46925 atoms
@@ -19,10 +19,10 @@ def test_parse_loop_times_reads_every_run():
 
 @pytest.fixture(scope="module")
 def track_setup():
-    from wrapper.cases import load_case
-    from wrapper.contact import hooke_parameters
-    from wrapper.geometry import track_scene
-    from wrapper.initial import make_initial_state
+    from granseg.cases import load_case
+    from granseg.contact import hooke_parameters
+    from granseg.geometry import track_scene
+    from granseg.initial import make_initial_state
     case = load_case("test-II")
     scene = track_scene(case)
     return case, scene, make_initial_state(case, scene, seed=3), hooke_parameters(case, None)
@@ -56,13 +56,13 @@ def test_window_vs_track_compares_a_track_run_with_the_windows(tmp_path, capsys)
 
     import numpy as np
 
-    from wrapper.bench.scene import format_window_vs_track, window_vs_track, write_window_vs_track
-    from wrapper.cli import main
-    from wrapper.cases import load_case
-    from wrapper.engines.liggghts_track import chain_loop
-    from wrapper.geometry import track_scene
-    from wrapper.initial import make_initial_state
-    from wrapper.runner import run
+    from granseg.bench.scene import format_window_vs_track, window_vs_track, write_window_vs_track
+    from granseg.cli import main
+    from granseg.cases import load_case
+    from granseg.engines.liggghts_track import chain_loop
+    from granseg.geometry import track_scene
+    from granseg.initial import make_initial_state
+    from granseg.runner import run
     case = load_case("test-II")
     scene = track_scene(case)
     loop = chain_loop(case, scene)

@@ -2,9 +2,9 @@ import math
 
 import pytest
 
-from wrapper.cases import load_case, list_cases
-from wrapper.cli import main
-from wrapper.errors import CaseError
+from granseg.cases import load_case, list_cases
+from granseg.cli import main
+from granseg.errors import CaseError
 
 
 def test_builtin_cases_listed():

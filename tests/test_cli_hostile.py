@@ -21,16 +21,14 @@ from typing import Callable
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
 FIX_WORDS = ("fix", "use ", "give ", "choose", "remove", "set ", "lower", "raise", "pass ", "run ")
 
 
 def granseg(args, cwd, env=None, timeout=600):
     """Run `granseg ARGS` in a new process in `cwd`; returns the CompletedProcess (text)."""
     e = dict(os.environ)
-    e["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in [e.get("PYTHONPATH")] if p])
     e.update(env or {})
-    cmd = [sys.executable, "-c", "import sys; from wrapper.cli import main; sys.exit(main())", *args]
+    cmd = [sys.executable, "-c", "import sys; from granseg.cli import main; sys.exit(main())", *args]
     return subprocess.run(cmd, cwd=str(cwd), env=e, capture_output=True, text=True, timeout=timeout,
                           stdin=subprocess.DEVNULL)
 
@@ -113,8 +111,8 @@ def _granseg_run(rel, user_file=None):
     """A finished granseg run directory (a short real reference run: 6 frames), optionally with a user's file
     dropped in."""
     def setup(d):
-        from wrapper.cases import load_case
-        from wrapper.runner import run
+        from granseg.cases import load_case
+        from granseg.runner import run
         rd = run(load_case("test-II"), "reference", t_dagger=0.05, out=Path(d) / rel, progress=False,
                  knobs={"output_dtdagger": 0.01, "vtk": False})
         if user_file:
@@ -129,7 +127,7 @@ def _file(rel):
 def _frames_setup(mutate):
     """A real granseg run directory "r" with 6 frames, then `mutate(run)` damages them."""
     def setup(d):
-        from wrapper.rundir import RunDir
+        from granseg.rundir import RunDir
         _granseg_run("r")(d)
         mutate(RunDir.open(Path(d) / "r"))
     return setup

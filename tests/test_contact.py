@@ -1,15 +1,15 @@
-"""wrapper.contact: Walton's model (the target) and the hooke/stiffness parameters derived from it."""
+"""granseg.contact: Walton's model (the target) and the hooke/stiffness parameters derived from it."""
 import math
 
 import numpy as np
 import pytest
 
-from wrapper.cases import load_case
-from wrapper.contact import (N_TYPES, TYPE_KEYS, calibrate_pair, contact_time, damping_ratio, gamman_from_e,
+from granseg.cases import load_case
+from granseg.contact import (N_TYPES, TYPE_KEYS, calibrate_pair, contact_time, damping_ratio, gamman_from_e,
                              hooke_parameters, kn_for_contact_time, kn_for_overlap, max_overlap_factor, pair_table,
                              psi1_crossover, simulate_hooke_impact, sticking_beta, walton_beta, walton_psi2,
                              zeta_t_for_beta)
-from wrapper.errors import GransegError
+from granseg.errors import GransegError
 
 
 @pytest.fixture(scope="module", params=["test-I", "test-II"])

@@ -10,14 +10,14 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from wrapper.demo import demo
-from wrapper.errors import GransegError
-from wrapper.cli import main
+from granseg.demo import demo
+from granseg.errors import GransegError
+from granseg.cli import main
 
 
 def test_crosscheck_needs_two_engines_and_checks_before_running(tmp_path):
-    from wrapper.cases import load_case
-    from wrapper.crosscheck import crosscheck
+    from granseg.cases import load_case
+    from granseg.crosscheck import crosscheck
     with pytest.raises(GransegError, match="at least two"):
         crosscheck(load_case("test-II"), ["reference"], 1.0, tmp_path / "x")
     assert main(["crosscheck", "test-II", "--engines", "reference,nosuch", "--out", str(tmp_path / "y")]) == 2
@@ -106,9 +106,8 @@ def test_demo_report_when_nothing_but_the_theory_succeeds(tmp_path, monkeypatch,
 def test_ctrl_c_still_interrupts_the_demo(tmp_path):
     """SIGINT during the cross-check's LIGGGHTS run stops the demo (exit 130, run marked interrupted, no report):
     degrading on failures must not swallow an interrupt."""
-    repo = Path(__file__).resolve().parents[1]
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(repo)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
-    cmd = [sys.executable, "-c", "import sys; from wrapper.cli import main; sys.exit(main())", "demo", "--engines",
+    env = dict(os.environ)
+    cmd = [sys.executable, "-c", "import sys; from granseg.cli import main; sys.exit(main())", "demo", "--engines",
            "reference,liggghts", "--duration", "1", "--crosscheck-duration", "20", "--out", "d"]
     p = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     log = tmp_path / "d" / "crosscheck" / "liggghts" / "log.txt"
@@ -121,7 +120,7 @@ def test_ctrl_c_still_interrupts_the_demo(tmp_path):
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err[-3000:]
     assert not (tmp_path / "d" / "report.html").exists()
-    from wrapper.rundir import RunDir
+    from granseg.rundir import RunDir
     assert RunDir.open(tmp_path / "d" / "crosscheck" / "liggghts").status == "interrupted"
 
 

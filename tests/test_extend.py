@@ -7,11 +7,11 @@ import subprocess
 import numpy as np
 import pytest
 
-from wrapper.cases import load_case
-from wrapper.cli import main
-from wrapper.errors import GransegError, RunDirError
-from wrapper.rundir import RunDir
-from wrapper.runner import extend, run
+from granseg.cases import load_case
+from granseg.cli import main
+from granseg.errors import GransegError, RunDirError
+from granseg.rundir import RunDir
+from granseg.runner import extend, run
 from test_cli_hostile import snapshot
 
 

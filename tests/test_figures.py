@@ -4,7 +4,7 @@ import matplotlib.image as mpimg
 import numpy as np
 import pandas as pd
 
-from wrapper.figures import (plot_camera_fluctuations, plot_camera_phi, plot_compare, plot_development,
+from granseg.figures import (plot_camera_fluctuations, plot_camera_phi, plot_compare, plot_development,
                              plot_profiles, run_label, species_marker)
 
 META = {"case": "test-I", "engine": "liggghts", "scene": "window", "knobs": {"dt_factor": 50},

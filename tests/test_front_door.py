@@ -92,8 +92,7 @@ def shortened(cmd):
 def granseg(args, cwd, timeout=900):
     """`granseg ARGS` in a new process in `cwd` (this checkout's code); returns the CompletedProcess (text)."""
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in [env.get("PYTHONPATH")] if p])
-    cmd = [sys.executable, "-c", "import sys; from wrapper.cli import main; sys.exit(main())", *args]
+    cmd = [sys.executable, "-c", "import sys; from granseg.cli import main; sys.exit(main())", *args]
     return subprocess.run(cmd, cwd=str(cwd), env=env, capture_output=True, text=True, timeout=timeout,
                           stdin=subprocess.DEVNULL)
 
@@ -104,7 +103,7 @@ def _out_of(args):
 
 def test_every_readme_line_is_run_or_listed():
     """Each README line parses as a granseg command; the ones marked 'not run' are exactly those in NOT_RUN."""
-    from wrapper.cli import build_parser
+    from granseg.cli import build_parser
     lines = readme_lines()
     assert len(lines) >= 10, lines
     parser = build_parser()
@@ -148,13 +147,13 @@ def test_readme_commands_run_verbatim_from_a_fresh_cwd(tmp_path):
         if out:
             assert (cwd / out).exists(), f"granseg {' '.join(args)} did not write {out}"
         if args[0] == "run":   # a finished run, read back through the relative path the README gives
-            from wrapper.rundir import RunDir
+            from granseg.rundir import RunDir
             rd = RunDir.open(cwd / out)
             assert rd.is_complete and rd.n_frames >= 2, (out, rd.record.get("message"))
     # what the README's comments promise
     assert (cwd / "runs/ref/profiles.csv").is_file() and (cwd / "runs/cam/camera.csv").is_file()
     assert (cwd / "runs/crosscheck-test-II/crosscheck_summary.csv").is_file()
-    from wrapper.rundir import RunDir
+    from granseg.rundir import RunDir
     ref, again = RunDir.open(cwd / "runs/ref"), RunDir.open(cwd / "runs/ref-again")
     assert [s["status"] for s in ref.record["segments"]] == ["complete", "complete"]
     assert ref.n_frames == again.n_frames and np.array_equal(ref.frame(-1).x, again.frame(-1).x)

@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from wrapper.cases import Case, load_case
-from wrapper.cli import main
-from wrapper.errors import CaseError, GransegError
-from wrapper.geometry import loop_frame, spine_distance, stationary_spacing, track_scene, window_scene
-from wrapper.geometry.mesh import (chain_section_meshes, edge_report, read_stl, scene_meshes, triangle_normals,
+from granseg.cases import Case, load_case
+from granseg.cli import main
+from granseg.errors import CaseError, GransegError
+from granseg.geometry import loop_frame, spine_distance, stationary_spacing, track_scene, window_scene
+from granseg.geometry.mesh import (chain_section_meshes, edge_report, read_stl, scene_meshes, triangle_normals,
                                    write_scene_meshes, write_stl)
 
 MM = 1e-3
@@ -198,7 +198,7 @@ def test_window_meshes_dimensions_normals_and_topology(case):
 
 
 def test_window_chain_mesh_wraps_when_moved(case):
-    from wrapper.geometry.mesh import window_meshes
+    from granseg.geometry.mesh import window_meshes
     w = window_scene(case)
     V, F = window_meshes(w, t=0.3 * w.chain_pitch / w.U)["chain"]
     assert V[:, 0].min() == pytest.approx(0.0, abs=1e-12) and V[:, 0].max() == pytest.approx(w.Lx, abs=1e-12)
@@ -217,7 +217,7 @@ def test_track_meshes_normals_face_grains(track):
         dots = np.sum(triangle_normals(V, F)[:, :2] * e, axis=1) * sign
         # every facet faces the grains; only slivers bridging 19 um gaps between curve rods are steep
         assert np.all(dots > 0), name
-        from wrapper.geometry.mesh import triangle_areas
+        from granseg.geometry.mesh import triangle_areas
         assert np.all(triangle_areas(V, F)[dots < 0.15] < 1e-6), name
         rep = edge_report(F)
         assert rep["consistent"] and rep["nonmanifold_edges"] == 0
@@ -285,7 +285,7 @@ def test_write_scene_meshes_names(tmp_path, case):
 
 
 def test_adapter_pieces_match_the_scene(track):
-    from wrapper.geometry.mesh import chain_rods_mesh, loop_wall_mesh, stationary_rods_mesh
+    from granseg.geometry.mesh import chain_rods_mesh, loop_wall_mesh, stationary_rods_mesh
     V, F = stationary_rods_mesh(track, n_seg=6)
     assert len(F) == track.n_stationary * 6 * 2
     c = V[F].mean(axis=1)
@@ -308,7 +308,7 @@ def test_committed_reference_meshes_match_the_generator():
     """meshes/ holds the generator's window output for every built-in case; regenerate with `granseg mesh CASE
     --scene window --out meshes` when the geometry changes."""
     from pathlib import Path
-    from wrapper.cases import list_cases
+    from granseg.cases import list_cases
     root = Path(__file__).resolve().parents[1] / "meshes"
     for name, _ in list_cases():
         scene = window_scene(load_case(name))

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from wrapper.cases import load_case
-from wrapper.errors import CaseError, GransegError
-from wrapper.geometry import spine_distance, track_scene, window_scene
-from wrapper.initial import State, clearances, make_initial_state, target_counts
+from granseg.cases import load_case
+from granseg.errors import CaseError, GransegError
+from granseg.geometry import spine_distance, track_scene, window_scene
+from granseg.initial import State, clearances, make_initial_state, target_counts
 
 
 @pytest.fixture(scope="module")

@@ -12,10 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wrapper.rundir import RunDir
+from granseg.rundir import RunDir
 
-ROOT = Path(__file__).resolve().parents[1]
-GRANSEG = [sys.executable, "-c", "import sys; from wrapper.cli import main; sys.exit(main())"]
+GRANSEG = [sys.executable, "-c", "import sys; from granseg.cli import main; sys.exit(main())"]
 
 #: (engine, duration t-dagger, settings, text in log.txt that shows the engine is stepping)
 ENGINES = {
@@ -35,7 +34,7 @@ class Started:
         cmd = GRANSEG + ["run", "test-II", "--engine", engine, "--duration", str(duration), "--out", str(self.out)]
         for s in sets:
             cmd += ["--set", s]
-        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        env = dict(os.environ)
         with open(self.stderr_path, "w") as err, open(tmp_path / "stdout.txt", "w") as out:
             # own session: signalling the group below is what a terminal does on Ctrl-C
             self.proc = subprocess.Popen(cmd + list(extra), cwd=self.cwd, env=env, stdout=out, stderr=err,
@@ -210,9 +209,9 @@ def _children(pid):
 
 
 def test_death_signal_takes_the_child_down_with_its_parent(tmp_path):
-    code = ("import sys; from wrapper.engines.process import run_process; "
+    code = ("import sys; from granseg.engines.process import run_process; "
             f"run_process(['sleep', '60'], {str(tmp_path)!r}, {str(tmp_path / 'log.txt')!r})")
-    parent = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    parent = subprocess.Popen([sys.executable, "-c", code])
     try:
         t0 = time.monotonic()
         while not _children(parent.pid) and time.monotonic() - t0 < 20:
@@ -236,7 +235,7 @@ def test_death_signal_takes_the_child_down_with_its_parent(tmp_path):
 
 
 def test_timeout_stops_and_reports(tmp_path):
-    from wrapper.engines.process import run_process
+    from granseg.engines.process import run_process
     fin = run_process(["sh", "-c", "echo started; exec sleep 30"], tmp_path, tmp_path / "log.txt", timeout=0.5,
                       grace=2.0)
     assert fin.timed_out and fin.elapsed_s < 5 and fin.returncode == -signal.SIGTERM
@@ -244,7 +243,7 @@ def test_timeout_stops_and_reports(tmp_path):
 
 
 def test_lines_are_followed_to_the_end(tmp_path):
-    from wrapper.engines.process import run_process
+    from granseg.engines.process import run_process
     seen = []
     fin = run_process(["sh", "-c", "for i in 1 2 3; do echo line $i; sleep 0.3; done; printf tail"], tmp_path,
                       tmp_path / "log.txt", on_line=seen.append)
@@ -254,7 +253,7 @@ def test_lines_are_followed_to_the_end(tmp_path):
 
 @pytest.mark.liggghts
 def test_liggghts_version_leaves_the_working_directory_alone(tmp_path, monkeypatch):
-    from wrapper.engines import liggghts
+    from granseg.engines import liggghts
     monkeypatch.chdir(tmp_path)
     liggghts._probe.cache_clear()
     assert "LIGGGHTS" in liggghts.liggghts_version()
@@ -263,7 +262,7 @@ def test_liggghts_version_leaves_the_working_directory_alone(tmp_path, monkeypat
 
 @pytest.mark.yade
 def test_yade_version_leaves_the_working_directory_alone(tmp_path, monkeypatch):
-    from wrapper.engines import yade
+    from granseg.engines import yade
     monkeypatch.chdir(tmp_path)
     yade._probe.cache_clear()
     assert yade.YadeEngine().version()

@@ -6,11 +6,11 @@ import re
 import numpy as np
 import pytest
 
-from wrapper.cases import load_case
-from wrapper.contact import hooke_parameters
-from wrapper.engines import get_engine
-from wrapper.engines.liggghts import (diagnose_output, mpi_command, processors_grid, read_dump, run_liggghts)
-from wrapper.errors import EngineError, EngineNotFound, GransegError
+from granseg.cases import load_case
+from granseg.contact import hooke_parameters
+from granseg.engines import get_engine
+from granseg.engines.liggghts import (diagnose_output, mpi_command, processors_grid, read_dump, run_liggghts)
+from granseg.errors import EngineError, EngineNotFound, GransegError
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,7 @@ def _matrix_line(text, name):
 
 
 def test_deck_contains_the_case_numbers(case, tmp_path):
-    from wrapper.cli.deck import render_deck
+    from granseg.cli.deck import render_deck
     rd, deck = render_deck(case, "liggghts", "window", tmp_path / "d", t_dagger=1.0,
                            knobs={"overlap_fraction": 0.01, "np": 2})
     text = deck.read_text()
@@ -52,7 +52,7 @@ def test_deck_contains_the_case_numbers(case, tmp_path):
 
 
 def test_residual_acceleration_knob(case, tmp_path):
-    from wrapper.cli.deck import render_deck
+    from granseg.cli.deck import render_deck
     _, deck = render_deck(case, "liggghts", "window", tmp_path / "g", t_dagger=0.5,
                           knobs={"residual_accel": "0 0.1 0"})
     assert re.search(r"^fix residual all gravity 0.1 vector 0 1 0$", deck.read_text(), re.M)
@@ -117,9 +117,9 @@ def test_killed_run_is_reported(tmp_path, monkeypatch):
 @pytest.fixture(scope="module")
 def window_run(case, tmp_path_factory):
     """A real LIGGGHTS window run of t-dagger 0.1 started from rest (grains at zero velocity)."""
-    from wrapper.geometry import window_scene
-    from wrapper.initial import make_initial_state
-    from wrapper.runner import run
+    from granseg.geometry import window_scene
+    from granseg.initial import make_initial_state
+    from granseg.runner import run
     state = make_initial_state(case, window_scene(case), seed=10007)
     state = dataclasses.replace(state, v=np.zeros_like(state.v), omega=np.zeros_like(state.omega))
     out = tmp_path_factory.mktemp("win") / "run"
@@ -177,7 +177,7 @@ def test_chain_mesh_really_moves(case, window_run):
 def test_window_run_continues_from_restart(case, window_run):
     rd = window_run
     n0, t_last = rd.n_frames, rd.times[-1]
-    from wrapper.runner import extend
+    from granseg.runner import extend
     extend(rd, 0.15, progress=False)
     assert rd.status == "complete"
     t = rd.times
@@ -203,8 +203,8 @@ def test_dump_parsing(window_run):
 def test_stopped_run_keeps_frames_and_continues(case, tmp_path):
     """A run stopped by its time limit (as by a kill) is marked failed, keeps the frames written so far, and can be
     continued from its last restart file."""
-    from wrapper.rundir import RunDir
-    from wrapper.runner import run
+    from granseg.rundir import RunDir
+    from granseg.runner import run
     out = tmp_path / "stopped"
     with pytest.raises(EngineError, match="time limit"):
         run(case, "liggghts", "window", t_dagger=2.0, out=out, seed=10007, progress=False,
@@ -219,7 +219,7 @@ def test_stopped_run_keeps_frames_and_continues(case, tmp_path):
     last_step = int(re.findall(r"\d+", restarts[-1].name)[-1])
     cut = out / "restart" / f"window_{last_step + 10 ** 6}.restart"
     cut.write_bytes(restarts[-1].read_bytes()[:200])
-    from wrapper.runner import extend
+    from granseg.runner import extend
     extend(rd, rd.times[-1] / case.time_scale + 0.02, progress=False)
     assert rd.status == "complete" and rd.n_frames > n and np.all(np.diff(rd.times) > 0)
     decks = [p.name for p in (out / "input").glob("window_continue_*.in")]
@@ -227,7 +227,7 @@ def test_stopped_run_keeps_frames_and_continues(case, tmp_path):
 
 
 def test_cli_deck_renders_without_running(tmp_path, capsys):
-    from wrapper.cli import main
+    from granseg.cli import main
     out = tmp_path / "deck"
     assert main(["deck", "test-I", "--engine", "liggghts", "--scene", "window", "--out", str(out),
                  "--duration", "0.2", "--set", "steps_per_contact=60"]) == 0
@@ -250,9 +250,9 @@ def test_cli_deck_renders_without_running(tmp_path, capsys):
 def test_residual_acceleration_accelerates_the_bed(case, tmp_path, knobs, dv):
     """Grains at rest gain the mean velocity the residual acceleration (constant or sinusoidal g-jitter, here
     exaggerated and along the periodic x) gives them before they touch the (static) rods."""
-    from wrapper.geometry import window_scene
-    from wrapper.initial import make_initial_state
-    from wrapper.runner import run
+    from granseg.geometry import window_scene
+    from granseg.initial import make_initial_state
+    from granseg.runner import run
     state = make_initial_state(case, window_scene(case), seed=10007)
     state = dataclasses.replace(state, v=np.zeros_like(state.v), omega=np.zeros_like(state.omega))
     rd = run(case, "liggghts", "window", t_dagger=0.025, out=tmp_path / "acc", seed=10007, state=state,

@@ -11,11 +11,11 @@ import re
 import numpy as np
 import pytest
 
-from wrapper.cases import load_case
-from wrapper.contact import hooke_parameters
-from wrapper.errors import GransegError
-from wrapper.geometry import track_scene
-from wrapper.engines import liggghts_track as lt
+from granseg.cases import load_case
+from granseg.contact import hooke_parameters
+from granseg.errors import GransegError
+from granseg.geometry import track_scene
+from granseg.engines import liggghts_track as lt
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +85,7 @@ def test_bad_knobs_name_the_setting(knob, value):
 
 # ---------------------------------------------------------------- rendering
 def _small_state(case, scene):
-    from wrapper.initial import make_initial_state
+    from granseg.initial import make_initial_state
     return make_initial_state(case, scene, seed=10007, nu=(0.004, 0.001))
 
 
@@ -124,14 +124,14 @@ def test_rendered_deck_has_contacts_pitch_and_chain(case, scene, loop, small_sta
 
 
 def test_render_rejects_window_scene(case, small_state, tmp_path):
-    from wrapper.geometry import window_scene
+    from granseg.geometry import window_scene
     with pytest.raises(GransegError, match="track scene"):
         lt.render_track_deck(case, window_scene(case), small_state, None, {}, tmp_path)
 
 
 # ---------------------------------------------------------------- real LIGGGHTS runs
 def _run(case, scene, state, knobs, out):
-    from wrapper.engines.liggghts import run_liggghts
+    from granseg.engines.liggghts import run_liggghts
     deck = lt.render_track_deck(case, scene, state, None, knobs, out / "input")
     run_liggghts(deck, out / "input", out / "screen.txt", out / "log.lammps")
     return lt.track_deck_info(out / "input")
@@ -199,7 +199,7 @@ def test_section_meshes_move_along_the_loop(case, scene, loop, small_state, tmp_
 @pytest.mark.liggghts
 def test_track_run_through_the_runner(case, scene, loop, small_state, tmp_path):
     """`granseg run --engine liggghts --scene track` path: adapter -> render_track_deck -> frames in the run dir."""
-    from wrapper.runner import run
+    from granseg.runner import run
     t_dagger = 2 * loop.tau * case.U / case.cell.Y
     rd = run(case, "liggghts", "track", t_dagger=t_dagger, out=tmp_path / "run", state=small_state, progress=False,
              knobs={"steps_per_contact": 5, "vtk": False, "output_interval": loop.tau})
@@ -208,7 +208,7 @@ def test_track_run_through_the_runner(case, scene, loop, small_state, tmp_path):
     f = rd.frame(rd.n_frames - 1)
     assert len(f.x) == small_state.n and set(np.unique(f.species)) <= {0, 1}
     # grains stay in the channel between the chain loop and the stationary loop
-    from wrapper.geometry.track import spine_distance
+    from granseg.geometry.track import spine_distance
     rho, _ = spine_distance(f.x[:, :2], scene.L)
     assert rho.min() > loop.Rc and rho.max() < loop.Rc + scene.Y
     assert rd.record["liggghts"]["track"]["chain"] == "spheres"
@@ -217,7 +217,7 @@ def test_track_run_through_the_runner(case, scene, loop, small_state, tmp_path):
 def _grains_in_valleys(case, loop, heights=2.85e-3):
     """Three grains of species A at rest, each in a valley between two chain rods (the lower straight, the curve
     about (L, 0), the upper straight), clear of the rods by ~0.07 mm: the moving rods must hit and carry them."""
-    from wrapper.initial import State
+    from granseg.initial import State
     r = case.species[0].radius
     reach = 0.5 * case.cell.d + r
     rods = loop.positions(0.0)
@@ -282,9 +282,9 @@ def test_granseg_extend_continues_a_track_run_at_its_pitch_cycle(case, scene, lo
     1) to 3 pitches, the chain resuming at cycle 1 (rods where the movers put them at the absolute times), grains
     continuing from where they stopped, frames appended."""
     from pathlib import Path
-    from wrapper.cli import main
-    from wrapper.rundir import RunDir
-    from wrapper.runner import run
+    from granseg.cli import main
+    from granseg.rundir import RunDir
+    from granseg.runner import run
     t1 = loop.tau * case.U / case.cell.Y                    # one pitch time in t-dagger
     rd = run(case, "liggghts", "track", t_dagger=t1, out=tmp_path / "run", state=small_state, progress=False,
              knobs={"steps_per_contact": 5, "vtk": True, "vtk_every_frames": 1, "output_interval": loop.tau,

@@ -5,10 +5,10 @@ import stat
 import numpy as np
 import pytest
 
-from wrapper.cases import load_case
-from wrapper.errors import OutputDirError
-from wrapper.outdir import MANIFEST, claim, foreign_entries, read_manifest, remove_owned
-from wrapper.rundir import RunDir
+from granseg.cases import load_case
+from granseg.errors import OutputDirError
+from granseg.outdir import MANIFEST, claim, foreign_entries, read_manifest, remove_owned
+from granseg.rundir import RunDir
 
 
 def _run(path, **kw):
@@ -93,7 +93,7 @@ def test_files_get_the_users_normal_permissions(tmp_path):
 
 
 def test_what_commands_write_into_a_run_is_its_own_and_overwrite_clears_it(tmp_path, monkeypatch):
-    from wrapper.cli import main
+    from granseg.cli import main
     monkeypatch.chdir(tmp_path)
     assert main(["run", "test-II", "--duration", "0.1", "--set", "output_dtdagger=0.02", "--out", "r"]) == 0
     assert main(["profiles", "r", "--slices", "6"]) == 0

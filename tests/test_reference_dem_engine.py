@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
-from wrapper import runner
-from wrapper.cases import load_case
-from wrapper.engines import get_engine
-from wrapper.errors import GransegError, InstabilityError
-from wrapper.geometry import window_scene
-from wrapper.initial import make_initial_state
-from wrapper.rundir import RunDir
+from granseg import runner
+from granseg.cases import load_case
+from granseg.engines import get_engine
+from granseg.errors import GransegError, InstabilityError
+from granseg.geometry import window_scene
+from granseg.initial import make_initial_state
+from granseg.rundir import RunDir
 
 
 @pytest.fixture(scope="module")

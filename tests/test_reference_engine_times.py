@@ -1,8 +1,8 @@
 """Frame times of the reference adapter never pass the run's end time (a frame past it would never be written)."""
 import numpy as np
 
-from wrapper.cases import load_case
-from wrapper.engines.reference import output_times
+from granseg.cases import load_case
+from granseg.engines.reference import output_times
 
 
 def test_output_times_end_exactly_at_duration():

@@ -64,9 +64,9 @@ def test_spheres_collide_across_the_z_boundary():
 
 
 def test_adapter_knob_reaches_the_kernel(tmp_path):
-    from wrapper.cases import load_case
-    from wrapper.rundir import RunDir
-    from wrapper.runner import run
+    from granseg.cases import load_case
+    from granseg.rundir import RunDir
+    from granseg.runner import run
     case = load_case("test-II")
     out = run(case, "reference", "window", 0.5, tmp_path / "nowalls",
               knobs={"side_walls": "false", "vtk": False}, seed=1)
@@ -74,5 +74,5 @@ def test_adapter_knob_reaches_the_kernel(tmp_path):
     assert rd.record["status"] == "complete"
     assert rd.record["knobs"]["side_walls"] is False
     with pytest.raises(Exception, match="side_wall"):
-        from wrapper.engines import get_engine
+        from granseg.engines import get_engine
         get_engine("reference").resolve_knobs({"side_wall": True})

@@ -1,4 +1,4 @@
-"""Off-screen rendering of run directories (wrapper.render, `granseg render`).
+"""Off-screen rendering of run directories (granseg.render, `granseg render`).
 
 Synthetic run directories are written with RunDir.create / write_frame (two species on a lattice, species A in the
 lower half of the gap, B in the upper half) and rendered for real with pyvista/VTK off-screen; the pictures are
@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from wrapper.cases import load_case
-from wrapper.cli import main
-from wrapper.errors import GransegError, RunDirError
-from wrapper.rundir import RunDir
-from wrapper import render as R
+from granseg.cases import load_case
+from granseg.cli import main
+from granseg.errors import GransegError, RunDirError
+from granseg.rundir import RunDir
+from granseg import render as R
 
 SIZE = (480, 440)
 
@@ -221,7 +221,7 @@ def test_mp4_movie_where_ffmpeg_exists(window_run, tmp_path):
 
 
 def test_track_run_renders(case, tmp_path):
-    from wrapper.geometry import track_scene
+    from granseg.geometry import track_scene
     sc = track_scene(case)
     run = RunDir.create(tmp_path / "track", case=case, engine="synthetic", scene=sc)
     # a few spheres in the lower straight, A near the stationary (outer) wall, B near the chain

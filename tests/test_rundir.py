@@ -3,9 +3,9 @@ import json
 import numpy as np
 import pytest
 
-from wrapper.cases import load_case
-from wrapper.errors import RunDirError
-from wrapper.rundir import RunDir
+from granseg.cases import load_case
+from granseg.errors import RunDirError
+from granseg.rundir import RunDir
 
 
 def _frame(n, rng):

@@ -6,9 +6,9 @@ import os
 
 import pytest
 
-from wrapper.engines import engine_names, get_engine
-from wrapper.engines.settings import COMMON, Schema, Setting, check_duration, check_seed
-from wrapper.errors import GransegError
+from granseg.engines import engine_names, get_engine
+from granseg.engines.settings import COMMON, Schema, Setting, check_duration, check_seed
+from granseg.errors import GransegError
 
 S = Schema("demo", [
     Setting("flag", "bool", True, "a switch"),
@@ -109,7 +109,7 @@ def test_defaults_have_one_home():
     assert get_engine("reference").default_knobs["overlap_tolerance"] == OVERLAP_TOLERANCE == 0.01
     assert inspect.signature(simulate).parameters["overlap_tolerance"].default == OVERLAP_TOLERANCE
     # the settings LIGGGHTS' window and track decks share are declared once (the same objects)
-    from wrapper.engines import liggghts, liggghts_track
+    from granseg.engines import liggghts, liggghts_track
     shared = {s.name: s for s in liggghts.SHARED_SETTINGS}
     for s in liggghts_track.TRACK_SETTINGS:
         if s.name in shared:
@@ -141,9 +141,9 @@ def test_cores_check_and_its_exceptions(monkeypatch):
 
 def test_knobs_set_is_recorded_typed_and_read_back(tmp_path):
     """The record keeps the user's settings as given (typed) next to the resolved ones; analysis reads them."""
-    from wrapper.analysis.run import _knobs_set
-    from wrapper.cases import load_case
-    from wrapper.runner import run
+    from granseg.analysis.run import _knobs_set
+    from granseg.cases import load_case
+    from granseg.runner import run
     rd = run(load_case("test-II"), "reference", t_dagger=0.5, out=tmp_path / "r", progress=False,
              knobs={"vtk": "no", "output_dtdagger": "0.25"}, command=["granseg", "run", "--set", "vtk=maybe"])
     assert rd.record["knobs_set"] == {"vtk": False, "output_dtdagger": 0.25}
@@ -157,8 +157,8 @@ def test_knobs_set_is_recorded_typed_and_read_back(tmp_path):
 
 def test_output_estimate_is_an_upper_bound_of_a_real_run(tmp_path):
     """The reference DEM's output estimate is within a factor 1.5 above what a short run writes."""
-    from wrapper.cases import load_case
-    from wrapper.runner import run
+    from granseg.cases import load_case
+    from granseg.runner import run
     rd = run(load_case("test-II"), "reference", t_dagger=1.0, out=tmp_path / "r", progress=False,
              knobs={"output_dtdagger": "0.1"})
     written = sum(p.stat().st_size for d in (rd.frames_dir, rd.vtk_dir) for p in d.iterdir())
@@ -168,8 +168,8 @@ def test_output_estimate_is_an_upper_bound_of_a_real_run(tmp_path):
 
 
 def test_huge_case_is_refused_before_packing_and_large_one_is_announced(tmp_path, capsys):
-    from wrapper.cases import load_case
-    from wrapper.runner import build_scene, check_size
+    from granseg.cases import load_case
+    from granseg.runner import build_scene, check_size
     case = load_case("test-II")
     eng = get_engine("reference")
     scene = build_scene(case, "window")
@@ -185,9 +185,9 @@ def test_huge_case_is_refused_before_packing_and_large_one_is_announced(tmp_path
 def test_failure_advice_is_true_for_a_coarse_tolerance(tmp_path):
     """Test II at overlap_tolerance 0.3 stops with overlaps among spheres in contact; the advice must be to lower
     the tolerance (it runs at the default 0.01), not that a smaller step does not cure it."""
-    from wrapper.cases import load_case
-    from wrapper.errors import InstabilityError
-    from wrapper.runner import run
+    from granseg.cases import load_case
+    from granseg.errors import InstabilityError
+    from granseg.runner import run
     case = load_case("test-II")
     with pytest.raises(InstabilityError) as exc:
         run(case, "reference", t_dagger=2.0, out=tmp_path / "coarse", progress=False,
@@ -211,7 +211,7 @@ def test_failure_advice_at_the_default_tolerance_still_blames_clustering():
 
 
 def test_settings_command_lists_every_setting_from_the_schema(capsys):
-    from wrapper.cli import main
+    from granseg.cli import main
     assert main(["settings", "liggghts"]) == 0
     out = capsys.readouterr().out
     for s in get_engine("liggghts").schema:

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from wrapper.theory import coefficients as C
+from granseg.theory import coefficients as C
 
 
 def test_dilute_limit_chapman_enskog():

@@ -6,12 +6,12 @@ import pandas as pd
 import pytest
 from scipy.optimize import brentq
 
-from wrapper.cases import load_case
-from wrapper.cli import main
-from wrapper.errors import TheoryError
-from wrapper.theory import TheoryOptions, TheoryParams, WallImpacts, solve_params, solve_window
-from wrapper.theory import coefficients as C
-from wrapper.theory import walls as W
+from granseg.cases import load_case
+from granseg.cli import main
+from granseg.errors import TheoryError
+from granseg.theory import TheoryOptions, TheoryParams, WallImpacts, solve_params, solve_window
+from granseg.theory import coefficients as C
+from granseg.theory import walls as W
 
 COLUMNS = ["y", "y_over_Y", "u_over_U", "sqrtT_over_U", "nu", "f_A", "phi_A", "phi_B"]
 
@@ -184,7 +184,7 @@ def test_hemispherical_bumps_option():
 
 def test_cli_nu_from_run(tmp_path, capsys):
     # a real (short) reference-DEM window run provides the measured volume fractions
-    from wrapper.runner import run as run_engine
+    from granseg.runner import run as run_engine
     rd = tmp_path / "run"
     run_engine(load_case("test-II"), "reference", "window", t_dagger=1.0, out=str(rd), seed=1, progress=False)
     out = tmp_path / "t.csv"

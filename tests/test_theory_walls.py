@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from wrapper.errors import TheoryError
-from wrapper.theory import walls as W
+from granseg.errors import TheoryError
+from granseg.theory import walls as W
 
 THETA = np.arcsin((3.2 + 1.6) / (3.2 + 3.57))    # stationary wall of Test I [rad]
 

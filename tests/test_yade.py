@@ -7,11 +7,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from wrapper import contact
-from wrapper.cases import load_case
-from wrapper.errors import EngineError, EngineNotFound, GransegError
-from wrapper.engines import get_engine
-from wrapper.engines.yade import (YadeEngine, calibrate_rod_pairs, replica_impact, rod_impact_set, run_impacts,
+from granseg import contact
+from granseg.cases import load_case
+from granseg.errors import EngineError, EngineNotFound, GransegError
+from granseg.engines import get_engine
+from granseg.engines.yade import (YadeEngine, calibrate_rod_pairs, replica_impact, rod_impact_set, run_impacts,
                                   run_yade_script, viscel_constants, yade_contact_table)
 
 TARGETS = ("A", "B", "bumps", "chain", "camera_side", "far_side")
@@ -120,8 +120,8 @@ def test_sliding_impact_follows_coulomb(tmp_path):
 @pytest.mark.yade
 def test_short_window_run_shears_the_bed(tmp_path):
     """A bed started at rest is dragged by the moving chain rods (and not by the stationary ones)."""
-    from wrapper.initial import make_initial_state
-    from wrapper.runner import build_scene, run
+    from granseg.initial import make_initial_state
+    from granseg.runner import build_scene, run
     case = load_case("test-II")
     scene = build_scene(case, "window")
     st = make_initial_state(case, scene, seed=7)
@@ -165,9 +165,9 @@ def test_panel_junction_disturbs_only_a_thin_band(tmp_path):
 def test_overlap_guard_stops_run_and_keeps_frames(tmp_path):
     """An overlap above max_overlap_fraction stops YADE with an InstabilityError naming the knob; the run is marked
     failed and keeps the frames written before."""
-    from wrapper.errors import InstabilityError
-    from wrapper.rundir import RunDir
-    from wrapper.runner import run
+    from granseg.errors import InstabilityError
+    from granseg.rundir import RunDir
+    from granseg.runner import run
     case = load_case("test-II")
     with pytest.raises(InstabilityError, match="steps_per_contact"):
         run(case, "yade", "window", t_dagger=0.05, out=tmp_path / "run",
@@ -187,7 +187,7 @@ def test_deck_renders_script_with_rod_correction(tmp_path, monkeypatch):
     """`granseg deck --engine yade` goes through write_input: script, inputs and the rod correction on record; a
     second deck takes the correction from the cache."""
     import json
-    from wrapper.cli.deck import render_deck
+    from granseg.cli.deck import render_deck
     monkeypatch.setenv("GRANSEG_CACHE", str(tmp_path / "cache"))
     rd, deck = render_deck(load_case("test-II"), "yade", "window", tmp_path / "deck", t_dagger=0.1)
     assert deck.name == "window.py" and deck.exists()
@@ -210,7 +210,7 @@ def test_window_is_invariant_to_whole_cell_shifts_of_the_chain(tmp_path):
     """Rod contacts must not depend on which periodic image a rod is in (YADE's GridConnection failed this; the
     chain moves through many images in a long run): the chain started one and three cells further on gives the
     same spheres to round-off, while a real change (chain shifted by 1 um) does not."""
-    from wrapper.cli.deck import render_deck
+    from granseg.cli.deck import render_deck
     rd, deck = render_deck(load_case("test-II"), "yade", "window", tmp_path / "deck", t_dagger=0.015,
                            knobs={"rod_calibration": False, "n_frames": 1, "vtk": False})
     text = deck.read_text()

@@ -417,7 +417,7 @@ def resolve_knobs(knobs=None):
 def hooke_parameters(case, knobs=None):
     """hooke/stiffness matrices for a case (see module docstring), with dt.
 
-    case: a `wrapper.cases.Case`; knobs: dict overriding DEFAULT_KNOBS. Returns HookeParams.
+    case: a `granseg.cases.Case`; knobs: dict overriding DEFAULT_KNOBS. Returns HookeParams.
     """
     k = resolve_knobs(knobs)
     v_ref = float(k["impact_speed"]) if k["impact_speed"] else float(k["impact_speed_factor"]) * case.U

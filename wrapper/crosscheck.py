@@ -25,7 +25,7 @@ Z_LIMIT = 3.0   # |difference| / combined standard error beyond which a slice co
 @dataclass
 class CrosscheckResult:
     runs: dict                  # engine -> RunDir, engines whose run finished
-    profiles: dict              # engine -> AnalysisResult (wrapper.analysis.run), engines compared
+    profiles: dict              # engine -> AnalysisResult (granseg.analysis.run), engines compared
     detail: pd.DataFrame        # per engine pair, slice, species, quantity: diff, se, z (empty: nothing compared)
     summary: pd.DataFrame       # per engine pair, species, quantity: rms_diff, rms_z, max_abs_z, agree
     figure: Path | None         # None when no engine finished

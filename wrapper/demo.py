@@ -5,7 +5,7 @@
 3. the engines cross-check: reference DEM, LIGGGHTS (and YADE where installed) from one initial state;
 4. off-screen renders of the last frames; 5. one HTML page with figures, numbers, each engine's speed and the case.
 
-Finished runs are reused when their inputs are identical (wrapper.runner.run_key), so a second `granseg demo` only
+Finished runs are reused when their inputs are identical (granseg.runner.run_key), so a second `granseg demo` only
 redoes what changed.
 
 The demo degrades, it does not die: a step that fails (an engine, the profiles, the theory, a render; a user error or

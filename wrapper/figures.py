@@ -6,7 +6,7 @@ camera, lines for the simulation interior; open symbols / thin lines for x, clos
 squares small acrylic, circles large acrylic, diamonds ceramic (Fig 6). Every figure's title names the case,
 engine, knobs and the averaging window, and says when a run was partial.
 
-Inputs are the tidy tables and meta dicts of wrapper.analysis.run (AnalysisResult.table / .meta).
+Inputs are the tidy tables and meta dicts of granseg.analysis.run (AnalysisResult.table / .meta).
 """
 
 import textwrap
@@ -188,7 +188,7 @@ def plot_compare(runs, path, theory=None, theory_label="kinetic theory", scene_t
     """Fig 6 style, side by side: mixture u/U, mixture fluctuation velocity sqrt(T_dagger), and phi per species.
 
     runs: list of (profiles table, meta); theory: DataFrame with y_over_Y, u_over_U, sqrtT_over_U, phi_A, phi_B
-    (wrapper.theory.TheoryResult.profiles) or None. Runs are symbols with error bars, theory lines; scene_title
+    (granseg.theory.TheoryResult.profiles) or None. Runs are symbols with error bars, theory lines; scene_title
     opens the figure title."""
     fig, axs = plt.subplots(1, 3, figsize=(15, 6.5))
     for k, (table, meta) in enumerate(runs):

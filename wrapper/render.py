@@ -7,7 +7,7 @@ dict in `record.json`:
 * window: stationary hemi-cylindrical rods (axes at y = 0) and chain rods (axes at y = Y, moving along +x at U,
   x = x0 + U t mod Lx), the flat base planes behind them, the far aluminium side wall at z = -Z/2 and the outline of
   the camera-side glass wall at z = +Z/2;
-* track: the triangulated boundaries of `wrapper.geometry.mesh.track_meshes` (inner base loop, outer bumpy band,
+* track: the triangulated boundaries of `granseg.geometry.mesh.track_meshes` (inner base loop, outer bumpy band,
   side plates) for the TrackScene rebuilt from the run's case, half-disc caps on every rod (chain rods advanced by
   U t along the loop), and the observation window x1..x2 of the lower straight outlined.
 
@@ -282,7 +282,7 @@ def window_meshes(scene, t):
         xs = np.asarray(scene["stationary_x"], float)
     except (KeyError, TypeError, ValueError) as exc:
         raise RunDirError(f"the run record's scene lacks a valid window field ({exc}); it needs Lx, Y, Z, d, U, "
-                          "chain_x0 and stationary_x (wrapper.geometry.window_scene(...).to_dict())") from None
+                          "chain_x0 and stationary_x (granseg.geometry.window_scene(...).to_dict())") from None
     rods_s = _clip_x(_row_of_rods(_periodic_images(xs, d / 2, Lx), 0.0, +1, d, Z), 0.0, Lx)
     rods_c = window_chain_rods(scene, t)
     solid = dict(color=ROD_COLOR)         # flat shading: the caps, which the camera sees, are planar
@@ -313,7 +313,7 @@ def _outline(poly):
 
 
 def rebuild_track_scene(run):
-    """The run's TrackScene, rebuilt from its resolved case by wrapper.geometry.track_scene and checked against the
+    """The run's TrackScene, rebuilt from its resolved case by granseg.geometry.track_scene and checked against the
     scene dict in the record (same chain loop and rod counts), with the recorded chain_s0 (n_chain,) [m]."""
     import dataclasses
     from .geometry import track_scene
@@ -323,7 +323,7 @@ def rebuild_track_scene(run):
     if "Rc" in rec and abs(float(rec["Rc"]) - scene.Rc) > 1e-9:
         mism.append("Rc")
     if mism:
-        raise RunDirError(f"{run.path}: the recorded track scene differs from wrapper.geometry.track_scene of the "
+        raise RunDirError(f"{run.path}: the recorded track scene differs from granseg.geometry.track_scene of the "
                           f"run's case in {', '.join(mism)} (written by another granseg version?); rerun the case or "
                           "render with the granseg that wrote it")
     if "chain_s0" in rec:
@@ -334,7 +334,7 @@ def rebuild_track_scene(run):
 def track_meshes(run, t, scene=None):
     """Boundary meshes of the full race track at time t [s].
 
-    The surfaces come from wrapper.geometry.mesh.track_meshes (the chain rods advanced by U t along the loop, the
+    The surfaces come from granseg.geometry.mesh.track_meshes (the chain rods advanced by U t along the loop, the
     inner base loop, the outer bumpy band, the side plates); the far plate is drawn opaque, the camera-side plate
     as its outline, and every rod gets half-disc caps (hemicylinders), since the camera looks along the rod axes.
     Returns {name: (PolyData, style dict)}."""

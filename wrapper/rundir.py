@@ -8,7 +8,7 @@ Layout (format "granseg-run/1")::
     RUN_DIR/vtk/           particles_NNNNNN.vtu and meshes, for viewing
     RUN_DIR/log.txt        engine output
     RUN_DIR/heartbeat      touched every HEARTBEAT_S while the run's process works on it
-    RUN_DIR/granseg-manifest.json   what granseg wrote here (wrapper.outdir)
+    RUN_DIR/granseg-manifest.json   what granseg wrote here (granseg.outdir)
 
 Every file is written atomically (temporary file + rename), so a killed run leaves complete frames. The record
 says "running" while a process works on the run; `RunDir.status` reports "died" for a run whose process is gone
@@ -61,7 +61,7 @@ _FILE_MODE = _default_mode()
 
 def atomic_write_bytes(path, data, note=True):
     """Write bytes to `path` through a temporary file in the same folder and an atomic rename. note: list the file
-    in the manifest of the output folder it lies in (wrapper.outdir)."""
+    in the manifest of the output folder it lies in (granseg.outdir)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -145,7 +145,7 @@ class RunDir:
                duration_s=None, t_dagger=None, overwrite=False, knobs_set=None, case_source=None):
         """Start a run directory (status "running"). `case` is a Case, `scene` a scene object or dict.
 
-        The folder must be new, empty, or a run directory granseg wrote (wrapper.outdir rules); one that already
+        The folder must be new, empty, or a run directory granseg wrote (granseg.outdir rules); one that already
         holds a run is replaced only with overwrite=True, which removes only what granseg wrote there.
         case_source: the case as the user gave it (built-in name or TOML path); a file is copied into input/.
         """
@@ -313,7 +313,7 @@ class RunDir:
 
     @property
     def scene(self):
-        """Scene geometry as stored (dict, see wrapper.geometry)."""
+        """Scene geometry as stored (dict, see granseg.geometry)."""
         return self.record["scene"]
 
     # ---- frames ----

@@ -93,7 +93,7 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
     estimated output volume (setting 'max_output_gb'). A run far beyond a normal one states its estimate first.
     A failure marks the run "failed" with the message; frames written so far stay readable.
     reuse=True returns the run already in `out` if it finished with identical inputs (same run_key); otherwise
-    the folder is replaced (only what granseg wrote there: wrapper.outdir). case_source: the case as given by the
+    the folder is replaced (only what granseg wrote there: granseg.outdir). case_source: the case as given by the
     user (built-in name or TOML path), recorded, and a file copied into the run.
     """
     pre = preflight(case, engine, scene_kind, t_dagger, knobs, seed, n_periods, state=state, progress=progress,

@@ -4,7 +4,7 @@ Compute objects over plain arrays (freud style: construct with the geometry, ``a
   TransverseProfiles  center-averaged profiles across the gap, eqs 3, 4, 28, block-jackknife errors
   VirtualCamera       the experiment's imaging: visible spheres, tracked displacements at F, strip area fractions
   FlowDevelopment     cross-sectional averaged volume fraction along the track (Fig 3)
-Run-directory drivers (used by the CLI): run_profiles, run_camera, run_development (wrapper.analysis.run).
+Run-directory drivers (used by the CLI): run_profiles, run_camera, run_development (granseg.analysis.run).
 Comparisons: compare_profiles (run vs run, in standard errors), rms_vs_theory (Fig 6 overlay).
 """
 

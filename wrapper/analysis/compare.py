@@ -65,7 +65,7 @@ def rms_vs_theory(profiles, theory):
     """RMS over the gap of run - theory for the Fig 6 quantities.
 
     profiles: TransverseProfiles.profiles table; theory: DataFrame with y_over_Y (simulation y / Y) and the
-    theory columns of THEORY_QUANTITIES (wrapper.theory TheoryResult.profiles). The theory is interpolated
+    theory columns of THEORY_QUANTITIES (granseg.theory TheoryResult.profiles). The theory is interpolated
     linearly onto the slice centres; slices outside the theory's domain (the loci of sphere centres,
     (d + r_AB)/2 from each rod-axis plane) are left out. Returns a DataFrame: quantity, species, rms_diff,
     rms_z (in units of the run's standard errors), n_points.

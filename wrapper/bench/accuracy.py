@@ -9,11 +9,11 @@ Protocol (one case, one initial state shared by every run):
   noise floor is as accurate as this run length can tell -- not "more accurate" than another such point.
 * each sweep point: engine + resolution knobs (LIGGGHTS/YADE: overlap_fraction -> contact time, and
   steps_per_contact = tc/dt; reference: overlap_tolerance). Measured: wall seconds per unit t-dagger (runner's
-  wall time / T), profiles (`wrapper.analysis.run.run_profiles`, averaged over t-dagger >= t_from) compared with
-  the reference (`wrapper.analysis.compare.compare_profiles`: per slice z = diff / combined standard error) for
+  wall time / T), profiles (`granseg.analysis.run.run_profiles`, averaged over t-dagger >= t_from) compared with
+  the reference (`granseg.analysis.compare.compare_profiles`: per slice z = diff / combined standard error) for
   nu, u/U, sqrt(T)/U and phi; mean/max overlap and multi-contact fraction from the frames
-  (`wrapper.bench.metrics`); impact-level errors in e and beta0 from sticking-regime single impacts at the same
-  knobs (`wrapper.bench.calibrate.impact_sweep`).
+  (`granseg.bench.metrics`); impact-level errors in e and beta0 from sticking-regime single impacts at the same
+  knobs (`granseg.bench.calibrate.impact_sweep`).
 * Pareto front: points no other point beats in both cost and deviation (rms z over all quantities).
 
 Runs are short (default T = 3 t-dagger, averaged from 1): the flow is still developing, so this compares methods on

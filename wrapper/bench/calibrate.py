@@ -2,9 +2,9 @@
 
 Each engine's own single-impact machinery is used (no second copy of any deck or contact tuning):
 
-* liggghts  `wrapper.engines.liggghts.run_impacts` (real LIGGGHTS runs of hooke/stiffness contacts calibrated by
-            `wrapper.contact.hooke_parameters`), incidences given as absolute psi_1;
-* yade      `wrapper.engines.yade.run_impacts` (one real YADE process; flat walls as the window's Box panels,
+* liggghts  `granseg.engines.liggghts.run_impacts` (real LIGGGHTS runs of hooke/stiffness contacts calibrated by
+            `granseg.contact.hooke_parameters`), incidences given as absolute psi_1;
+* yade      `granseg.engines.yade.run_impacts` (one real YADE process; flat walls as the window's Box panels,
             rods as the window's cylinders);
 * reference `reference_dem.simulate` with one or two spheres: sphere-sphere in a periodic Box, sphere-wall and
             sphere-rod inside the real Test window (`Window`), so detection at the overlap tolerance, the stepping

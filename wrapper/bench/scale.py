@@ -1,6 +1,6 @@
 """Cost against number of spheres: the periodic window 2..32 common rod periods (1x..16x the shortest the reference DEM accepts), per engine, exponent fitted.
 
-Each point is a real `wrapper.runner.run` of the window with n_periods common rod periods (Lx = n x lcm of the
+Each point is a real `granseg.runner.run` of the window with n_periods common rod periods (Lx = n x lcm of the
 two rod pitches; the default window is 4 periods), all frames/VTK output kept minimal, for a fixed t-dagger per
 engine. Cost = wall seconds per unit t-dagger, from the runner's wall time (start-up included) and, where the
 engine reports it, from its time-stepping loop alone (LIGGGHTS `Loop time`, the reference DEM's kernel time).

@@ -6,7 +6,7 @@ contacts), the default reference DEM on two seeds (the default theory scene, and
 and the reference DEM at the mean fractions the track has in its observation window (which differ from the
 window's Fig 6 values: this separates the density difference from the streamwise development). Everything is averaged over the same t-dagger span with the same slices (track: the lower straight,
 x1 <= x < x2 of section 4; window: the whole window) and compared per slice in units of the combined block
-standard error (`wrapper.analysis.compare.compare_profiles`). The track's first half of the span against its
+standard error (`granseg.analysis.compare.compare_profiles`). The track's first half of the span against its
 second half says whether the track itself is developed. `benchmarks/bench_scene.py --track RUN` is the front
 end; docs/benchmarks.md holds the figures.
 """
@@ -49,7 +49,7 @@ def rms_z(cmp):
 def track_window_variants(case, duration, contacts, n_frames, n_periods=4, seed=12345, seed2=777):
     """The window runs compared with a track run: list of (label, engine, knobs, seed, work-folder name).
 
-    contacts: the track's contact knobs (wrapper.contact.DEFAULT_KNOBS keys); n_frames: LIGGGHTS window frames
+    contacts: the track's contact knobs (granseg.contact.DEFAULT_KNOBS keys); n_frames: LIGGGHTS window frames
     over `duration` [t-dagger]. The reference runs use the knobs and folder names of bench_scene's window-length
     and side-wall benchmarks, so their t-dagger 250 runs are reused."""
     from .metrics import output_knobs

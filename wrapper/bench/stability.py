@@ -1,8 +1,8 @@
 """Stability map: push each method past its limits on the periodic window and record how it fails.
 
-A probe is one short `wrapper.runner.run` with chosen knobs and case changes. For each probe the map records
+A probe is one short `granseg.runner.run` with chosen knobs and case changes. For each probe the map records
 whether the run finished, which error the runner raised (class, message, knob named), and engine-independent
-measurements on the frames it wrote (`wrapper.bench.metrics`): kinetic-energy growth, mean/max overlap,
+measurements on the frames it wrote (`granseg.bench.metrics`): kinetic-energy growth, mean/max overlap,
 multi-contact fraction. A probe that "completes" while its frames show an energy blow-up or overlaps of several %
 is a *missed detection*: the map flags it (`undetected`), naming the threshold crossed.
 

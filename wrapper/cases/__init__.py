@@ -1,6 +1,6 @@
 """Case library: the paper's data (Tables 1 and 2, section 4) and user case files, resolved and validated.
 
-    >>> from wrapper.cases import load_case
+    >>> from granseg.cases import load_case
     >>> case = load_case("test-II")
     >>> case.species[0].radius          # m
     0.0016

@@ -1,6 +1,6 @@
 """The resolved case: materials, species, impact pairs, cell and experiment, validated, with derived numbers.
 
-Every engine and post-processor reads the same `Case`. Build one with `wrapper.cases.load_case`; this module only
+Every engine and post-processor reads the same `Case`. Build one with `granseg.cases.load_case`; this module only
 knows the canonical dictionary form (see `Case.to_dict`) and checks it.
 """
 from __future__ import annotations

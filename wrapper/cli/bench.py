@@ -1,4 +1,4 @@
-"""`granseg bench accuracy|stability|track ...`: speed against accuracy and where each method fails (wrapper.bench)."""
+"""`granseg bench accuracy|stability|track ...`: speed against accuracy and where each method fails (granseg.bench)."""
 from __future__ import annotations
 
 import json

@@ -1,5 +1,5 @@
 """`granseg calibrate [--engine liggghts,yade,reference] [--case test-I|test-II|both] --out DIR`: single impacts of
-every material pair against Walton's model (wrapper.bench.calibrate)."""
+every material pair against Walton's model (granseg.bench.calibrate)."""
 from __future__ import annotations
 
 from ..errors import GransegError

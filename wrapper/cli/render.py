@@ -1,4 +1,4 @@
-"""`granseg render RUN_DIR`: off-screen pictures and movies of a run directory (wrapper.render)."""
+"""`granseg render RUN_DIR`: off-screen pictures and movies of a run directory (granseg.render)."""
 from __future__ import annotations
 
 import argparse

@@ -7,9 +7,9 @@ from ..errors import GransegError
 
 #: engine name -> "module:Class"; modules are imported only when used
 REGISTRY = {
-    "reference": "wrapper.engines.reference:ReferenceEngine",
-    "liggghts": "wrapper.engines.liggghts:LiggghtsEngine",
-    "yade": "wrapper.engines.yade:YadeEngine",
+    "reference": "granseg.engines.reference:ReferenceEngine",
+    "liggghts": "granseg.engines.liggghts:LiggghtsEngine",
+    "yade": "granseg.engines.yade:YadeEngine",
 }
 
 

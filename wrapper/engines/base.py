@@ -22,7 +22,7 @@ class Engine:
     command_env = None          # environment variable overriding the command line
     default_command = None      # e.g. "liggghts"
     install_hint = ""           # how to install the binary
-    #: declared settings (list of wrapper.engines.settings.Setting); `resolve_knobs` validates through them
+    #: declared settings (list of granseg.engines.settings.Setting); `resolve_knobs` validates through them
     settings: list = []
 
     # ---- command line ----
@@ -49,7 +49,7 @@ class Engine:
 
     @property
     def schema(self):
-        """The engine's declared settings plus the limits every engine has (wrapper.engines.settings)."""
+        """The engine's declared settings plus the limits every engine has (granseg.engines.settings)."""
         from .settings import COMMON, merged
         return merged(self.name, self.settings, COMMON)
 

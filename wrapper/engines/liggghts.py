@@ -1,7 +1,7 @@
 """LIGGGHTS adapter: renders Jinja decks (templates/liggghts), runs `liggghts`, parses its dumps into the run dir.
 
 Scenes: "window" (periodic observation window, this module) and "track" (full race track; deck rendered by
-`wrapper.engines.liggghts_track.render_track_deck`). Also single-impact decks for calibrating the contact
+`granseg.engines.liggghts_track.render_track_deck`). Also single-impact decks for calibrating the contact
 parameters against Walton's model (`run_impacts`).
 
 Command: $GRANSEG_LIGGGHTS_COMMAND (e.g. "srun liggghts") or `liggghts`; knob `np` > 1 prefixes
@@ -35,7 +35,7 @@ MPI_LAUNCHERS = ("mpirun", "mpiexec", "srun", "aprun", "orterun")
 # ---------------------------------------------------------------- templates
 def _jinja_env():
     import jinja2
-    from templates import template_dir
+    from granseg.templates import template_dir
     return jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir() / "liggghts")),
                               undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
 
@@ -452,7 +452,7 @@ SHARED_SETTINGS = [
     Setting("skin", "float", 0.5, "neighbour skin in units of the larger radius", gt=0),
     Setting("mesh_n_arc", "int", 8, "facets per rod half circle in the STL meshes", ge=2),
 ]
-#: settings of the window deck (this module); the contact settings (wrapper.contact) and, when available, the
+#: settings of the window deck (this module); the contact settings (granseg.contact) and, when available, the
 #: track-only settings (liggghts_track.TRACK_SETTINGS) come on top
 WINDOW_SETTINGS = [
     Setting("np", "int", 1, "MPI ranks (--np); at most the machine's cores unless --oversubscribe", ge=1),
@@ -511,7 +511,7 @@ def _check_window_state(case, scene, state):
     x = np.asarray(state.x, float)
     if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
         raise GransegError("initial state has no grains (x must be (N, 3)); fix: build it with "
-                           "wrapper.initial.make_initial_state(case, window_scene(case))")
+                           "granseg.initial.make_initial_state(case, window_scene(case))")
     r = np.asarray(state.radius, float)
     # grains may sit between rods, but never behind the base planes y = 0 and y = Y
     bad = (x[:, 1] - r < -1e-9) | (x[:, 1] + r > scene.Y + 1e-9) | (np.abs(x[:, 2]) + r > 0.5 * scene.Z + 1e-9)
@@ -672,7 +672,7 @@ class LiggghtsEngine(Engine):
         """Frames, output bytes, memory and wall time of a run before it starts. Sizes measured on a Test II
         window (708 spheres) per frame: dump 99 B/sphere + frame file 92 B/sphere; per VTK dump 225 B/sphere + 34 kB
         of meshes; per restart 330 B/sphere. Time from the measured rate (RATE_PARTICLE_STEPS on one rank, 1.92x on
-        two) at the contact model's dt (wrapper.contact.hooke_parameters, which also checks the contact settings
+        two) at the contact model's dt (granseg.contact.hooke_parameters, which also checks the contact settings
         against the case now). Memory: about 2 kB/sphere plus 0.3 GB for granseg itself (not measured per sphere)."""
         dt = hooke_parameters(case, _contact_knobs(knobs)).dt
         interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
@@ -833,7 +833,7 @@ class LiggghtsEngine(Engine):
     # ---- continuation
     def extend(self, run, t_dagger, progress=True):
         """Continue a window or track run from its last complete restart file to a longer duration t_dagger
-        (t U / Y, from t = 0); wrapper.runner.extend owns the record (segment, status).
+        (t U / Y, from t = 0); granseg.runner.extend owns the record (segment, status).
 
         Window: writes input/window_continue_<step>.in. Track: renders the track deck into
         input/continue_<step>/ with `restart_from` = dump/track_<step>.restart, so the chain resumes at the pitch
@@ -938,7 +938,7 @@ def _last_complete_restart(run, restarts, dump_dir, dump_pattern):
 
 
 def _track_module():
-    """wrapper.engines.liggghts_track (the full-track deck), or None if it cannot be imported: the window scene must
+    """granseg.engines.liggghts_track (the full-track deck), or None if it cannot be imported: the window scene must
     not depend on it."""
     try:
         from . import liggghts_track

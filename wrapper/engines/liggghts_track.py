@@ -24,7 +24,7 @@ Chain designs (knob ``chain``):
 * ``"static"``: the whole chain as one static STL mesh. It does not drive the bed; it is the cost baseline of the
   benchmark (benchmarks/bench_track_chain.py).
 
-Atom/wall types follow `wrapper.contact.TYPE_KEYS` (1 A, 2 B, 3 bumps, 4 chain, 5 camera side z = +Z/2, 6 far side
+Atom/wall types follow `granseg.contact.TYPE_KEYS` (1 A, 2 B, 3 bumps, 4 chain, 5 camera side z = +Z/2, 6 far side
 z = -Z/2). The flat side walls are primitive planes. The outer boundary is one static mesh (`track_meshes`
 "stationary": rods with the spacing schedule, curves included, and the base strips between them, type bumps). The
 chain's base loop at radius Rc is added (far-side material, ASSUMPTION) only if a grain fits between two chain rods
@@ -78,7 +78,7 @@ TRACK_SETTINGS = [*SHARED_SETTINGS, *TRACK_ONLY_SETTINGS]
 DEFAULT_KNOBS = {s.name: s.default for s in TRACK_SETTINGS}
 _TRACK_SCHEMA = Schema("liggghts", TRACK_SETTINGS)
 
-# LIGGGHTS types (1-based), as in wrapper.contact.TYPE_KEYS
+# LIGGGHTS types (1-based), as in granseg.contact.TYPE_KEYS
 T_A, T_B, T_BUMPS, T_CHAIN, T_CAMERA, T_FAR = 1, 2, 3, 4, 5, 6
 N_TYPES = 6
 CHAIN_DENSITY = 1.0e12   # kg/m^3: a frozen chain sphere outweighs a grain by ~1e12, so meff = m_grain (wall-like)
@@ -184,18 +184,18 @@ class ChainLoop:
 
 
 def chain_loop(case, scene=None):
-    """The ChainLoop of a track scene (`wrapper.geometry.track_scene(case)` if scene is None): its Rc already makes
+    """The ChainLoop of a track scene (`granseg.geometry.track_scene(case)` if scene is None): its Rc already makes
     the loop a whole number of pitches, which is checked here because every renewal relies on it."""
     scene = track_scene(case) if scene is None else scene
     L, Rc, p, n = float(scene.L), float(scene.Rc), float(scene.chain_pitch), int(scene.n_chain)
     if abs(n * p - (2 * L + 2 * math.pi * Rc)) > 1e-9 * n * p:
         raise GransegError(f"track scene: the loop 2L + 2 pi Rc = {2 * L + 2 * math.pi * Rc:.9g} m is not a whole "
                            f"number of chain pitches ({n} x {p} m); fix: build the scene with "
-                           "wrapper.geometry.track_scene, which adjusts Rc")
+                           "granseg.geometry.track_scene, which adjusts Rc")
     s0 = np.asarray(scene.chain_s0, float)
     if s0.shape != (n,) or np.max(np.abs(s0 - (np.arange(n) + 0.5) * p)) > 1e-9 * p:
         raise GransegError("track scene: chain rods are not at s_k = (k + 1/2) p, which the chain renewal assumes; "
-                           "fix: build the scene with wrapper.geometry.track_scene")
+                           "fix: build the scene with granseg.geometry.track_scene")
     return ChainLoop(L=L, Rc=Rc, pitch=p, n_rods=n, U=float(scene.U))
 
 
@@ -286,7 +286,7 @@ def _check_state(case, scene, state):
     x = np.asarray(state.x, float)
     n = len(x)
     if n == 0:
-        raise GransegError("initial state has no grains; fix: build it with wrapper.initial.make_initial_state")
+        raise GransegError("initial state has no grains; fix: build it with granseg.initial.make_initial_state")
     for name in ("v", "omega"):
         a = np.asarray(getattr(state, name), float)
         if a.shape != (n, 3):
@@ -361,8 +361,8 @@ def _write_data(path, box, grains, chain_atoms):
 def render_track_deck(case, scene, state, params, knobs, out_dir):
     """Render the full-track LIGGGHTS deck and its inputs into `out_dir`; return the deck path.
 
-    case: wrapper.cases.Case; scene: wrapper.geometry.TrackScene; state: wrapper.initial.State in track coordinates
-    (x, v, omega (N, 3) [m, m/s, rad/s], species (N,), radius (N,) [m]); params: wrapper.contact.HookeParams (None:
+    case: granseg.cases.Case; scene: granseg.geometry.TrackScene; state: granseg.initial.State in track coordinates
+    (x, v, omega (N, 3) [m, m/s, rad/s], species (N,), radius (N,) [m]); params: granseg.contact.HookeParams (None:
     computed from the case and the contact knobs); knobs: track knobs (DEFAULT_KNOBS) plus ``duration_s`` (simulated
     time [s] from t = 0, rounded up to whole pitch times; default t_dagger Y / U). With knob ``restart_from`` (a
     dump/track_<step>.restart file of an earlier run with the same settings) the deck continues that run from its
@@ -381,7 +381,7 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     k = resolve_track_knobs(knobs)
     if getattr(scene, "kind", None) != "track":
         raise GransegError(f"render_track_deck needs a track scene, got {getattr(scene, 'kind', scene)!r}; "
-                           "fix: pass wrapper.geometry.track_scene(case)")
+                           "fix: pass granseg.geometry.track_scene(case)")
     loop = chain_loop(case, scene)
     if params is None:
         params = C.hooke_parameters(case, knobs)
@@ -464,7 +464,7 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     if not restart_from:       # a continuation reads every atom from the restart file (MBs saved per extension)
         _write_data(data_file, box, grains, chain_atoms)
 
-    # ---- meshes (wrapper.geometry.mesh; normals face the grains)
+    # ---- meshes (granseg.geometry.mesh; normals face the grains)
     n_arc = k["mesh_n_arc"]
     pieces = gmesh.track_meshes(scene, n_arc=n_arc, t=start_cycle * loop.tau)
     static_meshes, wall_meshes, sections, names = [], [], [], []

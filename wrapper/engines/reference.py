@@ -89,7 +89,7 @@ def _regular_phase(axes, pitch, Lx, name):
 
 
 def check_knobs(knobs):
-    """Every reference setting validated (wrapper.engines.settings); unknown names are errors."""
+    """Every reference setting validated (granseg.engines.settings); unknown names are errors."""
     from .settings import COMMON, merged
     return merged("reference", SETTINGS, COMMON).resolve(knobs)
 
@@ -145,7 +145,7 @@ def window_arrays(case, scene, state):
     sp = np.asarray(state.species, np.int64)
     if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
         raise GransegError("initial state has no spheres (x must be (N, 3)); fix: build it with "
-                           "wrapper.initial.make_initial_state(case, window_scene(case))")
+                           "granseg.initial.make_initial_state(case, window_scene(case))")
     if sp.min() < 0 or sp.max() > 1:
         raise GransegError("initial state: species must be 0 (A) or 1 (B)")
     bad = (x[:, 1] <= 0) | (x[:, 1] >= scene.Y) | (np.abs(x[:, 2]) + r > 0.5 * scene.Z + 1e-9)

@@ -198,10 +198,10 @@ def yade_contact_table(case, knobs=None, rod_offsets=None):
     rod_offsets: {(a, b): (de, dbeta)} shifts of the replica's targets for rod pairs, from `calibrate_rod_pairs`
     (YADE's faceted rods give two contacts at once, which the replica does not know about).
 
-    Stiffness follows the same hard-sphere-like criterion as the LIGGGHTS backend (wrapper.contact: largest overlap
+    Stiffness follows the same hard-sphere-like criterion as the LIGGGHTS backend (granseg.contact: largest overlap
     `overlap_fraction` of the smaller radius at `impact_speed_factor` * U, or a prescribed `contact_time`), with the
     real effective mass of each pair; dt = shortest real contact time / `steps_per_contact`.
-    knobs: contact knobs (wrapper.contact.DEFAULT_KNOBS); others are ignored here.
+    knobs: contact knobs (granseg.contact.DEFAULT_KNOBS); others are ignored here.
     Returns (pairs: list of YadePair, dt [s], notes: list of str).
     """
     k = _contact.resolve_knobs(knobs)
@@ -247,7 +247,7 @@ def yade_contact_table(case, knobs=None, rod_offsets=None):
 def render_template(name, **context):
     """Render templates/yade/<name> (Jinja2, StrictUndefined) with `context`; returns the script text."""
     import jinja2
-    from templates import template_dir
+    from granseg.templates import template_dir
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir() / "yade")),
                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
     return env.get_template(name).render(**context)

@@ -224,7 +224,7 @@ def _straight_rods(cell, xi0, xi_end):
 
 
 def track_scene(case):
-    """Race-track geometry of `case` (a wrapper.cases.Case).
+    """Race-track geometry of `case` (a granseg.cases.Case).
 
     Rc: R_inner adjusted to the nearest radius that makes the chain loop a whole number of pitches.
     Stationary rods: closely spaced (gap >= s_curve, chord based) in the curves, the spacing schedule of section 4

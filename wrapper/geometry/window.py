@@ -97,7 +97,7 @@ class WindowScene:
 
 
 def window_scene(case, n_periods=None):
-    """Periodic window of `case` (a wrapper.cases.Case).
+    """Periodic window of `case` (a granseg.cases.Case).
 
     Lx = n_periods * LCM(p_c, p_s). By default n_periods rounds the paper's window x2 - x1 (34 mm) to the nearest
     whole number of common periods (3.2 mm and 4.8 mm -> 9.6 mm period, 4 periods, Lx = 38.4 mm); pass

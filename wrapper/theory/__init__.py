@@ -1,7 +1,7 @@
 """Kinetic theory of the fully developed window (paper section 2; wall functions of theory_notes.md).
 
-    >>> from wrapper.cases import load_case
-    >>> from wrapper.theory import solve_window, TheoryOptions
+    >>> from granseg.cases import load_case
+    >>> from granseg.theory import solve_window, TheoryOptions
     >>> res = solve_window(load_case("test-II"), options=TheoryOptions(side_walls="auto"))
     >>> res.profiles[["y_over_Y", "u_over_U", "sqrtT_over_U", "phi_A"]]      # doctest: +SKIP
     >>> res.summary["slip_Y_over_U"]                                           # doctest: +SKIP

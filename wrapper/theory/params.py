@@ -1,7 +1,7 @@
 """Inputs of the kinetic-theory solver: physical parameters (`TheoryParams`) and modelling options (`TheoryOptions`).
 
 `TheoryParams` holds plain SI numbers so the solver can be driven without a case file (tests build the exact
-homogeneous-shear problem this way); `TheoryParams.from_case` is the adapter from `wrapper.cases.Case`.
+homogeneous-shear problem this way); `TheoryParams.from_case` is the adapter from `granseg.cases.Case`.
 """
 from __future__ import annotations
 
@@ -101,7 +101,7 @@ class TheoryParams:
 
     @classmethod
     def from_case(cls, case, nu=None, nu_domain="as_given"):
-        """Adapter from a `wrapper.cases.Case`.
+        """Adapter from a `granseg.cases.Case`.
 
         nu: (nu_A, nu_B) volume fractions, e.g. measured from a run; default the fully developed window fractions
         case.species[i].nu_window (Fig 6: Test I 12.0/27.5 %, Test II 25.0/4.3 %).

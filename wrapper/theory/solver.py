@@ -393,7 +393,7 @@ def solve_params(params: TheoryParams, options: TheoryOptions | None = None, ini
 
 
 def solve_window(case, nu=None, options: TheoryOptions | None = None) -> TheoryResult:
-    """Kinetic-theory profiles of the fully developed window of `case` (a wrapper.cases.Case).
+    """Kinetic-theory profiles of the fully developed window of `case` (a granseg.cases.Case).
 
     nu: (nu_A, nu_B) volume fractions, e.g. measured from a run; default the case's window fractions
     (case.species[i].nu_window). Returns a TheoryResult; raises TheoryError on bad input or non-convergence.
