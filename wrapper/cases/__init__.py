@@ -29,10 +29,11 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from ..errors import CaseError
-from .model import Case, Cell, Impact, Species, Walls, pair_key, number_fraction, RANDOM_CLOSE_PACKING, WALL_KEYS
+from .model import Case, Cell, Impact, Species, Walls, pair_key, number_fraction, RANDOM_CLOSE_PACKING, WALL_KEYS, \
+    SPECIES_KEYS, BODY_KEYS
 
 __all__ = ["load_case", "list_cases", "Case", "Cell", "Impact", "Species", "Walls", "pair_key",
-           "number_fraction", "RANDOM_CLOSE_PACKING", "WALL_KEYS", "base_dict"]
+           "number_fraction", "RANDOM_CLOSE_PACKING", "WALL_KEYS", "SPECIES_KEYS", "BODY_KEYS", "base_dict"]
 
 _DATA = files(__name__) / "data"
 

@@ -13,7 +13,13 @@ from dataclasses import dataclass, field, asdict
 from ..errors import CaseError
 
 RANDOM_CLOSE_PACKING = 0.64   # upper bound on the total solid fraction of a random sphere packing
+SPECIES_KEYS = ("A", "B")
+#: the cell's boundaries, each with its own material and impact properties (Table 1): stationary rods, chain rods,
+#: the glass (camera) side wall at z = +Z/2, the aluminium far side wall at z = -Z/2
 WALL_KEYS = ("bumps", "chain", "camera_side", "far_side")
+#: every body an impact can involve, in the one order all engines use (LIGGGHTS atom/wall types 1..6, YADE
+#: materials, the reference DEM's impact tables)
+BODY_KEYS = SPECIES_KEYS + WALL_KEYS
 
 
 @dataclass(frozen=True)

@@ -1,29 +1,118 @@
-"""The small protocol every engine adapter follows (after ASE's FileIOCalculator).
+"""The one protocol every engine adapter follows (after ASE's FileIOCalculator, whose `calculate` owns
+write_input -> run -> read_results).
 
-    write_input(run, case, scene, state, duration_s, knobs)   render deck/script and inputs into run.input_dir
-    execute(run, progress)                                     run the engine (external process or in-process)
-    read_results(run)                                          convert engine output into run frames, record stats
+    Engine.calculate(run, job, progress)   owned here: prepare -> record the input -> execute -> collect -> stats
+    Engine.continue_run(run, t_dagger)     owned here: prepare_extension -> record -> execute -> collect -> stats
+    adapter: prepare_<scene kind>(run, job) -> Input     one method per scene the engine simulates
+             execute(run, inp, progress)                  run the engine (external process or in-process)
+             collect(run, inp) -> RunStats                read its output into run frames
+             prepare_extension(run, inp, t_dagger) -> Input   optional: continue from the last complete state
+             impacts(case, specs, workdir, knobs) -> [ImpactOutcome]   single impacts, for the calibration
+
+The scenes an engine simulates are the kinds it has a `prepare_<kind>` method for: adding a scene to an engine is
+adding that method. Each engine's input record is a typed dataclass (`Input`), stored in the run record under the
+engine's name and read back only through `input_of`.
 
 The command of an external engine can be overridden by an environment variable (`command_env`), e.g.
 GRANSEG_LIGGGHTS_COMMAND="mpirun -np 4 liggghts" or "srun liggghts" on a cluster.
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import shlex
 import shutil
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
-from ..errors import EngineNotFound, GransegError
+from ..errors import EngineError, EngineNotFound, GransegError
 
 
+# ------------------------------------------------------------------ typed records
+@dataclass(frozen=True)
+class Job:
+    """What the runner hands an engine for one run (typed; engines never rebuild it from the case or record).
+
+    case: granseg.cases.Case; scene: a granseg.geometry Scene; state: granseg.initial.State (the run's
+    input/initial.npz); duration_s: simulated time [s] from t = 0; knobs: every setting, resolved and checked."""
+    case: Any
+    scene: Any
+    state: Any
+    duration_s: float
+    knobs: dict
+
+
+@dataclass
+class EngineInput:
+    """Base of each engine's input record: what `prepare` wrote and `execute`/`collect`/`extend` need. Subclasses
+    are dataclasses of JSON-able fields (paths as strings, numbers, lists, dicts)."""
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d):
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass
+class RunStats:
+    """Engine-neutral statistics of one run or segment (run record "stats"). steps: time steps taken;
+    engine_wall_s: wall time inside the engine [s]; n_frames, n_spheres; extra: engine-specific figures
+    (collision counts, loop times, ...), merged flat into the record."""
+    steps: int | None = None
+    engine_wall_s: float | None = None
+    n_frames: int | None = None
+    n_spheres: int | None = None
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self):
+        d = {k: v for k, v in (("steps", self.steps), ("engine_wall_s", self.engine_wall_s),
+                               ("n_frames", self.n_frames), ("n_spheres", self.n_spheres)) if v is not None}
+        return {**self.extra, **d}
+
+    @classmethod
+    def from_dict(cls, d):
+        d = dict(d or {})
+        core = {k: d.pop(k, None) for k in ("steps", "engine_wall_s", "n_frames", "n_spheres")}
+        return cls(**core, extra=d)
+
+
+@dataclass(frozen=True)
+class ImpactSpec:
+    """One single impact: sphere of species `a` ("A"/"B") on body `b` (a species or a wall key of
+    granseg.cases.BODY_KEYS) at incidence psi1 = -g_t/g_n [-], normal approach speed `speed` [m/s] (None: the
+    engine's reference speed, 2 U of the case)."""
+    a: str
+    b: str
+    psi1: float
+    speed: float | None = None
+
+
+@dataclass(frozen=True)
+class ImpactOutcome:
+    """What an engine made of an ImpactSpec: restitution e = -g_n'/g_n and tangential rebound psi2 = g_t'/g_n
+    (Walton's sign convention, docs walton_model), plus engine-specific diagnostics in `extra`."""
+    spec: ImpactSpec
+    e: float
+    psi2: float
+    extra: dict = field(default_factory=dict)
+
+
+# ------------------------------------------------------------------ the adapter base
 class Engine:
     name = ""
-    scenes = ("window",)
     command_env = None          # environment variable overriding the command line
     default_command = None      # e.g. "liggghts"
     install_hint = ""           # how to install the binary
     #: declared settings (list of granseg.engines.settings.Setting); `resolve_knobs` validates through them
     settings: list = []
+    #: the engine's typed input record (a subclass of EngineInput)
+    Input: ClassVar[type] = EngineInput
 
     # ---- command line ----
     def command(self):
@@ -47,6 +136,7 @@ class Engine:
         """Engine version string for the run record."""
         return ""
 
+    # ---- settings ----
     @property
     def schema(self):
         """The engine's declared settings plus the limits every engine has (granseg.engines.settings)."""
@@ -89,20 +179,84 @@ class Engine:
 
     def estimate(self, case, scene, n_spheres, duration_s, knobs):
         """Size of a run before it starts: dict with n_frames, output_bytes (frames + VTK files) and, where the
-        engine's speed is known, time_s (wall time on one core) and mem_bytes. Engines refine this."""
+        engine's speed is known, time_s (wall time on one core) and mem_bytes. Engines refine this; they may also
+        raise GransegError for a scene they cannot simulate with these settings (checked before any output)."""
         return {}
 
-    def check_scene(self, scene_kind):
-        if scene_kind not in self.scenes:
-            raise GransegError(f"engine '{self.name}' does not simulate the '{scene_kind}' scene; it supports "
-                               f"{', '.join(self.scenes)}")
+    # ---- scenes: the adapter's own scene support check ----
+    @property
+    def scenes(self):
+        """Scene kinds this engine simulates: those it has a `prepare_<kind>` method for."""
+        return tuple(n[len("prepare_"):] for n in dir(type(self))
+                     if n.startswith("prepare_") and n != "prepare_extension" and callable(getattr(self, n)))
 
-    # ---- protocol ----
-    def write_input(self, run, case, scene, state, duration_s, knobs):
+    def scene_hint(self, kind):
+        """Extra advice when `kind` is not simulated (e.g. which engine does); '' for none."""
+        return ""
+
+    def check_scene(self, kind):
+        if kind not in self.scenes:
+            hint = self.scene_hint(kind)
+            raise GransegError(f"engine '{self.name}' does not simulate the '{kind}' scene; it supports "
+                               f"{', '.join(self.scenes)}" + (f"; {hint}" if hint else ""))
+
+    # ---- protocol, owned here ----
+    def calculate(self, run, job, progress=True):
+        """Prepare, execute and collect one run into RunDir `run` (whose record and initial state exist);
+        records the typed input and the statistics. Returns RunStats."""
+        inp = self.prepare(run, job)
+        self.save_input(run, inp)
+        self.execute(run, inp, progress=progress)
+        return self._record_stats(run, self.collect(run, inp))
+
+    def prepare(self, run, job):
+        """Write the engine's inputs for `job` into run.input_dir through the scene's `prepare_<kind>`."""
+        self.check_scene(job.scene.kind)
+        return getattr(self, f"prepare_{job.scene.kind}")(run, job)
+
+    def can_extend(self, run):
+        """Whether `run` can be continued by this engine (it has `prepare_extension`; adapters refine)."""
+        return type(self).prepare_extension is not Engine.prepare_extension
+
+    def continue_run(self, run, t_dagger, progress=True):
+        """Continue `run` to the total duration t_dagger (t U / Y from t = 0) from its last complete state;
+        granseg.runner.extend owns the record's segment and status. Returns RunStats."""
+        if not self.can_extend(run):
+            raise GransegError(f"engine '{self.name}' cannot continue this run; fix: start a new run with the "
+                               "longer --duration")
+        inp = self.prepare_extension(run, self.input_of(run), float(t_dagger))
+        self.save_input(run, inp)
+        self.execute(run, inp, progress=progress)
+        return self._record_stats(run, self.collect(run, inp))
+
+    def input_of(self, run):
+        """The engine's typed input record of `run` (the one place it is read back from the record)."""
+        d = run.record.get(self.name)
+        if not isinstance(d, dict):
+            raise EngineError(f"{run.path}: no {self.name} input recorded -- fix: rerun the case with "
+                              f"`granseg run ... --engine {self.name}`")
+        return self.Input.from_dict(d)
+
+    def save_input(self, run, inp):
+        run.update(**{self.name: inp.to_dict()})
+
+    def _record_stats(self, run, stats):
+        merged = dict(run.record.get("stats") or {})
+        merged.update(stats.to_dict())
+        run.update(stats=merged)
+        return stats
+
+    # ---- adapter ----
+    def execute(self, run, inp, progress=True):
         raise NotImplementedError
 
-    def execute(self, run, progress=True):
+    def collect(self, run, inp):
         raise NotImplementedError
 
-    def read_results(self, run):
+    def prepare_extension(self, run, inp, t_dagger):
         raise NotImplementedError
+
+    def impacts(self, case, specs, workdir, knobs=None):
+        """Single impacts (list of ImpactSpec) simulated by this engine in folder `workdir`; returns one
+        ImpactOutcome per spec, in order."""
+        raise GransegError(f"engine '{self.name}' has no single-impact calibration")
