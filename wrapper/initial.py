@@ -5,12 +5,14 @@ Every engine starts from the same `State` (saved as the run's input/initial.npz)
 Method (random placement plus relaxation): all N spheres are dropped at uniformly random centres inside the region
 their centres may occupy, then overlaps are removed by repeated Jacobi sweeps that push every overlapping pair apart
 by half the overlap each and push spheres out of the walls (base planes or race-track loops, side walls, rod
-cylinders) by the full overlap (numba, Verlet lists over cell lists, periodic in x for the window). Spheres carry a margin of half the clearance `gap`, so the final state has every
+cylinders) by the full overlap (numba, Verlet lists over cell lists, periodic along the axes the scene's packing
+region says: x for the window, all three for the box). The scene (granseg.geometry.Scene) gives the region, the
+sampling and the reference shear, so this module never asks which scene it is. Spheres carry a margin of half the clearance `gap`, so the final state has every
 sphere at least about `gap` from its neighbours and from every wall. This reaches 40 % solid fraction in a fraction
 of a second where random sequential insertion (and LIGGGHTS' insert/pack) stalls near 30 %.
 
-Volume fractions are nominal: species volume / scene.volume, with scene.volume = Lx Y Z (window) or the area between
-the chain-axis and stationary-axis loops times Z (track), i.e. the volume between the rod-axis surfaces and the side
+Volume fractions are nominal: species volume / scene.volume, with scene.volume = Lx Y Z (window, box) or the area
+between the chain-axis and stationary-axis loops times Z (track), i.e. the volume between the rod-axis surfaces and the side
 walls (the rods themselves take a few percent of it). `State.meta` also records the fractions of the free volume.
 """
 from __future__ import annotations
@@ -92,67 +94,73 @@ def _counting_sort(cid, nc):
 
 
 @njit(cache=True)
-def _build_grid(x, lo, h, nx, ny, nz, periodic_x, Lx):
+def _cell(xa, lo, h, n, periodic, L):
+    """Cell index along one axis of a coordinate xa [m]: periodic axes (lo = 0) wrap into [0, L) first."""
+    if periodic:
+        xa = xa - L * math.floor(xa / L)
+        c = int(xa / L * n)
+    else:
+        c = int((xa - lo) / h)
+    return min(max(c, 0), n - 1)
+
+
+@njit(cache=True)
+def _build_grid(x, lo, h, nx, ny, nz, periodic, L):
     """Counting sort of sphere centres into cells. Returns (cell_start (nc+1,), order (N,), cell index (N,))."""
     n = x.shape[0]
     nc = nx * ny * nz
     cid = np.empty(n, np.int64)
     for i in range(n):
-        xi = x[i, 0]
-        if periodic_x:
-            xi = xi - Lx * math.floor(xi / Lx)
-            cx = int(xi / Lx * nx)
-        else:
-            cx = int((xi - lo[0]) / h)
-        cy = int((x[i, 1] - lo[1]) / h)
-        cz = int((x[i, 2] - lo[2]) / h)
-        cx = min(max(cx, 0), nx - 1)
-        cy = min(max(cy, 0), ny - 1)
-        cz = min(max(cz, 0), nz - 1)
+        cx = _cell(x[i, 0], lo[0], h, nx, periodic[0], L[0])
+        cy = _cell(x[i, 1], lo[1], h, ny, periodic[1], L[1])
+        cz = _cell(x[i, 2], lo[2], h, nz, periodic[2], L[2])
         cid[i] = (cx * ny + cy) * nz + cz
     start, order = _counting_sort(cid, nc)
     return start, order, cid
 
 
 @njit(cache=True)
-def _build_rod_grid(rods, lo, h, nx, ny, periodic_x, Lx):
+def _build_rod_grid(rods, lo, h, nx, ny, periodic, L):
     """Counting sort of rod axes (M, 2) into the x-y columns of the sphere grid."""
     m = rods.shape[0]
     nc = nx * ny
     cid = np.empty(m, np.int64)
     for k in range(m):
-        xk = rods[k, 0]
-        if periodic_x:
-            xk = xk - Lx * math.floor(xk / Lx)
-            cx = int(xk / Lx * nx)
-        else:
-            cx = int((xk - lo[0]) / h)
-        cy = int((rods[k, 1] - lo[1]) / h)
-        cx = min(max(cx, 0), nx - 1)
-        cy = min(max(cy, 0), ny - 1)
+        cx = _cell(rods[k, 0], lo[0], h, nx, periodic[0], L[0])
+        cy = _cell(rods[k, 1], lo[1], h, ny, periodic[1], L[1])
         cid[k] = cx * ny + cy
     return _counting_sort(cid, nc)
 
 
 @njit(cache=True)
-def _x_offsets(nx, periodic_x):
-    """Distinct neighbour column offsets in x (a periodic grid of 1 or 2 columns must not visit a column twice)."""
-    if periodic_x and nx == 1:
+def _offsets(n, periodic):
+    """Distinct neighbour cell offsets along one axis (a periodic grid of 1 or 2 cells must not visit a cell
+    twice)."""
+    if periodic and n == 1:
         return np.array([0])
-    if periodic_x and nx == 2:
+    if periodic and n == 2:
         return np.array([0, 1])
     return np.array([-1, 0, 1])
 
 
 @njit(cache=True)
-def _neighbours(x, r, mode, Lx, rods, rod_r, lo, h, nx, ny, nz, skin):
+def _wrap(d, periodic, L):
+    """Minimum image of a separation d [m] along a periodic axis of period L."""
+    if periodic:
+        return d - L * round(d / L)
+    return d
+
+
+@njit(cache=True)
+def _neighbours(x, r, periodic, L, rods, rod_r, lo, h, nx, ny, nz, skin):
     """Verlet lists: sphere pairs (i < j) closer than r_i + r_j + skin and sphere-rod pairs closer (in x-y) than
     r_i + rod_r + skin [m]. Two passes over the cell lists (count, then fill). Returns (pi, pj, ri, rk)."""
     n = x.shape[0]
-    periodic = mode == 0
-    start, order, cid = _build_grid(x, lo, h, nx, ny, nz, periodic, Lx)
-    rstart, rorder = _build_rod_grid(rods, lo, h, nx, ny, periodic, Lx)
-    offs = _x_offsets(nx, periodic)
+    start, order, cid = _build_grid(x, lo, h, nx, ny, nz, periodic, L)
+    rstart, rorder = _build_rod_grid(rods, lo, h, nx, ny, periodic, L)
+    offx = _offsets(nx, periodic[0])
+    offy = _offsets(ny, periodic[1])
+    offz = _offsets(nz, periodic[2])
     counts = np.zeros(2, np.int64)
     pi = np.empty(0, np.int64)
     pj = np.empty(0, np.int64)
@@ -171,28 +179,32 @@ def _neighbours(x, r, mode, Lx, rods, rod_r, lo, h, nx, ny, nz, skin):
             cz = c % nz
             cy = (c // nz) % ny
             cx = c // (nz * ny)
-            for ox in offs:
+            for ox in offx:
                 jx = cx + ox
-                if periodic:
+                if periodic[0]:
                     jx = jx % nx
                 elif jx < 0 or jx >= nx:
                     continue
-                for jy in range(cy - 1, cy + 2):
-                    if jy < 0 or jy >= ny:
+                for oy in offy:
+                    jy = cy + oy
+                    if periodic[1]:
+                        jy = jy % ny
+                    elif jy < 0 or jy >= ny:
                         continue
-                    for jz in range(cz - 1, cz + 2):
-                        if jz < 0 or jz >= nz:
+                    for oz in offz:
+                        jz = cz + oz
+                        if periodic[2]:
+                            jz = jz % nz
+                        elif jz < 0 or jz >= nz:
                             continue
                         cc = (jx * ny + jy) * nz + jz
                         for q in range(start[cc], start[cc + 1]):
                             j = order[q]
                             if j <= i:
                                 continue
-                            dx = x[j, 0] - x[i, 0]
-                            if periodic:
-                                dx -= Lx * round(dx / Lx)
-                            dy = x[j, 1] - x[i, 1]
-                            dz = x[j, 2] - x[i, 2]
+                            dx = _wrap(x[j, 0] - x[i, 0], periodic[0], L[0])
+                            dy = _wrap(x[j, 1] - x[i, 1], periodic[1], L[1])
+                            dz = _wrap(x[j, 2] - x[i, 2], periodic[2], L[2])
                             cut = r[i] + r[j] + skin
                             if dx * dx + dy * dy + dz * dz < cut * cut:
                                 if fill == 1:
@@ -202,10 +214,8 @@ def _neighbours(x, r, mode, Lx, rods, rod_r, lo, h, nx, ny, nz, skin):
                     cc = jx * ny + jy
                     for q in range(rstart[cc], rstart[cc + 1]):
                         k = rorder[q]
-                        dx = x[i, 0] - rods[k, 0]
-                        if periodic:
-                            dx -= Lx * round(dx / Lx)
-                        dy = x[i, 1] - rods[k, 1]
+                        dx = _wrap(x[i, 0] - rods[k, 0], periodic[0], L[0])
+                        dy = _wrap(x[i, 1] - rods[k, 1], periodic[1], L[1])
                         cut = r[i] + rod_r + skin
                         if dx * dx + dy * dy < cut * cut:
                             if fill == 1:
@@ -218,26 +228,23 @@ def _neighbours(x, r, mode, Lx, rods, rod_r, lo, h, nx, ny, nz, skin):
 
 
 @njit(cache=True)
-def _sweep(x, r, mode, Lx, geo, rods, rod_r, pi, pj, ri, rk, disp):
+def _sweep(x, r, periodic, L, walls, side_walls, geo, rods, rod_r, pi, pj, ri, rk, disp):
     """One Jacobi sweep over the Verlet lists: fill disp (N, 3) with the displacements that remove overlaps (half
     the overlap to each sphere of a pair, the full overlap against a wall or rod); return the largest overlap [m].
 
-    mode 0 (window): periodic x of length Lx; walls y >= geo[0], y <= geo[1] (base planes), |z| <= geo[2].
-    mode 1 (track): distance rho from the spine segment (0,0)-(geo[3],0) within [geo[0], geo[1]], |z| <= geo[2].
-    Rods: cylinders of radius rod_r along z with axes rods (M, 2); behind the base the sphere is already excluded,
-    so the full cylinder acts like the exposed half. r: (N,) effective radii [m]."""
+    periodic (3,): periodic axes, of periods L (3,) [m]. side_walls: |z| <= geo[2]. walls (geometry.scene codes):
+    1 = base planes y >= geo[0], y <= geo[1]; 2 = distance rho from the spine segment (0,0)-(geo[3],0) within
+    [geo[0], geo[1]]; 0 = none. Rods: cylinders of radius rod_r along z with axes rods (M, 2); behind the base the
+    sphere is already excluded, so the full cylinder acts like the exposed half. r: (N,) effective radii [m]."""
     n = x.shape[0]
-    periodic = mode == 0
     worst = 0.0
     disp[:, :] = 0.0
     for p in range(pi.shape[0]):
         i = pi[p]
         j = pj[p]
-        dx = x[j, 0] - x[i, 0]
-        if periodic:
-            dx -= Lx * round(dx / Lx)
-        dy = x[j, 1] - x[i, 1]
-        dz = x[j, 2] - x[i, 2]
+        dx = _wrap(x[j, 0] - x[i, 0], periodic[0], L[0])
+        dy = _wrap(x[j, 1] - x[i, 1], periodic[1], L[1])
+        dz = _wrap(x[j, 2] - x[i, 2], periodic[2], L[2])
         dd = dx * dx + dy * dy + dz * dz
         rs = r[i] + r[j]
         if dd < rs * rs:
@@ -258,10 +265,8 @@ def _sweep(x, r, mode, Lx, geo, rods, rod_r, pi, pj, ri, rk, disp):
     for p in range(ri.shape[0]):
         i = ri[p]
         k = rk[p]
-        dx = x[i, 0] - rods[k, 0]
-        if periodic:
-            dx -= Lx * round(dx / Lx)
-        dy = x[i, 1] - rods[k, 1]
+        dx = _wrap(x[i, 0] - rods[k, 0], periodic[0], L[0])
+        dy = _wrap(x[i, 1] - rods[k, 1], periodic[1], L[1])
         rs = r[i] + rod_r
         dd = dx * dx + dy * dy
         if dd < rs * rs and dd > 1e-300:
@@ -271,17 +276,16 @@ def _sweep(x, r, mode, Lx, geo, rods, rod_r, pi, pj, ri, rk, disp):
             disp[i, 1] += o * dy / dist
             worst = max(worst, o)
     for i in range(n):
-        # side walls
-        o = x[i, 2] + r[i] - geo[2]
-        if o > 0:
-            disp[i, 2] -= o
-            worst = max(worst, o)
-        o = -geo[2] - (x[i, 2] - r[i])
-        if o > 0:
-            disp[i, 2] += o
-            worst = max(worst, o)
-        # base planes (window) or race-track loops (track)
-        if mode == 0:
+        if side_walls:
+            o = x[i, 2] + r[i] - geo[2]
+            if o > 0:
+                disp[i, 2] -= o
+                worst = max(worst, o)
+            o = -geo[2] - (x[i, 2] - r[i])
+            if o > 0:
+                disp[i, 2] += o
+                worst = max(worst, o)
+        if walls == 1:
             o = geo[0] - (x[i, 1] - r[i])
             if o > 0:
                 disp[i, 1] += o
@@ -290,7 +294,7 @@ def _sweep(x, r, mode, Lx, geo, rods, rod_r, pi, pj, ri, rk, disp):
             if o > 0:
                 disp[i, 1] -= o
                 worst = max(worst, o)
-        else:
+        elif walls == 2:
             qx = min(max(x[i, 0], 0.0), geo[3])
             vx = x[i, 0] - qx
             vy = x[i, 1]
@@ -312,8 +316,9 @@ def _sweep(x, r, mode, Lx, geo, rods, rod_r, pi, pj, ri, rk, disp):
 
 
 @njit(cache=True)
-def _relax(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, tol, max_sweeps, patience, skin):
-    """Repeat Jacobi sweeps until the largest overlap is below tol [m]. Moves x in place.
+def _relax(x, r, periodic, L, walls, side_walls, geo, rods, rod_r, lo, h, nx, ny, nz, tol, max_sweeps, patience,
+           skin):
+    """Repeat Jacobi sweeps until the largest overlap is below tol [m]. Moves x in place (periodic axes wrapped).
 
     Verlet lists with a skin [m] are rebuilt when the sum of the two largest displacements since the last build
     could exceed it. Stops early when the largest overlap has not dropped below 0.9 of its best value for
@@ -326,9 +331,9 @@ def _relax(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, tol, max_sweeps,
     best = 1e300
     since = 0
     builds = 1
-    pi, pj, ri, rk = _neighbours(x, r, mode, Lx, rods, rod_r, lo, h, nx, ny, nz, skin)
+    pi, pj, ri, rk = _neighbours(x, r, periodic, L, rods, rod_r, lo, h, nx, ny, nz, skin)
     for it in range(max_sweeps):
-        worst = _sweep(x, r, mode, Lx, geo, rods, rod_r, pi, pj, ri, rk, disp)
+        worst = _sweep(x, r, periodic, L, walls, side_walls, geo, rods, rod_r, pi, pj, ri, rk, disp)
         if worst < tol:
             return it, worst, builds
         if worst < 0.9 * best:
@@ -344,8 +349,9 @@ def _relax(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, tol, max_sweeps,
             x[i, 0] += disp[i, 0]
             x[i, 1] += disp[i, 1]
             x[i, 2] += disp[i, 2]
-            if mode == 0:
-                x[i, 0] -= Lx * math.floor(x[i, 0] / Lx)
+            for a in range(3):
+                if periodic[a]:
+                    x[i, a] -= L[a] * math.floor(x[i, a] / L[a])
             moved[i] += math.sqrt(disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2)
             if moved[i] > m1:
                 m2 = m1
@@ -353,70 +359,25 @@ def _relax(x, r, mode, Lx, geo, rods, rod_r, lo, h, nx, ny, nz, tol, max_sweeps,
             elif moved[i] > m2:
                 m2 = moved[i]
         if m1 + m2 > skin:
-            pi, pj, ri, rk = _neighbours(x, r, mode, Lx, rods, rod_r, lo, h, nx, ny, nz, skin)
+            pi, pj, ri, rk = _neighbours(x, r, periodic, L, rods, rod_r, lo, h, nx, ny, nz, skin)
             moved[:] = 0.0
             builds += 1
     return max_sweeps, worst, builds
 
 
-# ------------------------------------------------------------------ geometry of the region
-def _region(scene, t=0.0):
-    """(mode, Lx, geo (4,), rods (M, 2), lo (3,), hi (3,)) describing where sphere centres may go [m]."""
-    Z = scene.Z
-    if scene.kind == "window":
-        rods = np.concatenate([np.stack([scene.chain_x(t), np.full(scene.n_chain, scene.Y)], 1),
-                               np.stack([scene.stationary_x, np.zeros(scene.n_stationary)], 1)])
-        geo = np.array([0.0, scene.Y, 0.5 * Z, 0.0])
-        lo = np.array([0.0, -scene.d, -0.5 * Z])
-        hi = np.array([scene.Lx, scene.Y + scene.d, 0.5 * Z])
-        return 0, scene.Lx, geo, rods, lo, hi
-    if scene.kind == "track":
-        rods = np.concatenate([scene.chain_rods(t)[0], scene.stationary_xy])
-        Ro = scene.R_outer
-        geo = np.array([scene.Rc, Ro, 0.5 * Z, scene.L])
-        m = scene.d
-        lo = np.array([-Ro - m, -Ro - m, -0.5 * Z])
-        hi = np.array([scene.L + Ro + m, Ro + m, 0.5 * Z])
-        return 1, 0.0, geo, rods, lo, hi
-    raise GransegError(f"scene kind '{scene.kind}' is unknown -- fix: use window_scene or track_scene")
-
-
-def _random_centres(rng, scene, r):
-    """Uniform random centres (N, 3) [m] inside the region each sphere's centre may occupy (walls only, not rods).
-
-    r: (N,) radii [m]. Window: direct draws; track: rejection from the bounding box of the loops."""
-    N = len(r)
-    out = np.empty((N, 3))
-    Z = scene.Z
-    if scene.kind == "window":
-        out[:, 0] = rng.uniform(0.0, scene.Lx, N)
-        out[:, 1] = rng.uniform(r, scene.Y - r)
-    else:
-        from .geometry.track import spine_distance
-        Ro, Rc, L = scene.R_outer, scene.Rc, scene.L
-        todo = np.arange(N)
-        while len(todo):
-            xy = np.stack([rng.uniform(-Ro, L + Ro, len(todo)), rng.uniform(-Ro, Ro, len(todo))], 1)
-            rho, _ = spine_distance(xy, L)
-            ok = (rho >= Rc + r[todo]) & (rho <= Ro - r[todo])
-            out[todo[ok], :2] = xy[ok]
-            todo = todo[~ok]
-    out[:, 2] = rng.uniform(-0.5 * Z + r, 0.5 * Z - r)
-    return out
-
-
+# ------------------------------------------------------------------ counts
 def free_volume(scene):
-    """Volume [m^3] of scene.volume not taken by the rods' half cylinders (pi d^2 / 8 per rod and unit depth)."""
-    n_rods = scene.n_chain + scene.n_stationary
-    return scene.volume - n_rods * math.pi * scene.d ** 2 / 8.0 * scene.Z
+    """Volume [m^3] of scene.volume not taken by the rods (scene.free_volume)."""
+    return scene.free_volume
 
 
 def target_counts(case, scene, nu=None):
-    """Sphere counts (N_A, N_B) for volume fractions nu = (nu_A, nu_B) of scene.volume (default: the window's
-    fully developed fractions for a window, the cell means for the track). Returns ((N_A, N_B), (nu_A, nu_B))."""
+    """Sphere counts (N_A, N_B) for volume fractions nu = (nu_A, nu_B) of scene.volume (default: the scene's
+    default_nu: the window's fully developed fractions for a window or box, the cell means for the track).
+    Returns ((N_A, N_B), (nu_A, nu_B))."""
     sp = case.species
     if nu is None:
-        nu = tuple(s.nu_window for s in sp) if scene.kind == "window" else tuple(s.nu for s in sp)
+        nu, _ = scene.default_nu(case)
     try:
         nu = tuple(float(v) for v in nu)
     except (TypeError, ValueError):
@@ -431,15 +392,17 @@ def target_counts(case, scene, nu=None):
 
 def make_initial_state(case, scene, seed=12345, nu=None, fluct=DEFAULT_FLUCT, gap=DEFAULT_GAP,
                        max_sweeps=MAX_SWEEPS, patience=PATIENCE):
-    """Non-overlapping binary mixture in `scene` (WindowScene or TrackScene) with a sheared velocity field.
+    """Non-overlapping binary mixture in `scene` (a granseg.geometry.Scene) with a sheared velocity field.
 
-    nu: (nu_A, nu_B) nominal volume fractions (see module doc); default case.species[i].nu_window for a window,
-    case.species[i].nu for the track. seed: integer, the state is a pure function of (case, scene, seed, nu, ...).
+    nu: (nu_A, nu_B) nominal volume fractions (see module doc); default scene.default_nu(case) (the window's fully
+    developed fractions for a window or box, the cell means for the track). seed: integer, the state is a pure
+    function of (case, scene, seed, nu, ...).
     fluct: std of every velocity fluctuation component / U (Maxwellian, same for both species).
     gap: clearance between spheres and from walls / smaller radius. max_sweeps, patience: relaxation limits (stop
     after patience sweeps without progress).
-    Velocity: the mean flow runs along the chain, linear from 0 at the stationary rod axes to U at the chain rod
-    axes (window: u_x = U y / Y; track: along the loop tangent, U (R_outer - rho) / Y); zero spin.
+    Velocity: scene.shear_velocity, the mean flow along the chain, linear from 0 at the stationary rod axes to U at
+    the chain rod axes (window: u_x = U y / Y; track: along the loop tangent, U (R_outer - rho) / Y; box: none),
+    plus the fluctuations; zero spin.
     Raises CaseError (field 'nu') if the spheres cannot be placed without overlap.
     """
     t_start = time.perf_counter()
@@ -455,48 +418,36 @@ def make_initial_state(case, scene, seed=12345, nu=None, fluct=DEFAULT_FLUCT, ga
     rng.shuffle(species)
     radius = np.where(species == 0, rA, rB).astype(float)
     N = len(radius)
-    mode, Lx, geo, rods, lo, hi = _region(scene)
-    rod_r = 0.5 * scene.d
+    pk = scene.packing()
+    rod_r = 0.5 * pk.rod_d
     # effective radii carry half the clearance; walls and rods are then at >= gap from the true surface
     r_eff = radius + 0.5 * g
-    x = _random_centres(rng, scene, r_eff)
+    x = scene.sample_centres(rng, r_eff)
     skin = SKIN * min(rA, rB)
     h = (max(2.0 * r_eff.max(), r_eff.max() + rod_r + 0.5 * g) + skin) * 1.0001
-    if mode == 0:
-        nx = max(1, int(Lx // h))
-    else:
-        nx = max(1, int(math.ceil((hi[0] - lo[0]) / h)))
-    ny = max(1, int(math.ceil((hi[1] - lo[1]) / h)))
-    nz = max(1, int(math.ceil((hi[2] - lo[2]) / h)))
+    nx, ny, nz = (max(1, int(pk.L[a] // h)) if pk.periodic[a] else max(1, int(math.ceil((pk.hi[a] - pk.lo[a]) / h)))
+                  for a in range(3))
     # walls keep the full clearance: shift them inward by g/2 on top of the g/2 already in r_eff
-    walls_eff = geo + np.array([0.5 * g, -0.5 * g, -0.5 * g, 0.0])
+    walls_eff = pk.geo + np.array([0.5 * g, -0.5 * g, -0.5 * g, 0.0])
     tol = 0.1 * g if g > 0 else 1e-9 * min(rA, rB)
-    sweeps, worst, builds = _relax(x, r_eff, mode, Lx, walls_eff, rods, rod_r + 0.5 * g, lo, h, nx, ny, nz, tol,
-                                   int(max_sweeps), int(patience), skin)
+    sweeps, worst, builds = _relax(x, r_eff, pk.periodic, pk.L, pk.walls, pk.side_walls, walls_eff, pk.rods,
+                                   rod_r + 0.5 * g, pk.lo, h, nx, ny, nz, tol, int(max_sweeps), int(patience), skin)
     if worst >= tol:
         nu_tot = sum(nu)
         # name what the user can change: the case fields (max_sweeps is an argument of this function, no setting)
-        field = "nu_window" if scene.kind == "window" else "nu"
+        _, field = scene.default_nu(case)
         raise CaseError("nu", f"could not place {nA} + {nB} spheres without overlap at nu = {nu_tot:.3f} "
                         f"(after {sweeps} sweeps the largest overlap is {worst * 1e6:.1f} um)",
                         f"lower the case's volume fractions (species.A.{field} and species.B.{field}; the rods and "
                         "walls leave less room than random close packing of the nominal volume)"
                         + ("" if max_sweeps == MAX_SWEEPS else f", or pass a larger max_sweeps than {max_sweeps}"))
-    # velocities: linear shear along the chain plus Maxwellian fluctuations
-    U = case.U
-    v = rng.normal(0.0, fluct * U, size=(N, 3))
-    if scene.kind == "window":
-        v[:, 0] += U * np.clip(x[:, 1] / scene.Y, 0.0, 1.0)
-    else:
-        from .geometry.track import spine_distance
-        rho, e = spine_distance(x[:, :2], scene.L)
-        speed = U * np.clip((scene.R_outer - rho) / scene.Y, 0.0, 1.0)
-        v[:, 0] += -e[:, 1] * speed
-        v[:, 1] += e[:, 0] * speed
+    # velocities: the scene's reference shear plus Maxwellian fluctuations
+    v = rng.normal(0.0, fluct * case.U, size=(N, 3))
+    v += scene.shear_velocity(x)
     omega = np.zeros((N, 3))
     vol = np.array([case.species[0].volume, case.species[1].volume])
     achieved = [float(np.sum(species == k) * vol[k] / scene.volume) for k in (0, 1)]
-    vfree = free_volume(scene)
+    vfree = scene.free_volume
     meta = {
         "scene": scene.kind, "seed": int(seed), "method": "random placement + Jacobi overlap relaxation",
         "n": [int(nA), int(nB)], "nu_target": list(nu), "nu_achieved": achieved,
@@ -511,39 +462,48 @@ def make_initial_state(case, scene, seed=12345, nu=None, fluct=DEFAULT_FLUCT, ga
 
 
 def clearances(state, scene, t=0.0):
-    """Smallest clearances [m] of a state: dict with 'pairs' (min over pairs of distance - r_i - r_j, periodic in x
-    for a window), 'walls' (base planes or loops and side walls) and 'rods' (distance to a rod axis - d/2 - r)."""
+    """Smallest clearances [m] of a state: dict with 'pairs' (min over pairs of distance - r_i - r_j, minimum
+    image on the scene's periodic axes), 'walls' (base planes or loops and side walls) and 'rods' (distance to a
+    rod axis - d/2 - r); inf where the scene has none."""
     from scipy.spatial import cKDTree
+    from .geometry.scene import WALLS_LOOPS, WALLS_PLANES
+    from .geometry.track import spine_distance
     x, r = state.x, state.radius
-    mode, Lx, geo, rods, lo, hi = _region(scene, t)
-    if mode == 0:
-        xx = x.copy()
-        xx[:, 0] = np.mod(xx[:, 0], Lx)
-        span = hi - lo
-        box = np.array([Lx, 10 * span[1] + 1.0, 10 * span[2] + 1.0])
-        tree = cKDTree(xx - [0.0, lo[1], lo[2]], boxsize=box)
+    pk = scene.packing(t)
+    per = pk.periodic.astype(bool)
+    if per.any():
+        xx = x - np.where(per, 0.0, pk.lo)
+        xx[:, per] = np.mod(xx[:, per], pk.L[per])
+        box = np.where(per, pk.L, 10 * (pk.hi - pk.lo) + 1.0)
+        tree = cKDTree(xx, boxsize=box)
     else:
         tree = cKDTree(x)
     pairs = tree.query_pairs(2.0 * r.max() + 1e-6, output_type="ndarray")
     if len(pairs):
         dv = x[pairs[:, 1]] - x[pairs[:, 0]]
-        if mode == 0:
-            dv[:, 0] -= Lx * np.round(dv[:, 0] / Lx)
+        dv[:, per] -= pk.L[per] * np.round(dv[:, per] / pk.L[per])
         pair_gap = float(np.min(np.linalg.norm(dv, axis=1) - r[pairs[:, 0]] - r[pairs[:, 1]]))
     else:
         pair_gap = math.inf
-    side = np.minimum(0.5 * scene.Z - (x[:, 2] + r), (x[:, 2] - r) + 0.5 * scene.Z)
-    if mode == 0:
-        base = np.minimum(x[:, 1] - r, scene.Y - (x[:, 1] + r))
-    else:
-        from .geometry.track import spine_distance
-        rho, _ = spine_distance(x[:, :2], scene.L)
-        base = np.minimum(rho - r - scene.Rc, scene.R_outer - rho - r)
-    rtree = cKDTree(rods)
-    dist, _ = rtree.query(np.column_stack([np.mod(x[:, 0], Lx) if mode == 0 else x[:, 0], x[:, 1]]))
-    rod_gap = dist - r - 0.5 * scene.d
-    if mode == 0:   # periodic images of the rods
-        for shift in (-Lx, Lx):
-            dd, _ = rtree.query(np.column_stack([np.mod(x[:, 0], Lx) + shift, x[:, 1]]))
-            rod_gap = np.minimum(rod_gap, dd - r - 0.5 * scene.d)
-    return {"pairs": pair_gap, "walls": float(min(side.min(), base.min())), "rods": float(rod_gap.min())}
+    walls = [np.full(len(x), math.inf)]
+    if pk.side_walls:
+        walls.append(np.minimum(pk.geo[2] - (x[:, 2] + r), (x[:, 2] - r) + pk.geo[2]))
+    if pk.walls == WALLS_PLANES:
+        walls.append(np.minimum(x[:, 1] - r - pk.geo[0], pk.geo[1] - (x[:, 1] + r)))
+    elif pk.walls == WALLS_LOOPS:
+        rho, _ = spine_distance(x[:, :2], pk.geo[3])
+        walls.append(np.minimum(rho - r - pk.geo[0], pk.geo[1] - rho - r))
+    rod_gap = math.inf
+    if len(pk.rods):
+        rtree = cKDTree(pk.rods)
+        xy = x[:, :2].copy()
+        if per[0]:
+            xy[:, 0] = np.mod(xy[:, 0], pk.L[0])
+        dist, _ = rtree.query(xy)
+        gaps = dist - r - 0.5 * pk.rod_d
+        if per[0]:   # periodic images of the rods
+            for shift in (-pk.L[0], pk.L[0]):
+                dd, _ = rtree.query(xy + [shift, 0.0])
+                gaps = np.minimum(gaps, dd - r - 0.5 * pk.rod_d)
+        rod_gap = float(gaps.min())
+    return {"pairs": pair_gap, "walls": float(np.min(walls)) if len(x) else math.inf, "rods": rod_gap}

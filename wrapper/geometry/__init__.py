@@ -1,7 +1,11 @@
-"""Scene geometry: the periodic window and the full race track (rod placement, spacing schedule, bumpiness), and
-their triangulated meshes (STL). See docs/geometry.md."""
+"""Scene geometry: the periodic window, the full race track (rod placement, spacing schedule, bumpiness) and the
+fully periodic box, as typed scene objects (granseg.geometry.scene), and their triangulated meshes (STL). See
+docs/geometry.md."""
+from .scene import Observation, Packing, Piece, Scene
 from .window import WindowScene, window_scene, pitch_lcm, chain_pitch, stationary_pitch
-from .track import TrackScene, track_scene, loop_frame, spine_distance, stationary_spacing, REGIONS
+from .track import TrackScene, track_scene, loop_frame, loop_arclength, spine_distance, stationary_spacing, REGIONS
+from .box import BoxScene
 
-__all__ = ["WindowScene", "window_scene", "TrackScene", "track_scene", "loop_frame", "spine_distance",
-           "stationary_spacing", "pitch_lcm", "chain_pitch", "stationary_pitch", "REGIONS"]
+__all__ = ["Scene", "Observation", "Packing", "Piece", "WindowScene", "window_scene", "TrackScene", "track_scene",
+           "BoxScene", "loop_frame", "loop_arclength", "spine_distance", "stationary_spacing", "pitch_lcm",
+           "chain_pitch", "stationary_pitch", "REGIONS"]

@@ -11,11 +11,12 @@ chain loop (R = Rc) and the outer loop of stationary rod axes (R = Rc + Y) use t
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import CaseError
+from .scene import WALLS_LOOPS, Observation, Packing, Piece, Scene, mesh_knobs
 from .window import chain_pitch, stationary_pitch
 
 REGIONS = ("I", "II", "III", "IV")   # lower straight, curve about (L, 0), upper straight, curve about (0, 0)
@@ -66,8 +67,21 @@ def stationary_spacing(xi, cell):
     return cell.s_curve + (cell.s_straight - cell.s_curve) * np.clip(xi / h, 0.0, 1.0)
 
 
+def loop_arclength(xy, region, L, R):
+    """Arclength s [m] of points xy (n, 2) [m] on the race-track loop of radius R, in the regions given (n,)
+    (0..3, REGIONS): the inverse of `loop_frame`."""
+    xy = np.asarray(xy, dtype=float)
+    region = np.asarray(region)
+    S1, S2, S3 = L, L + math.pi * R, 2.0 * L + math.pi * R
+    phi1 = np.arctan2(xy[:, 1], xy[:, 0] - L)
+    phi3 = np.mod(np.arctan2(xy[:, 1], xy[:, 0]), 2.0 * math.pi)
+    return np.select([region == 0, region == 1, region == 2],
+                     [xy[:, 0], S1 + (phi1 + 0.5 * math.pi) * R, S2 + (L - xy[:, 0])],
+                     S3 + (phi3 - 0.5 * math.pi) * R)
+
+
 @dataclass(frozen=True, eq=False)
-class TrackScene:
+class TrackScene(Scene):
     """Geometry of the whole race track. Lengths [m], speed [m/s], angles [rad].
 
     Chain: n_chain rods on the loop of radius Rc (perimeter = n_chain * chain_pitch), axes at arclength
@@ -99,7 +113,16 @@ class TrackScene:
     x1: float
     x2: float
     notes: str = ""
-    kind: str = field(default="track", init=False)
+    kind = "track"
+    impact_keys = ("bumps", "chain", "camera_side", "far_side")
+    moving_pieces = ("chain rods",)
+    caption = "race track, chain = inner loop, observation window boxed"
+    picture_width = 2000
+
+    @classmethod
+    def from_case(cls, case, n_periods=None):
+        """The race track of `case` (see `track_scene`; n_periods does not apply to the track)."""
+        return track_scene(case)
 
     @property
     def R_outer(self):
@@ -156,8 +179,12 @@ class TrackScene:
         """Window ordinate y_win = y_track + Rc + Y [m] (lower straight)."""
         return np.asarray(y_track) + self.Rc + self.Y
 
+    @property
+    def n_rods(self):
+        return self.n_chain + self.n_stationary
+
     def to_dict(self):
-        """JSON-able record of the scene (stored in the run record)."""
+        """JSON-able record of the scene (stored in the run record); `Scene.from_dict` rebuilds it exactly."""
         return {
             "kind": self.kind, "L": self.L, "Y": self.Y, "Z": self.Z, "d": self.d, "U": self.U,
             "R_inner": self.R_inner, "Rc": self.Rc, "R_outer": self.R_outer, "perimeter": self.perimeter,
@@ -167,9 +194,129 @@ class TrackScene:
             "stationary_xy": [[float(a), float(b)] for a, b in self.stationary_xy],
             "stationary_region": [int(v) for v in self.stationary_region],
             "stationary_gap": [float(v) for v in self.stationary_gap],
+            "stationary_s": [float(v) for v in self.stationary_s],
+            # nan (in the curves) is stored as null: strict JSON
+            "stationary_xi": [None if math.isnan(v) else float(v) for v in self.stationary_xi],
             "n_curve_rods": self.n_curve_rods, "ramp_length": self.ramp_length, "s_curve_eff": self.s_curve_eff,
             "theta": dict(self.theta), "x1": self.x1, "x2": self.x2, "notes": self.notes,
         }
+
+    @classmethod
+    def _from_record(cls, d):
+        L, Rc, Y = float(d["L"]), float(d["Rc"]), float(d["Y"])
+        xy = np.asarray(d["stationary_xy"], dtype=float).reshape(-1, 2)
+        region = np.asarray(d["stationary_region"], dtype=np.int8)
+        if "stationary_s" in d:
+            st_s = np.asarray(d["stationary_s"], dtype=float)
+        else:       # records written before it was stored: invert the loop parametrisation
+            st_s = loop_arclength(xy, region, L, Rc + Y)
+        if "stationary_xi" in d:
+            st_xi = np.array([math.nan if v is None else float(v) for v in d["stationary_xi"]])
+        else:
+            S2 = L + math.pi * (Rc + Y)
+            st_xi = np.select([region == 0, region == 2], [st_s, st_s - S2], math.nan)
+        return cls(L=L, Y=Y, Z=float(d["Z"]), d=float(d["d"]), U=float(d["U"]), R_inner=float(d["R_inner"]), Rc=Rc,
+                   chain_pitch=float(d["chain_pitch"]), stationary_pitch=float(d["stationary_pitch"]),
+                   n_chain=int(d["n_chain"]), chain_s0=np.asarray(d["chain_s0"], dtype=float), stationary_xy=xy,
+                   stationary_s=st_s, stationary_region=region,
+                   stationary_gap=np.asarray(d["stationary_gap"], dtype=float), stationary_xi=st_xi,
+                   n_curve_rods=int(d["n_curve_rods"]), ramp_length=float(d["ramp_length"]),
+                   s_curve_eff=float(d["s_curve_eff"]), theta={k: float(v) for k, v in d["theta"].items()},
+                   x1=float(d["x1"]), x2=float(d["x2"]), notes=str(d.get("notes", "")))
+
+    def default_nu(self, case):
+        """The cell means (Table 2): the track holds the whole charge."""
+        return tuple(s.nu for s in case.species), "nu"
+
+    # ---- initial states ----
+    def packing(self, t=0.0):
+        """Centres between the chain-axis loop (Rc) and the stationary-axis loop (Rc + Y) and the side walls;
+        rods: chain at time t [s], then stationary."""
+        rods = np.concatenate([self.chain_rods(t)[0], self.stationary_xy])
+        Ro, m = self.R_outer, self.d
+        return Packing(periodic=np.zeros(3, np.int64), L=np.zeros(3),
+                       lo=np.array([-Ro - m, -Ro - m, -0.5 * self.Z]),
+                       hi=np.array([self.L + Ro + m, Ro + m, 0.5 * self.Z]), walls=WALLS_LOOPS, side_walls=True,
+                       geo=np.array([self.Rc, Ro, 0.5 * self.Z, self.L]), rods=rods, rod_d=self.d)
+
+    def sample_centres(self, rng, r):
+        """Uniform random centres (N, 3) [m] between the loops and the side walls for radii r (N,) [m]: rejection
+        from the loops' bounding box, then z."""
+        N = len(r)
+        out = np.empty((N, 3))
+        Ro, Rc, L = self.R_outer, self.Rc, self.L
+        todo = np.arange(N)
+        while len(todo):
+            xy = np.stack([rng.uniform(-Ro, L + Ro, len(todo)), rng.uniform(-Ro, Ro, len(todo))], 1)
+            rho, _ = spine_distance(xy, L)
+            ok = (rho >= Rc + r[todo]) & (rho <= Ro - r[todo])
+            out[todo[ok], :2] = xy[ok]
+            todo = todo[~ok]
+        out[:, 2] = rng.uniform(-0.5 * self.Z + r, 0.5 * self.Z - r)
+        return out
+
+    def shear_velocity(self, x):
+        """Shear along the loops [m/s]: along the loop tangent, U (R_outer - rho) / Y clipped to [0, U], rho the
+        distance from the spine; (N, 3)."""
+        rho, e = spine_distance(x[:, :2], self.L)
+        speed = self.U * np.clip((self.R_outer - rho) / self.Y, 0.0, 1.0)
+        u = np.zeros((len(x), 3))
+        u[:, 0] = -e[:, 1] * speed
+        u[:, 1] = e[:, 0] * speed
+        return u
+
+    # ---- observation ----
+    @property
+    def observation(self):
+        """The camera's window x1 <= x < x2 of the lower straight; not periodic."""
+        return Observation(self.x1, self.x2, self.Y, self.Z, None)
+
+    def to_observation(self, x):
+        """Lower straight to window coordinates, y_win = y_track + Rc + Y; the mask keeps x1 <= x < x2 and
+        -Y < y_win < 2 Y (the lower straight, not the upper one)."""
+        x = np.array(x, dtype=float)
+        x[:, 1] += self.Rc + self.Y
+        m = (x[:, 0] >= self.x1) & (x[:, 0] < self.x2) & (x[:, 1] > -self.Y) & (x[:, 1] < 2 * self.Y)
+        return x[m], m
+
+    def development(self, bin_width=0.01, n_blocks=10):
+        """FlowDevelopment along the loop's mid-line (Fig 3)."""
+        from ..analysis.development import FlowDevelopment
+        return FlowDevelopment(self.L, self.Rc, self.Y, self.Z, bin_width=bin_width, n_blocks=n_blocks)
+
+    # ---- meshes and pictures ----
+    def boundary_meshes(self, t=0.0, n_arc=None, n_z=None, max_edge=None):
+        """"chain_rods" (at time t [s]), "inner_wall", "stationary", "side_camera", "side_far" (geometry.mesh)."""
+        from .mesh import track_meshes
+        n_arc, n_z, max_edge = mesh_knobs(n_arc, n_z, max_edge)
+        return track_meshes(self, n_arc, n_z, max_edge, t)
+
+    @property
+    def bounds(self):
+        # sprocket axes at (0, 0) and (L, 0); the outer rods' axes on the loop of radius R_outer
+        R = self.R_outer + self.d / 2
+        return -R, self.L + R, -R, R, -self.Z / 2, self.Z / 2
+
+    def picture(self, t=0.0):
+        """The rods (chain advanced by U t along the loop), the inner base loop, the outer bumpy band, the far plate,
+        the outline of the camera-side plate, the base lines of both boundaries, and the observation window."""
+        pieces = self.boundary_meshes(t=t)
+        xy, tg, nm, _ = self.chain_rods(t)
+        sxy, stg, snm, _ = self.stationary_frames()
+        ylo, yhi = -(self.Rc + self.Y), -self.Rc
+        return [
+            Piece("chain rods", "rod", "rods", (xy, tg, nm)),
+            Piece("stationary rods", "rod", "rods", (sxy, stg, snm)),
+            Piece("inner wall", "rod", "mesh", pieces["inner_wall"]),
+            Piece("stationary band", "rod", "mesh", pieces["stationary"]),
+            Piece("far wall", "wall", "mesh", pieces["side_far"]),
+            Piece("glass wall", "glass", "outline", pieces["side_camera"]),
+            # the base lines of both boundaries as seen through the glass (their sheets are edge-on in this view)
+            Piece("inner outline", "line", "outline", pieces["inner_wall"]),
+            Piece("band outline", "line", "outline", pieces["stationary"]),
+            Piece("observation window", "marker", "rect",
+                  ((self.x1, ylo, self.Z / 2), (self.x2 - self.x1, 0, 0), (0, yhi - ylo, 0))),
+        ]
 
 
 def _march(cell, xi0, ramp, xi_end):

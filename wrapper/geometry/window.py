@@ -7,11 +7,12 @@ Stationary rod axes at x_k = (k + 1/2) p_s, chain rod axes at (k + 1/2) p_c + U 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import CaseError
+from .scene import WALLS_PLANES, Observation, Packing, Piece, Scene, mesh_knobs
 
 # Pitches are compared on an integer grid of this many metres, so that 3.2 mm and 4.8 mm have an exact LCM.
 _GRID = 1e-9
@@ -41,7 +42,7 @@ def pitch_lcm(p_c, p_s):
 
 
 @dataclass(frozen=True, eq=False)
-class WindowScene:
+class WindowScene(Scene):
     """Geometry of the periodic window. Lengths [m], speed [m/s]; arrays are rod axis abscissae at t = 0.
 
     Lx: periodic length, a whole multiple of both pitches; chain_x0: (n,) chain rod axes at t = 0;
@@ -61,7 +62,15 @@ class WindowScene:
     theta_chain: float
     theta_stationary: float
     notes: str = ""
-    kind: str = field(default="window", init=False)
+    kind = "window"
+    impact_keys = ("bumps", "chain", "camera_side", "far_side")
+    moving_pieces = ("chain rods",)
+    caption = "periodic window, chain at the top"
+
+    @classmethod
+    def from_case(cls, case, n_periods=None):
+        """The periodic window of `case` (see `window_scene`)."""
+        return window_scene(case, n_periods=n_periods)
 
     @property
     def n_chain(self):
@@ -83,8 +92,12 @@ class WindowScene:
         """Chain rod axes [m], shape (n,), at time t [s]: x0 + U t wrapped into [0, Lx)."""
         return np.mod(self.chain_x0 + self.U * t, self.Lx)
 
+    @property
+    def n_rods(self):
+        return self.n_chain + self.n_stationary
+
     def to_dict(self):
-        """JSON-able record of the scene (stored in the run record)."""
+        """JSON-able record of the scene (stored in the run record); `Scene.from_dict` rebuilds it exactly."""
         return {
             "kind": self.kind, "Lx": self.Lx, "Y": self.Y, "Z": self.Z, "d": self.d, "U": self.U,
             "chain_pitch": self.chain_pitch, "stationary_pitch": self.stationary_pitch,
@@ -94,6 +107,85 @@ class WindowScene:
             "theta_chain": self.theta_chain, "theta_stationary": self.theta_stationary,
             "notes": self.notes,
         }
+
+    @classmethod
+    def _from_record(cls, d):
+        # records may lack the derived fields (period, n_periods, bumpiness): recompute or leave them unknown
+        p_c, p_s = float(d["chain_pitch"]), float(d["stationary_pitch"])
+        Lx = float(d["Lx"])
+        period = float(d["period"]) if "period" in d else pitch_lcm(p_c, p_s)
+        return cls(Lx=Lx, Y=float(d["Y"]), Z=float(d["Z"]), d=float(d["d"]), U=float(d["U"]), chain_pitch=p_c,
+                   stationary_pitch=p_s, chain_x0=np.asarray(d["chain_x0"], dtype=float),
+                   stationary_x=np.asarray(d["stationary_x"], dtype=float),
+                   n_periods=int(d["n_periods"]) if "n_periods" in d else int(round(Lx / period)), period=period,
+                   theta_chain=float(d.get("theta_chain", math.nan)),
+                   theta_stationary=float(d.get("theta_stationary", math.nan)), notes=str(d.get("notes", "")))
+
+    # ---- initial states ----
+    def packing(self, t=0.0):
+        """Centres in [0, Lx) periodic x between the base planes y = 0, Y and the side walls; rods: chain, then
+        stationary, at time t [s]."""
+        rods = np.concatenate([np.stack([self.chain_x(t), np.full(self.n_chain, self.Y)], 1),
+                               np.stack([self.stationary_x, np.zeros(self.n_stationary)], 1)])
+        return Packing(periodic=np.array([1, 0, 0], np.int64), L=np.array([self.Lx, 0.0, 0.0]),
+                       lo=np.array([0.0, -self.d, -0.5 * self.Z]),
+                       hi=np.array([self.Lx, self.Y + self.d, 0.5 * self.Z]), walls=WALLS_PLANES, side_walls=True,
+                       geo=np.array([0.0, self.Y, 0.5 * self.Z, 0.0]), rods=rods, rod_d=self.d)
+
+    def sample_centres(self, rng, r):
+        """Uniform random centres (N, 3) [m] where spheres of radii r (N,) [m] fit between the walls (not the
+        rods): x in [0, Lx), y in [r, Y - r], |z| <= Z/2 - r (drawn in that order)."""
+        N = len(r)
+        out = np.empty((N, 3))
+        out[:, 0] = rng.uniform(0.0, self.Lx, N)
+        out[:, 1] = rng.uniform(r, self.Y - r)
+        out[:, 2] = rng.uniform(-0.5 * self.Z + r, 0.5 * self.Z - r)
+        return out
+
+    def shear_velocity(self, x):
+        """Linear shear [m/s] across the gap: u_x = U y / Y, clipped to [0, U]; (N, 3)."""
+        u = np.zeros((len(x), 3))
+        u[:, 0] = self.U * np.clip(x[:, 1] / self.Y, 0.0, 1.0)
+        return u
+
+    # ---- observation ----
+    @property
+    def observation(self):
+        """The whole window: x in [0, Lx), period Lx."""
+        return Observation(0.0, self.Lx, self.Y, self.Z, self.Lx)
+
+    def to_observation(self, x):
+        """The window is its own observation frame: every sphere counts."""
+        x = np.array(x, dtype=float)
+        return x, np.ones(len(x), dtype=bool)
+
+    # ---- meshes and pictures ----
+    def boundary_meshes(self, t=0.0, n_arc=None, n_z=None, max_edge=None):
+        """"chain", "stationary" (rods with their base strips), "side_camera", "side_far" (see geometry.mesh)."""
+        from .mesh import window_meshes
+        n_arc, n_z, max_edge = mesh_knobs(n_arc, n_z, max_edge)
+        return window_meshes(self, n_arc, n_z, max_edge, t)
+
+    @property
+    def bounds(self):
+        d = self.d
+        return 0.0, self.Lx, -d / 4, self.Y + d / 4, -self.Z / 2, self.Z / 2
+
+    def picture(self, t=0.0):
+        """Stationary rods (axes y = 0) and chain rods (y = Y, at x0 + U t mod Lx), the base planes as slabs d/4
+        deep behind them (so they show in the front view), the far wall and the outline of the glass wall."""
+        d, Lx, Y, Z = self.d, self.Lx, self.Y, self.Z
+        xs = self.stationary_x
+        xc = self.chain_x(t)
+        side = self.boundary_meshes(t=t)
+        return [
+            Piece("stationary rods", "rod", "rods", (np.stack([xs, np.zeros(len(xs))], 1), (1.0, 0.0), (0.0, 1.0))),
+            Piece("chain rods", "rod", "rods", (np.stack([xc, np.full(len(xc), Y)], 1), (1.0, 0.0), (0.0, -1.0))),
+            Piece("stationary base", "rod", "box", (0, Lx, -d / 4, 0, -Z / 2, Z / 2)),
+            Piece("chain base", "rod", "box", (0, Lx, Y, Y + d / 4, -Z / 2, Z / 2)),
+            Piece("far wall", "wall", "mesh", side["side_far"]),
+            Piece("glass wall", "glass", "outline", side["side_camera"]),
+        ]
 
 
 def window_scene(case, n_periods=None):
