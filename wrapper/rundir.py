@@ -117,6 +117,7 @@ class RunDir:
         self.path = Path(path).absolute()
         self.record = record
         self._case = None
+        self._scene = self._scene_src = None
 
     # ---- layout ----
     @property
@@ -313,8 +314,14 @@ class RunDir:
 
     @property
     def scene(self):
-        """Scene geometry as stored (dict, see granseg.geometry)."""
-        return self.record["scene"]
+        """The run's scene (a granseg.geometry.Scene rebuilt from record["scene"], the dict on disk), or None for
+        a run recorded without scene geometry. RunDirError when the record cannot be rebuilt."""
+        d = self.record["scene"]
+        if self._scene_src is not d:
+            from .geometry import Scene
+            self._scene = Scene.from_dict(d) if d else None
+            self._scene_src = d
+        return self._scene
 
     # ---- frames ----
     def _frame_path(self, i):

@@ -49,13 +49,9 @@ def _recorded(rd, wall_key):
 
 
 def build_scene(case, scene_kind, n_periods=None):
-    """The scene geometry object for 'window' or 'track'."""
-    from .geometry import window_scene, track_scene
-    if scene_kind == "window":
-        return window_scene(case, n_periods=n_periods)
-    if scene_kind == "track":
-        return track_scene(case)
-    raise GransegError(f"unknown scene '{scene_kind}'; choose 'window' or 'track'")
+    """The scene object of kind `scene_kind` for `case` (granseg.geometry.Scene.build)."""
+    from .geometry import Scene
+    return Scene.build(scene_kind, case, n_periods=n_periods)
 
 
 def _hash_state(h, state):
@@ -83,7 +79,7 @@ def run_key(case, engine_name, scene_kind, t_dagger, knobs, seed, n_periods, sta
 
 def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, seed=12345, state=None,
         n_periods=None, overwrite=False, progress=True, command=None, reuse=False, oversubscribe=False,
-        case_source=None):
+        case_source=None, scene=None):
     """Simulate `case` with `engine` ("reference", "liggghts", "yade") for `t_dagger` (t U / Y; default the
     case's Table 2 value) and return the finished RunDir.
 
@@ -94,10 +90,11 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
     A failure marks the run "failed" with the message; frames written so far stay readable.
     reuse=True returns the run already in `out` if it finished with identical inputs (same run_key); otherwise
     the folder is replaced (only what granseg wrote there: granseg.outdir). case_source: the case as given by the
-    user (built-in name or TOML path), recorded, and a file copied into the run.
+    user (built-in name or TOML path), recorded, and a file copied into the run. scene: a scene object to use
+    as it is (rerun passes the recorded one) instead of building the `scene_kind` scene of the case.
     """
     pre = preflight(case, engine, scene_kind, t_dagger, knobs, seed, n_periods, state=state, progress=progress,
-                    oversubscribe=oversubscribe)
+                    oversubscribe=oversubscribe, scene=scene)
     eng, knobs, scene, t_dagger, duration_s = pre.engine, pre.knobs, pre.scene, pre.t_dagger, pre.duration_s
     out = Path(out or f"runs/{case.name}-{eng.name}-{scene_kind}")
     # the output folder is checked before any work (an existing result is fine when it may be reused)
@@ -141,7 +138,7 @@ class Preflight:
 
 
 def preflight(case, engine, scene_kind="window", t_dagger=None, knobs=None, seed=12345, n_periods=None, state=None,
-              progress=True, oversubscribe=False):
+              progress=True, oversubscribe=False, scene=None):
     """Every check of a run that needs no output folder: scene, settings, duration, seed, --periods, cores, engine
     binary, sphere count and output volume (see `run`). Raises GransegError; returns a Preflight. Commands that
     start several runs (cross-check, demo) call it for each before the first one starts."""
@@ -157,7 +154,8 @@ def preflight(case, engine, scene_kind="window", t_dagger=None, knobs=None, seed
                            "periods); fix: use e.g. --periods 1, or leave it out")
     eng.check_cores(knobs, oversubscribe)
     eng.check_available()
-    scene = build_scene(case, scene_kind, n_periods=n_periods)
+    if scene is None:
+        scene = build_scene(case, scene_kind, n_periods=n_periods)
     duration_s = t_dagger * case.time_scale
     est = check_size(eng, case, scene, _sphere_count(case, scene, state), duration_s, knobs, progress=progress)
     return Preflight(eng, knobs_set, knobs, scene, t_dagger, duration_s, est)
@@ -266,12 +264,15 @@ def rerun(src, out, overwrite=False, progress=True, command=None):
                           "-- fix: rerun a run directory written by `granseg run`")
     check_claim(out, overwrite=overwrite, busy_file="record.json")
     case = Case.from_dict(rec["case"])
-    kind = rec["scene"].get("kind", "window")
-    n_periods = rec["scene"].get("n_periods")
+    scene = src.scene
+    if scene is None:
+        raise RunDirError(f"{src.record_path} holds no scene geometry, so the run cannot be rebuilt from it -- fix: "
+                          "rerun a run directory written by `granseg run`")
+    kind, n_periods = scene.kind, getattr(scene, "n_periods", None)
     knobs = rec.get("knobs_set") if rec.get("knobs_set") is not None else rec.get("knobs")
     segs = [s for s in rec.get("segments") or [] if s.get("t_dagger") is not None] or [{"t_dagger": rec["t_dagger"]}]
     seed = rec.get("seed")
-    state = make_initial_state(case, build_scene(case, kind, n_periods=n_periods), seed=seed)
+    state = make_initial_state(case, scene, seed=seed)
     if rec.get("initial_digest") and state_digest(state) != rec["initial_digest"]:
         given = src.input_dir / "initial.npz"
         if not given.is_file():
@@ -279,7 +280,7 @@ def rerun(src, out, overwrite=False, progress=True, command=None):
                                "missing, so it cannot be rebuilt -- fix: rerun from the original run directory")
         state = State.load(given)
     rd = run(case, rec["engine"], kind, t_dagger=segs[0]["t_dagger"], out=out, knobs=knobs, seed=seed, state=state,
-             n_periods=n_periods, overwrite=overwrite, progress=progress, command=command)
+             n_periods=n_periods, overwrite=overwrite, progress=progress, command=command, scene=scene)
     rd.update(rerun_of=str(src.path))
     for seg in segs[1:]:
         extend(rd, seg["t_dagger"], progress=progress, command=command)

@@ -19,24 +19,17 @@ def register(sub):
 
 def _mesh(args):
     from ..cases import load_case
-    from ..geometry import track_scene, window_scene
+    from ..geometry import Scene
     from ..geometry.mesh import read_stl, write_scene_meshes
 
     case = load_case(args.case)
-    if args.scene == "window":
-        scene = window_scene(case, n_periods=args.n_periods)
-    else:
-        scene = track_scene(case)
+    scene = Scene.build(args.scene, case, n_periods=args.n_periods)
     from ..outdir import claim
     out = claim(args.out, "meshes")
     paths = write_scene_meshes(case, scene, out, n_arc=args.n_arc, n_z=args.n_z, max_edge=args.max_edge)
     print(f"case {case.name}, scene {scene.kind}: {scene.notes}")
-    if scene.kind == "track":
-        print(f"  chain: {scene.n_chain} rods on Rc = {scene.Rc * 1e3:.4f} mm; stationary: {scene.n_stationary} rods "
-              f"on R = {scene.R_outer * 1e3:.4f} mm")
-    for key, th in sorted(getattr(scene, "theta", {}).items()) if scene.kind == "track" else \
-            (("chain", scene.theta_chain), ("stationary", scene.theta_stationary)):
-        print(f"  bumpiness theta (eq 21) {key:24s} {th * 57.29577951308232:7.3f} deg")
+    for line in scene.describe():
+        print(line)
     for name, path in paths.items():
         V, F = read_stl(path)
         lo, hi = V.min(axis=0) * 1e3, V.max(axis=0) * 1e3

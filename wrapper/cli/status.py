@@ -11,6 +11,7 @@ def register(sub):
 
 
 def _status(args):
+    from ..errors import RunDirError
     from ..rundir import RunDir
     rd = RunDir.open(args.run_dir)
     rec = rd.record
@@ -18,7 +19,11 @@ def _status(args):
     ts = rd.case.time_scale
     reached = rd.times[-1] / ts if rd.n_frames else 0.0
     why = f" ({rd.died_reason()})" if status == "died" else ""
-    print(f"{rd.path}: {status}{why}; engine {rec['engine']}, scene {rec['scene'].get('kind', '?')}, "
+    try:
+        kind = rd.scene.kind if rd.scene is not None else "?"
+    except RunDirError:          # status must still tell what it can about a run whose scene is unreadable
+        kind = "unreadable"
+    print(f"{rd.path}: {status}{why}; engine {rec['engine']}, scene {kind}, "
           f"{rd.n_frames} frames, t-dagger {reached:.4g} of {rec.get('t_dagger')}")
     if rec.get("message"):
         print(f"message: {rec['message'].splitlines()[0]}")

@@ -1,5 +1,9 @@
 """Triangulated boundaries of the window and the race track, written as binary STL (numpy + meshio).
 
+`Scene.boundary_meshes` (and `scene_meshes`) is the one named set of pieces, like a pyvista MultiBlock: STL files,
+the run directory's VTK meshes and the pictures are all made from it. A scene without walls (the periodic box)
+has none.
+
 Every piece is returned as raw arrays (vertices (V, 3) float64 [m], faces (F, 3) int64, counter-clockwise seen from
 the grains, so the right-hand normal of each triangle faces the grains) so that engine adapters can reuse them
 (LIGGGHTS section meshes, YADE facets); `write_scene_meshes` writes them as binary STL in metres.
@@ -314,12 +318,10 @@ def loop_wall_mesh(scene, R, facing="out", max_edge=DEFAULT_MAX_EDGE, n_z=DEFAUL
 
 
 def scene_meshes(scene, n_arc=DEFAULT_N_ARC, n_z=DEFAULT_N_Z, max_edge=DEFAULT_MAX_EDGE, t=0.0):
-    """All boundary pieces of a window or track scene: dict name -> (V (n, 3) [m], F (m, 3) int64)."""
-    if scene.kind == "window":
-        return window_meshes(scene, n_arc, n_z, max_edge, t)
-    if scene.kind == "track":
-        return track_meshes(scene, n_arc, n_z, max_edge, t)
-    raise MeshError(f"scene kind '{scene.kind}': unknown -- fix: use a window or track scene")
+    """The named set of boundary meshes of any scene (scene.boundary_meshes): dict name -> (V (n, 3) [m],
+    F (m, 3) int64). The one set that STL files, VTK output and pictures are made from."""
+    _check_knobs(n_arc, n_z, max_edge)
+    return scene.boundary_meshes(t=t, n_arc=n_arc, n_z=n_z, max_edge=max_edge)
 
 
 def write_stl(path, V, F):
@@ -346,12 +348,36 @@ def write_scene_meshes(case, scene, out_dir, n_arc=DEFAULT_N_ARC, n_z=DEFAULT_N_
     out_dir.mkdir(parents=True, exist_ok=True)
     prefix = prefix or f"{case.name}_{scene.kind}"
     paths = {}
-    for name, (V, F) in scene_meshes(scene, n_arc, n_z, max_edge).items():
+    for name, (V, F) in scene_meshes(scene, n_arc, n_z, max_edge).items():   # nothing for a scene without walls
         p = out_dir / f"{prefix}_{name}.stl"
         write_stl(p, V, F)
         note_written(p)
         paths[name] = p
     return paths
+
+
+def write_vtk_boundaries(path, scene, t=0.0, n_arc=DEFAULT_N_ARC):
+    """Write the scene's boundary meshes at time t [s] as one triangle .vtu (atomically), with a 'part' id per
+    cell: the index of the piece in scene.boundary_meshes order (window: 0 chain, 1 stationary, 2 camera side,
+    3 far side). Returns the path, or None for a scene without boundaries."""
+    import os
+    import meshio
+    parts = scene_meshes(scene, n_arc=n_arc, t=t)
+    if not parts:
+        return None
+    Vs, Fs, tags, off = [], [], [], 0
+    for k, (V, F) in enumerate(parts.values()):
+        Vs.append(V)
+        Fs.append(F + off)
+        tags.append(np.full(len(F), k, np.int32))
+        off += len(V)
+    path = Path(path)
+    mesh = meshio.Mesh(np.concatenate(Vs), [("triangle", np.concatenate(Fs))],
+                       cell_data={"part": [np.concatenate(tags)]})
+    tmp = path.with_name(f".{path.name}.tmp.vtu")
+    meshio.write(tmp, mesh, binary=True)
+    os.replace(tmp, path)
+    return path
 
 
 # ------------------------------------------------------------------ checks

@@ -198,6 +198,28 @@ class Scene:
         """What a picture of the scene draws at time t [s]: a list of Piece."""
         return []
 
+    def describe(self):
+        """Lines (str) describing the scene's rods and bumpiness for the user (after its notes)."""
+        return []
+
+    # ---- transitional: callers that still index the record's dict (run.scene["Lx"]) get the attribute ----
+    def __getitem__(self, key):
+        try:
+            return getattr(self, key)
+        except AttributeError:
+            raise KeyError(key) from None
+
+    def get(self, key, default=None):
+        return getattr(self, key, default)
+
+    def __contains__(self, key):
+        return hasattr(self, key)
+
+
+def bumpiness_lines(items):
+    """'bumpiness theta (eq 21)' lines for (name, theta [rad]) pairs."""
+    return [f"  bumpiness theta (eq 21) {key:24s} {th * 57.29577951308232:7.3f} deg" for key, th in items]
+
 
 def mesh_knobs(n_arc, n_z, max_edge):
     """Mesh settings with the defaults of granseg.geometry.mesh filled in."""

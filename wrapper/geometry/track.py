@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import CaseError
-from .scene import WALLS_LOOPS, Observation, Packing, Piece, Scene, mesh_knobs
+from .scene import WALLS_LOOPS, Observation, Packing, Piece, Scene, bumpiness_lines, mesh_knobs
 from .window import chain_pitch, stationary_pitch
 
 REGIONS = ("I", "II", "III", "IV")   # lower straight, curve about (L, 0), upper straight, curve about (0, 0)
@@ -317,6 +317,10 @@ class TrackScene(Scene):
             Piece("observation window", "marker", "rect",
                   ((self.x1, ylo, self.Z / 2), (self.x2 - self.x1, 0, 0), (0, yhi - ylo, 0))),
         ]
+
+    def describe(self):
+        return ([f"  chain: {self.n_chain} rods on Rc = {self.Rc * 1e3:.4f} mm; stationary: {self.n_stationary} rods "
+                 f"on R = {self.R_outer * 1e3:.4f} mm"] + bumpiness_lines(sorted(self.theta.items())))
 
 
 def _march(cell, xi0, ramp, xi_end):

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import CaseError
-from .scene import WALLS_PLANES, Observation, Packing, Piece, Scene, mesh_knobs
+from .scene import WALLS_PLANES, Observation, Packing, Piece, Scene, bumpiness_lines, mesh_knobs
 
 # Pitches are compared on an integer grid of this many metres, so that 3.2 mm and 4.8 mm have an exact LCM.
 _GRID = 1e-9
@@ -186,6 +186,9 @@ class WindowScene(Scene):
             Piece("far wall", "wall", "mesh", side["side_far"]),
             Piece("glass wall", "glass", "outline", side["side_camera"]),
         ]
+
+    def describe(self):
+        return bumpiness_lines((("chain", self.theta_chain), ("stationary", self.theta_stationary)))
 
 
 def window_scene(case, n_periods=None):
