@@ -14,6 +14,7 @@ from PIL import Image
 from granseg.cases import load_case
 from granseg.cli import main
 from granseg.errors import GransegError, RunDirError
+from granseg.geometry import Scene
 from granseg.rundir import RunDir
 from granseg import render as R
 
@@ -167,7 +168,7 @@ def test_window_rods_move_with_the_chain_and_wrap(case):
     p_c = sc["chain_pitch"]
     t = 0.37 * p_c / sc["U"]                       # a rod now straddles x = 0 / x = Lx
     for tt in (0.0, t):
-        meshes = R.window_meshes(sc, tt)
+        meshes = R.scene_meshes(Scene.from_dict(sc), tt)
         chain, stat = meshes["chain rods"][0], meshes["stationary rods"][0]
         # (VTK's clipper stores single-precision points: tolerances of ~1e-7 relative)
         assert chain.area == pytest.approx(len(sc["chain_x0"]) * one_rod, rel=1e-6)
@@ -176,7 +177,7 @@ def test_window_rods_move_with_the_chain_and_wrap(case):
         assert b[0] >= -1e-9 and b[1] <= Lx + 1e-9 and b[2] == pytest.approx(Y - r) and b[3] == pytest.approx(Y)
     # cap points at z = +Z/2 on the rods' bulge (y = Y - r) mark the axes: they moved by U t = 0.37 pitch
     def tips(tt):
-        pts = R.window_meshes(sc, tt)["chain rods"][0].points
+        pts = R.scene_meshes(Scene.from_dict(sc), tt)["chain rods"][0].points
         return np.unique(np.round(pts[(np.abs(pts[:, 1] - (Y - r)) < 1e-8) & (pts[:, 2] > 0), 0], 8))
 
     assert np.allclose(np.sort(np.mod(tips(0.0) + 0.37 * p_c, Lx)), tips(t), atol=1e-8)

@@ -25,7 +25,7 @@ def test_create_write_open(tmp_path):
     rd.finish("complete", stats={"steps": 5})
     r2 = RunDir.open(tmp_path / "r")
     assert r2.is_complete and r2.n_frames == 3 and r2.record["stats"]["steps"] == 5
-    assert r2.case == case and r2.scene["Lx"] == 0.0384
+    assert r2.case == case and r2.record["scene"]["Lx"] == 0.0384
     np.testing.assert_allclose(r2.times, [0.0, 0.1, 0.2])
     f1 = r2.frame(1)
     np.testing.assert_array_equal(f1.x, frames[1]["x"])

@@ -1,15 +1,17 @@
 """Off-screen pictures and movies of run directories with pyvista (no display, no X server).
 
 Every engine writes the same run directory (docs/contracts.md), so one renderer serves them all: spheres are
-drawn as glyphs with their own radii from `frames/frame_NNNNNN.npz`; the boundaries are rebuilt from the scene
-dict in `record.json`:
+drawn as glyphs with their own radii from `frames/frame_NNNNNN.npz`; the boundaries are what the run's scene object
+(`RunDir.scene`, a granseg.geometry.Scene) lists in `scene.picture(t)`, built from its boundary meshes:
 
 * window: stationary hemi-cylindrical rods (axes at y = 0) and chain rods (axes at y = Y, moving along +x at U,
   x = x0 + U t mod Lx), the flat base planes behind them, the far aluminium side wall at z = -Z/2 and the outline of
   the camera-side glass wall at z = +Z/2;
-* track: the triangulated boundaries of `granseg.geometry.mesh.track_meshes` (inner base loop, outer bumpy band,
-  side plates) for the TrackScene rebuilt from the run's case, half-disc caps on every rod (chain rods advanced by
-  U t along the loop), and the observation window x1..x2 of the lower straight outlined.
+* track: the triangulated boundaries (inner base loop, outer bumpy band, side plates), half-disc caps on every rod
+  (chain rods advanced by U t along the loop), and the observation window x1..x2 of the lower straight outlined;
+* box: the outline of the periodic cell.
+
+In a periodic frame (the scene's observation.period) spheres and rods cut by x = 0 / x = period show on both sides.
 
 The camera looks through the glass wall at z = +Z/2 towards -z, with +x (the flow) to the right and +y up, so in
 the window the stationary boundary is at the bottom and the chain at the top.
@@ -218,13 +220,6 @@ def hemicylinders(axes, tangents, normals, d, Z, resolution=ROD_RESOLUTION):
     return pv.PolyData(np.concatenate([pts, pts]), faces=np.concatenate([quads, caps]))
 
 
-def _row_of_rods(x_axes, y_axis, facing, d, Z):
-    """Window rods with axes at (x_axes, y_axis) bulging towards +y (facing = +1) or -y (facing = -1)."""
-    x = np.asarray(x_axes, float).reshape(-1)
-    axes = np.column_stack([x, np.full(len(x), y_axis)])
-    return hemicylinders(axes, (1.0, 0.0), (0.0, float(facing)), d, Z)
-
-
 def _box(x0, x1, y0, y1, z0, z1):
     """Axis-aligned box surface [m]."""
     import pyvista as pv
@@ -238,11 +233,17 @@ def _rect(origin, u, v):
     return pv.PolyData(np.array([o, o + u, o + u + v, o + v]), faces=[4, 0, 1, 2, 3])
 
 
-def _periodic_images(x, half_width, Lx):
-    """x (n,) in [0, Lx) plus the images x -+ Lx of those within half_width of an end, so that a rod straddling the
-    periodic boundary shows on both sides."""
-    x = np.asarray(x, float)
-    return np.concatenate([x, x[x > Lx - half_width] - Lx, x[x < half_width] + Lx])
+def _periodic_rods(axes, tangents, normals, half_width, period):
+    """Rod axes (n, 2) [m] in [0, period) plus the images shifted by -+period of those within half_width of an end,
+    so that a rod straddling the periodic boundary shows on both sides; the frames follow along."""
+    ax = np.asarray(axes, float).reshape(-1, 2)
+    tg = np.broadcast_to(np.asarray(tangents, float).reshape(-1, 2), ax.shape)
+    nm = np.broadcast_to(np.asarray(normals, float).reshape(-1, 2), ax.shape)
+    hi = ax[:, 0] > period - half_width
+    lo = ax[:, 0] < half_width
+    shift = np.array([period, 0.0])
+    return (np.concatenate([ax, ax[hi] - shift, ax[lo] + shift]), np.concatenate([tg, tg[hi], tg[lo]]),
+            np.concatenate([nm, nm[hi], nm[lo]]))
 
 
 def _clip_x(mesh, x0, x1):
@@ -250,53 +251,6 @@ def _clip_x(mesh, x0, x1):
     if mesh.n_points == 0:
         return mesh
     return mesh.clip(normal=(-1, 0, 0), origin=(x0, 0, 0)).clip(normal=(1, 0, 0), origin=(x1, 0, 0))
-
-
-def scene_kind(scene):
-    """'window', 'track' or None (no scene geometry recorded) from a scene dict."""
-    if not scene:
-        return None
-    kind = scene.get("kind")
-    if kind is None and {"Lx", "chain_x0", "stationary_x"} <= set(scene):
-        kind = "window"
-    return kind
-
-
-def window_chain_rods(scene, t):
-    """The window's chain rods at time t [s]: axes at x = x0 + U t mod Lx, y = Y, bulging towards -y, each rod cut
-    by x = 0 / x = Lx drawn in its two parts. scene: window scene dict. Returns a PolyData."""
-    Lx, Y, Z, d, U = (float(scene[k]) for k in ("Lx", "Y", "Z", "d", "U"))
-    xc = np.mod(np.asarray(scene["chain_x0"], float) + U * t, Lx)
-    return _clip_x(_row_of_rods(_periodic_images(xc, d / 2, Lx), Y, -1, d, Z), 0.0, Lx)
-
-
-def window_meshes(scene, t):
-    """Boundary meshes of the periodic window at time t [s] from its scene dict (fields of contracts.md).
-
-    Returns {name: (PolyData, style dict)}: stationary rods, chain rods at x = x0 + U t mod Lx, base planes
-    y = 0 and y = Y (slabs d/4 deep behind them), far side wall z = -Z/2 (opaque) and the glass wall z = +Z/2 (outline only, so it neither
-    hides nor tints the spheres)."""
-    try:
-        Lx, Y, Z, d, U = (float(scene[k]) for k in ("Lx", "Y", "Z", "d", "U"))
-        x0 = np.asarray(scene["chain_x0"], float)
-        xs = np.asarray(scene["stationary_x"], float)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise RunDirError(f"the run record's scene lacks a valid window field ({exc}); it needs Lx, Y, Z, d, U, "
-                          "chain_x0 and stationary_x (granseg.geometry.window_scene(...).to_dict())") from None
-    rods_s = _clip_x(_row_of_rods(_periodic_images(xs, d / 2, Lx), 0.0, +1, d, Z), 0.0, Lx)
-    rods_c = window_chain_rods(scene, t)
-    solid = dict(color=ROD_COLOR)         # flat shading: the caps, which the camera sees, are planar
-    out = {
-        "stationary rods": (rods_s, solid),
-        "chain rods": (rods_c, solid),
-        # The flat base planes behind the rods, drawn as slabs of depth d/4 so that they show in the front view.
-        "stationary base": (_box(0, Lx, -d / 4, 0, -Z / 2, Z / 2), dict(color=ROD_COLOR)),
-        "chain base": (_box(0, Lx, Y, Y + d / 4, -Z / 2, Z / 2), dict(color=ROD_COLOR)),
-        "far wall": (_rect((0, 0, -Z / 2), (Lx, 0, 0), (0, Y, 0)), dict(color=WALL_COLOR)),
-        "glass wall": (_rect((0, 0, Z / 2), (Lx, 0, 0), (0, Y, 0)),
-                       dict(color=GLASS_COLOR, style="wireframe", line_width=2)),
-    }
-    return out
 
 
 def _poly(V, F):
@@ -312,54 +266,42 @@ def _outline(poly):
                                       non_manifold_edges=False)
 
 
-def rebuild_track_scene(run):
-    """The run's TrackScene, rebuilt from its resolved case by granseg.geometry.track_scene and checked against the
-    scene dict in the record (same chain loop and rod counts), with the recorded chain_s0 (n_chain,) [m]."""
-    import dataclasses
-    from .geometry import track_scene
-    rec = run.scene
-    scene = track_scene(run.case)
-    mism = [k for k in ("n_chain", "n_stationary") if k in rec and int(rec[k]) != int(getattr(scene, k))]
-    if "Rc" in rec and abs(float(rec["Rc"]) - scene.Rc) > 1e-9:
-        mism.append("Rc")
-    if mism:
-        raise RunDirError(f"{run.path}: the recorded track scene differs from granseg.geometry.track_scene of the "
-                          f"run's case in {', '.join(mism)} (written by another granseg version?); rerun the case or "
-                          "render with the granseg that wrote it")
-    if "chain_s0" in rec:
-        scene = dataclasses.replace(scene, chain_s0=np.asarray(rec["chain_s0"], float))
-    return scene
+#: how each role of a picture piece (granseg.geometry.Piece) is drawn
+STYLES = {
+    "rod": dict(color=ROD_COLOR),            # flat shading: the rod caps, which the camera sees, are planar
+    "wall": dict(color=WALL_COLOR),
+    "glass": dict(color=GLASS_COLOR, style="wireframe", line_width=2),   # outline only: neither hides nor tints
+    "line": dict(color=(0.3, 0.3, 0.3), line_width=2),
+    "marker": dict(color=WINDOW_BOX_COLOR, style="wireframe", line_width=3),
+}
 
 
-def track_meshes(run, t, scene=None):
-    """Boundary meshes of the full race track at time t [s].
+def piece_mesh(piece, period=None):
+    """PolyData of one picture piece. Rods are half cylinders with half-disc caps (hemicylinders); with a period
+    [m] they get their periodic images and are clipped to [0, period]."""
+    shape, data = piece.shape, piece.data
+    if shape == "rods":
+        axes, tangents, normals, d, Z = data
+        if period is None:
+            return hemicylinders(axes, tangents, normals, d, Z)
+        return _clip_x(hemicylinders(*_periodic_rods(axes, tangents, normals, d / 2, period), d, Z), 0.0, period)
+    if shape == "mesh":
+        return _poly(*data)
+    if shape == "outline":
+        return _outline(_poly(*data))
+    if shape == "box":
+        return _box(*data)
+    if shape == "rect":
+        return _rect(*data)
+    raise RenderError(f"picture piece {piece.name!r} has an unknown shape {shape!r}")
 
-    The surfaces come from granseg.geometry.mesh.track_meshes (the chain rods advanced by U t along the loop, the
-    inner base loop, the outer bumpy band, the side plates); the far plate is drawn opaque, the camera-side plate
-    as its outline, and every rod gets half-disc caps (hemicylinders), since the camera looks along the rod axes.
-    Returns {name: (PolyData, style dict)}."""
-    from .geometry import mesh as gmesh
-    scene = scene if scene is not None else rebuild_track_scene(run)
-    pieces = gmesh.track_meshes(scene, t=t)
-    xy, tg, nm, _ = scene.chain_rods(t)
-    sxy, stg, snm, _ = scene.stationary_frames()
-    solid = dict(color=ROD_COLOR)
-    out = {
-        "chain rods": (hemicylinders(xy, tg, nm, scene.d, scene.Z), solid),
-        "stationary rods": (hemicylinders(sxy, stg, snm, scene.d, scene.Z), solid),
-        "inner wall": (_poly(*pieces["inner_wall"]), solid),
-        "stationary band": (_poly(*pieces["stationary"]), solid),
-        "far wall": (_poly(*pieces["side_far"]), dict(color=WALL_COLOR)),
-        "glass wall": (_outline(_poly(*pieces["side_camera"])), dict(color=GLASS_COLOR, line_width=2)),
-        # The base lines of both boundaries as seen through the glass (their sheets are edge-on in this view).
-        "inner outline": (_outline(_poly(*pieces["inner_wall"])), dict(color=(0.3, 0.3, 0.3), line_width=2)),
-        "band outline": (_outline(_poly(*pieces["stationary"])), dict(color=(0.3, 0.3, 0.3), line_width=2)),
-    }
-    # The camera's observation window x1 <= x <= x2 in the lower straight (section 4), between the two boundaries.
-    ylo, yhi = -(scene.Rc + scene.Y), -scene.Rc
-    box = _rect((scene.x1, ylo, scene.Z / 2), (scene.x2 - scene.x1, 0, 0), (0, yhi - ylo, 0))
-    out["observation window"] = (box, dict(color=WINDOW_BOX_COLOR, style="wireframe", line_width=3))
-    return out
+
+def scene_meshes(scene, t, names=None):
+    """What a picture of `scene` (a granseg.geometry.Scene) draws at time t [s]: {name: (PolyData, style dict)}
+    from scene.picture(t) (names: only these pieces)."""
+    period = scene.observation.period
+    return {p.name: (piece_mesh(p, period), STYLES[p.role]) for p in scene.picture(t)
+            if names is None or p.name in names}
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -371,15 +313,10 @@ def _species_label(case, k):
 
 
 def _bounds(run, frames):
-    """(xmin, xmax, ymin, ymax, zmin, zmax) [m] of what the picture must show."""
-    sc = run.scene
-    if scene_kind(sc) == "window":
-        d = float(sc["d"])
-        return 0.0, float(sc["Lx"]), -d / 4, float(sc["Y"]) + d / 4, -float(sc["Z"]) / 2, float(sc["Z"]) / 2
-    if scene_kind(sc) == "track" and {"L", "R_outer", "d", "Z"} <= set(sc):
-        # Sprocket axes at (0, 0) and (L, 0); the outer rods' axes on the loop of radius R_outer.
-        R = float(sc["R_outer"]) + float(sc["d"]) / 2
-        return -R, float(sc["L"]) + R, -R, R, -float(sc["Z"]) / 2, float(sc["Z"]) / 2
+    """(xmin, xmax, ymin, ymax, zmin, zmax) [m] of what the picture must show: the scene's, or the frames' extent
+    for a run without scene geometry."""
+    if run.scene is not None:
+        return run.scene.bounds
     lo = np.full(3, np.inf)
     hi = np.full(3, -np.inf)
     for f in frames:
@@ -394,9 +331,10 @@ def _bounds(run, frames):
 
 def default_window_size(run, frames=(), width=None):
     """(width, height) [px] fitting the scene's x-y extent plus room for the title and legend; both even (MP4).
-    Default width: 1200 px for a window, 2000 px for the track (about 3 px per millimetre)."""
+    Default width: the scene's picture_width (1200 px for a window, 2000 px for the track: about 3 px per
+    millimetre)."""
     if width is None:
-        width = 2000 if scene_kind(run.scene) == "track" else 1200
+        width = run.scene.picture_width if run.scene is not None else 1200
     b = _bounds(run, frames)
     w, h = b[1] - b[0], b[3] - b[2]
     height = int(np.clip(width * h / max(w, 1e-12) * 1.04 + _TITLE_PX + _LEGEND_PX, 240, 1600))
@@ -412,7 +350,8 @@ class _Scene:
         if color not in COLOR_MODES:
             raise RenderError(f"--color must be one of {', '.join(COLOR_MODES)}, got {color!r}")
         self.run, self.color = run, color
-        self.kind = scene_kind(run.scene)
+        self.scene = run.scene
+        self.period = self.scene.observation.period if self.scene is not None else None
         self.case = run.case
         self.bounds = _bounds(run, frames_for_bounds)
         if window_size is None:
@@ -427,7 +366,6 @@ class _Scene:
         if self._want_ssaa():
             self.pl.enable_anti_aliasing("ssaa")
         self._legend_done = False
-        self._track = None
         self._static_done = False
         # Facets per sphere from its size on screen (about one facet per 5 px of diameter, 8..24): round in a
         # close-up of the window, cheap for the ~10^4 spheres of the whole track.
@@ -473,21 +411,8 @@ class _Scene:
                     position_y=0.08 * band, width=w, height=0.8 * band, fmt="%.1f", n_labels=4,
                     title_font_size=14, label_font_size=12, unconstrained_font_size=True)
 
-    def _chain_rods(self, t):
-        if self.kind == "window":
-            return window_chain_rods(self.run.scene, t)
-        sc = self._track
-        xy, tg, nm, _ = sc.chain_rods(t)
-        return hemicylinders(xy, tg, nm, sc.d, sc.Z)
-
-    def _boundaries(self, t):
-        if self.kind == "window":
-            return window_meshes(self.run.scene, t)
-        if self.kind == "track":
-            if self._track is None:
-                self._track = rebuild_track_scene(self.run)
-            return track_meshes(self.run, t, self._track)
-        return {}
+    def _boundaries(self, t, names=None):
+        return {} if self.scene is None else scene_meshes(self.scene, t, names)
 
     def draw(self, frame, index, n_frames):
         """Draw `frame` (a rundir.Frame, number `index` of n_frames) and return the image (H, W, 3) uint8."""
@@ -497,11 +422,11 @@ class _Scene:
                 if mesh.n_points:
                     pl.add_mesh(mesh, name=f"boundary:{name}", render=False, **style)
             self._static_done = True
-        elif self.kind in ("window", "track"):
-            # Later frames: only the chain moved (the actor of the same name is replaced).
-            chain = self._chain_rods(frame.t)
-            if chain.n_points:
-                pl.add_mesh(chain, name="boundary:chain rods", render=False, color=ROD_COLOR)
+        elif self.scene is not None and self.scene.moving_pieces:
+            # Later frames: only the chain moved (the actors of the same names are replaced).
+            for name, (mesh, style) in self._boundaries(frame.t, self.scene.moving_pieces).items():
+                if mesh.n_points:
+                    pl.add_mesh(mesh, name=f"boundary:{name}", render=False, **style)
         U = float(self.case.U)
         x, radius, species, v = frame.x, frame.radius, frame.species, frame.v
         bad_sp = np.setdiff1d(np.unique(species), (0, 1))
@@ -513,7 +438,7 @@ class _Scene:
         n_bad = int((~ok).sum())
         if n_bad:
             x, radius, species, v = x[ok], radius[ok], species[ok], v[ok]
-        Lx = float(self.run.scene["Lx"]) if self.kind == "window" else None
+        Lx = self.period
         if Lx is not None:
             x, radius, species, v = periodic_spheres(x, radius, Lx, species, v)
         if self.color == "species":
@@ -553,8 +478,7 @@ class _Scene:
         t_dag = frame.t / float(self.case.time_scale)
         title = f"{self.case.name} · {rec.get('engine', '?')} · t† = {t_dag:.2f}"
         pl.add_text(title, position="upper_edge", font_size=14, color="black", name="title", render=False)
-        where = {"window": "periodic window, chain at the top",
-                 "track": "race track, chain = inner loop, observation window boxed"}.get(self.kind, "no scene geometry")
+        where = self.scene.caption if self.scene is not None else "no scene geometry"
         parts = [where, f"frame {index} of {n_frames}", f"t = {frame.t:.4g} s", f"{frame.n} spheres",
                  "seen through the glass wall z = +Z/2, +x to the right"]
         if n_bad:

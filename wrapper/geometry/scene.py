@@ -68,7 +68,8 @@ class Packing:
 @dataclass(frozen=True, eq=False)
 class Piece:
     """One thing a picture draws. role: "rod", "wall", "glass", "line" or "marker" (the renderer's colours);
-    shape and data: "rods" (axes (n,2), tangents (n,2), normals (n,2)) half cylinders bulging along the normals;
+    shape and data: "rods" (axes (n,2), tangents (n,2), normals (n,2), d, Z) half cylinders of diameter d [m] along
+    z in [-Z/2, Z/2] bulging along the normals;
     "mesh" (V, F) a surface; "outline" (V, F) the free edges of a surface; "box" (x0, x1, y0, y1, z0, z1) [m]; "rect" (origin, u, v) (3,) each [m], a quad outline."""
     name: str
     role: str

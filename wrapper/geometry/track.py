@@ -305,8 +305,8 @@ class TrackScene(Scene):
         sxy, stg, snm, _ = self.stationary_frames()
         ylo, yhi = -(self.Rc + self.Y), -self.Rc
         return [
-            Piece("chain rods", "rod", "rods", (xy, tg, nm)),
-            Piece("stationary rods", "rod", "rods", (sxy, stg, snm)),
+            Piece("chain rods", "rod", "rods", (xy, tg, nm, self.d, self.Z)),
+            Piece("stationary rods", "rod", "rods", (sxy, stg, snm, self.d, self.Z)),
             Piece("inner wall", "rod", "mesh", pieces["inner_wall"]),
             Piece("stationary band", "rod", "mesh", pieces["stationary"]),
             Piece("far wall", "wall", "mesh", pieces["side_far"]),

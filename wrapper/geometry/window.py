@@ -179,12 +179,13 @@ class WindowScene(Scene):
         xc = self.chain_x(t)
         side = self.boundary_meshes(t=t)
         return [
-            Piece("stationary rods", "rod", "rods", (np.stack([xs, np.zeros(len(xs))], 1), (1.0, 0.0), (0.0, 1.0))),
-            Piece("chain rods", "rod", "rods", (np.stack([xc, np.full(len(xc), Y)], 1), (1.0, 0.0), (0.0, -1.0))),
+            Piece("stationary rods", "rod", "rods",
+                  (np.stack([xs, np.zeros(len(xs))], 1), (1.0, 0.0), (0.0, 1.0), d, Z)),
+            Piece("chain rods", "rod", "rods", (np.stack([xc, np.full(len(xc), Y)], 1), (1.0, 0.0), (0.0, -1.0), d, Z)),
             Piece("stationary base", "rod", "box", (0, Lx, -d / 4, 0, -Z / 2, Z / 2)),
             Piece("chain base", "rod", "box", (0, Lx, Y, Y + d / 4, -Z / 2, Z / 2)),
             Piece("far wall", "wall", "mesh", side["side_far"]),
-            Piece("glass wall", "glass", "outline", side["side_camera"]),
+            Piece("glass wall", "glass", "rect", ((0, 0, Z / 2), (Lx, 0, 0), (0, Y, 0))),
         ]
 
     def describe(self):
