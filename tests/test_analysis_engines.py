@@ -22,9 +22,9 @@ def test_profiles_of_a_reference_run(ref_run):
     case, rd = ref_run
     res = run_profiles(rd.path, n_slices=16)
     fr = rd.frame(0)
-    Lx = rd.scene["Lx"]
+    Lx = rd.scene.Lx
     # every sphere lies between the base planes y = 0 and y = Y: the sliced volume fractions hold all of it
-    for s, nub in ((0, res.meta["nubar_A"]), (1, res.meta["nubar_B"])):
+    for s, nub in ((0, res.nubar[0]), (1, res.nubar[1])):
         vol = np.sum(4 / 3 * np.pi * fr.radius[fr.species == s] ** 3)
         assert nub == pytest.approx(vol / (Lx * case.cell.Y * case.cell.Z), rel=1e-9)
     mix = res.table[res.table.species == "mixture"]

@@ -80,13 +80,15 @@ class TransverseProfiles:
     min_count : fewest centre samples (over all frames) for a slice's velocity statistics and temperature; below
         it they are NaN (a single sample would give a zero spread). The mixture (eqs 3, 4) then uses the sampled
         species only, and is NaN if the slice holds fewer than min_count centres in all.
+    y_period : period [m] of a frame periodic across y (the fully periodic box), None otherwise: a sphere cut by
+        y = 0 or y = y_period then adds its volume on both sides (centres are expected in [0, y_period)).
 
     Use ``accumulate(x, v, species, radius)`` once per frame (or ``compute(frames)``), then read ``profiles``
     (tidy DataFrame) and ``steadiness``.
     """
 
     def __init__(self, edges, cross_section, U, masses, radii, Y, y_theory_offset=0.0, n_blocks=10, nubar=None,
-                 min_count=10):
+                 min_count=10, y_period=None):
         self.edges = np.asarray(edges, dtype=float)
         if self.edges.ndim != 1 or self.edges.size < 2 or np.any(np.diff(self.edges) <= 0):
             raise AnalysisError("edges must be an increasing 1-D array of at least 2 values -- fix: use slice_edges()")
@@ -102,6 +104,7 @@ class TransverseProfiles:
         self.n_blocks = int(n_blocks)
         self.nubar = nubar
         self.min_count = int(min_count)
+        self.y_period = None if y_period is None else float(y_period)
         self.reset()
 
     @property
@@ -140,11 +143,14 @@ class TransverseProfiles:
         sv2 = np.stack([np.bincount(key, weights=v[inside, c] ** 2, minlength=2 * M).reshape(M, 2)
                         for c in range(3)], -1)
         vol = np.zeros((M, 2))
-        near = (y + r > self.edges[0]) & (y - r < self.edges[-1])
-        if np.any(near):
-            vs = sphere_slab_volumes(y[near], r[near], self.edges)
-            for s in (0, 1):
-                vol[:, s] = vs[sp[near] == s].sum(axis=0)
+        shifts = (0.0,) if self.y_period is None else (0.0, -self.y_period, self.y_period)
+        for shift in shifts:          # periodic across y: the images one period away fill the cut caps
+            ys = y + shift
+            near = (ys + r > self.edges[0]) & (ys - r < self.edges[-1])
+            if np.any(near):
+                vs = sphere_slab_volumes(ys[near], r[near], self.edges)
+                for s in (0, 1):
+                    vol[:, s] += vs[sp[near] == s].sum(axis=0)
         self._frames["count"].append(count)
         self._frames["vol"].append(vol)
         self._frames["sv"].append(sv)

@@ -1,5 +1,11 @@
-"""Analysis of run directories: open and check a run, choose the averaging window, map track frames to window
-coordinates, and drive the compute objects. The CLI modules call only these functions.
+"""Analysis of run directories: open and check a run, choose the averaging window, and drive the compute objects
+over its frames. The CLI modules call only these functions.
+
+The drivers share one base, `RunAnalysis` (in the spirit of MDAnalysis' AnalysisBase): `_prepare` builds the compute
+object from the run's scene and case, `_single_frame` feeds it one `rundir.Frame` (the one frame type; positions
+are brought into the observation frame by the scene's `to_observation`), `_conclude` returns the table, the
+steadiness and the driver's own meta. No driver asks which scene it is: the scene says where the averaged region
+is (`scene.observation`) and how a position maps into it.
 
 Averaging window: by default the second half of the run (t >= t_last / 2), or from t-dagger = t U / Y given by the
 user. A run that is still "running" or "failed" is analysed over the frames it finished, and the result says so.
@@ -13,21 +19,60 @@ import pandas as pd
 from ..errors import RunDirError
 from ..rundir import RunDir
 from .camera import VirtualCamera, camera_strip_edges
-from .development import FlowDevelopment
 from .profiles import TransverseProfiles, slice_edges
 
 
 @dataclass
 class AnalysisResult:
     """What an analysis returns: the tidy table, a steadiness table (may be empty) and a JSON-able meta dict
-    (run, case, engine, knobs, frames used, time window, partial-run notes)."""
+    (run, case, engine, knobs, frames used, time window, partial-run notes) as written to disk; the typed
+    properties below are what callers read."""
     table: pd.DataFrame
     steadiness: pd.DataFrame
     meta: dict = field(default_factory=dict)
 
     @property
     def notes(self):
+        """Notes for the user (partial run, rough error bars, camera gaps): list of str."""
         return self.meta.get("notes", [])
+
+    @property
+    def nubar(self):
+        """(nubar_A, nubar_B): mean volume fractions of the averaged region (profiles; eq 28), None for analyses
+        that do not measure them."""
+        if "nubar_A" not in self.meta:
+            return None
+        return float(self.meta["nubar_A"]), float(self.meta["nubar_B"])
+
+    @property
+    def t_from_dagger(self):
+        """Start of the averaging window, t-dagger = t U / Y."""
+        return float(self.meta["t_from_dagger"])
+
+    @property
+    def t_to_dagger(self):
+        """End of the averaging window (the last frame used), t-dagger."""
+        return float(self.meta["t_to_dagger"])
+
+    @property
+    def engine(self):
+        """Name of the engine that made the run."""
+        return self.meta.get("engine")
+
+    @property
+    def knobs_set(self):
+        """The settings the user changed (dict), for legends."""
+        return dict(self.meta.get("knobs_set") or {})
+
+    @property
+    def partial(self):
+        """True when the run did not complete (analysed over the frames it finished)."""
+        return bool(self.meta.get("partial"))
+
+    @property
+    def run(self):
+        """Path of the run directory (str)."""
+        return self.meta.get("run")
 
 
 def open_run(path):
@@ -71,63 +116,13 @@ def averaging_times(run, t_from_dagger=None, min_frames=2, t_to_dagger=None):
     return np.sort(sel), t_min
 
 
-def _scene_value(scene, key, run):
-    if key not in scene:
-        raise RunDirError(f"the scene record of {run.path} has no '{key}' (keys: {sorted(scene)}); it was written "
-                          "by an incompatible granseg -- fix: rerun the case")
-    return float(scene[key])
-
-
-class _Geometry:
-    """Where the averaged region is and how to bring a frame to window coordinates."""
-
-    def __init__(self, run):
-        case, scene = run.case, run.scene
-        self.kind = scene.get("kind", "window")
-        self.Y, self.Z = case.cell.Y, case.cell.Z
-        self.d = case.cell.d
-        if self.kind == "window":
-            self.Lx = _scene_value(scene, "Lx", run)
-            self.x_range = (0.0, self.Lx)
-            self.period = self.Lx
-            self.offset = 0.0
-        elif self.kind == "track":
-            # lower straight, observation window x1..x2; y_win = y_track + Rc + Y (contracts.md)
-            self.Rc = float(scene.get("Rc", scene.get("R_chain", np.nan)))
-            if not np.isfinite(self.Rc):
-                raise RunDirError(f"the track scene record of {run.path} has no 'Rc' (chain-axis loop radius) -- "
-                                  "fix: rerun with a granseg that records it")
-            self.L = float(scene.get("L", case.cell.L))
-            self.x_range = (case.cell.x1, case.cell.x2)
-            self.period = None
-            self.offset = self.Rc + self.Y
-        else:
-            raise RunDirError(f"{run.path}: unknown scene kind '{self.kind}' -- fix: analyse window or track runs")
-
-    def to_window(self, frame):
-        """Window-frame arrays of the spheres in the averaged region: (x, v, species, radius, id)."""
-        x = np.array(frame.x, dtype=float)
-        if self.kind == "track":
-            x[:, 1] += self.offset
-            m = (x[:, 0] >= self.x_range[0]) & (x[:, 0] < self.x_range[1]) & (x[:, 1] > -self.Y) & \
-                (x[:, 1] < 2 * self.Y)
-        else:
-            m = np.ones(len(x), dtype=bool)
-        return x[m], np.asarray(frame.v)[m], np.asarray(frame.species)[m], np.asarray(frame.radius)[m], \
-            np.asarray(frame.id)[m]
-
-    @property
-    def cross_section(self):
-        return (self.x_range[1] - self.x_range[0]) * self.Z
-
-
 def _base_meta(run, notes, times, t_min):
     case = run.case
     return {
         "run": str(run.path), "case": case.name, "engine": run.record.get("engine"),
         "engine_version": run.record.get("engine_version"), "knobs": run.record.get("knobs", {}),
         "knobs_set": _knobs_set(run.record),
-        "scene": run.scene.get("kind", "window"), "status": run.status, "partial": run.status != "complete",
+        "scene": run.scene.kind, "status": run.status, "partial": run.status != "complete",
         "notes": list(notes), "n_frames_run": int(run.n_frames), "n_frames_used": int(len(times)),
         "t_from_dagger": t_min / case.time_scale, "t_to_dagger": float(times.max()) / case.time_scale,
         "U": case.U, "Y": case.cell.Y, "m_AB": case.m_AB, "r_AB": case.r_AB,
@@ -136,21 +131,9 @@ def _base_meta(run, notes, times, t_min):
 
 
 def _knobs_set(record):
-    """The knobs the user changed, for legends: the record's "knobs_set" (typed, written when the run was created);
-    for runs recorded before it existed, the `--set K=V` / `--np` of the recorded command. The full resolved set
-    stays in "knobs"."""
-    if isinstance(record.get("knobs_set"), dict):
-        return dict(record["knobs_set"])
-    cmd = record.get("command") or []
-    out = {}
-    if isinstance(cmd, (list, tuple)):
-        for flag, val in zip(cmd[:-1], cmd[1:]):
-            if flag == "--set" and "=" in str(val):
-                k, v = str(val).split("=", 1)
-                out[k] = v
-            elif flag == "--np":
-                out["np"] = val
-    return out
+    """The knobs the user changed, for legends: the record's "knobs_set" (typed, written when the run was created;
+    empty for a run recorded without it). The full resolved set stays in "knobs"."""
+    return dict(record.get("knobs_set") or {})
 
 
 def _frames_at(run, times):
@@ -160,32 +143,152 @@ def _frames_at(run, times):
             yield fr
 
 
+class RunAnalysis:
+    """One analysis of one run directory: prepare, one frame at a time, conclude (see the module doc).
+
+    Subclasses set up their compute object in `_prepare`, take a `rundir.Frame` in `_single_frame` and return
+    (table, steadiness, meta) from `_conclude`; `frame_times` may thin the averaged frames (the camera's rate).
+    `run_analysis()` returns the AnalysisResult."""
+
+    def __init__(self, path, t_from_dagger=None, t_to_dagger=None, n_blocks=10):
+        self.run, self.notes = open_run(path)
+        if self.run.scene is None:
+            raise RunDirError(f"{self.run.path}: the run record holds no scene geometry, so there is no region to "
+                              "average -- fix: analyse a run written by `granseg run`")
+        self.case = self.run.case
+        self.scene = self.run.scene
+        self.observation = self.scene.observation
+        self.t_from_dagger, self.t_to_dagger = t_from_dagger, t_to_dagger
+        self.n_blocks = n_blocks
+
+    def observe(self, frame):
+        """The spheres of `frame` in the averaged region, in the observation frame: (x, v, species, radius, id)."""
+        x, m = self.scene.to_observation(frame.x)
+        return x, np.asarray(frame.v)[m], np.asarray(frame.species)[m], np.asarray(frame.radius)[m], \
+            np.asarray(frame.id)[m]
+
+    def frame_times(self, times):
+        """Times [s] of the frames to analyse, from those of the averaging window."""
+        return times
+
+    def _prepare(self):
+        raise NotImplementedError
+
+    def _single_frame(self, frame):
+        raise NotImplementedError
+
+    def _conclude(self, times):
+        raise NotImplementedError
+
+    def run_analysis(self):
+        times, t_min = averaging_times(self.run, self.t_from_dagger, t_to_dagger=self.t_to_dagger)
+        times = self.frame_times(times)
+        self._prepare()
+        for fr in _frames_at(self.run, times):
+            self._single_frame(fr)
+        table, steady, extra = self._conclude(times)
+        meta = _base_meta(self.run, self.notes, times, t_min)
+        meta.update(extra)
+        return AnalysisResult(table, steady, meta)
+
+
+class ProfilesAnalysis(RunAnalysis):
+    """Center-averaged transverse profiles (TransverseProfiles) over the scene's averaged region."""
+
+    def __init__(self, path, t_from_dagger=None, n_slices=20, slice_width=None, n_blocks=10, t_to_dagger=None):
+        super().__init__(path, t_from_dagger, t_to_dagger, n_blocks)
+        self.n_slices, self.slice_width = n_slices, slice_width
+
+    def _prepare(self):
+        case, obs = self.case, self.observation
+        self.edges = slice_edges(0.0, obs.Y, self.n_slices, self.slice_width)
+        self.prof = TransverseProfiles(self.edges, obs.cross_section, case.U, [s.mass for s in case.species],
+                                       [s.radius for s in case.species], obs.Y,
+                                       y_theory_offset=0.5 * (case.cell.d + case.r_AB), n_blocks=self.n_blocks,
+                                       y_period=obs.y_period)
+
+    def _single_frame(self, frame):
+        x, v, sp, r, _ = self.observe(frame)
+        self.prof.accumulate(x, v, sp, r, frame.t)
+
+    def _conclude(self, times):
+        prof, n_blocks = self.prof, self.n_blocks
+        if len(times) < 2 * n_blocks:
+            self.notes.append(f"only {len(times)} frames for {n_blocks} error blocks: error bars are rough")
+        nbA, nbB = prof.mean_volume_fractions
+        st = prof.steadiness
+        meta = dict(nubar_A=nbA, nubar_B=nbB, n_slices=prof.n_slices, slice_width=float(np.diff(self.edges)[0]),
+                    n_blocks=n_blocks, steady=bool(st.steady.all()) if len(st) else None)
+        return prof.profiles, st, meta
+
+
+class CameraAnalysis(RunAnalysis):
+    """The virtual camera (VirtualCamera) at the case's frame rate F over the scene's observation window."""
+
+    def __init__(self, path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None):
+        super().__init__(path, t_from_dagger, t_to_dagger, n_blocks)
+        self.n_strips = n_strips
+        self.depth = self.case.r_AB if depth is None else float(depth)
+
+    def frame_times(self, times):
+        self.stride = camera_stride(times, self.case.F)
+        return times[::self.stride]
+
+    def _prepare(self):
+        case, obs = self.case, self.observation
+        self.cam = VirtualCamera(camera_strip_edges(obs.Y, case.cell.image_width, self.n_strips), obs.x_range,
+                                 0.5 * obs.Z, self.depth, case.F, case.U, [s.radius for s in case.species],
+                                 [s.mass for s in case.species], obs.Y, period=obs.period, n_blocks=self.n_blocks,
+                                 strict=False)
+
+    def _single_frame(self, frame):
+        x, _, sp, r, ids = self.observe(frame)
+        self.cam.accumulate(frame.t, x, sp, r, ids)
+
+    def _conclude(self, times):
+        cam, case = self.cam, self.case
+        meta = dict(cam.tracking, n_images=cam.n_frames, n_strips=self.n_strips, depth=self.depth, F=case.F,
+                    frame_stride=self.stride, gaps=cam.gaps, image_width=case.cell.image_width,
+                    x_range=list(self.observation.x_range))
+        if cam.gaps:
+            self.notes.append(f"{cam.gaps} gap(s) in the frame sequence: no velocities across them")
+        lost = meta["lost_fraction"]
+        if np.isfinite(lost) and lost > 0.05:
+            self.notes.append(f"{100 * lost:.1f} % of visible spheres moved more than a radius between images and "
+                              "were not tracked (as in the experiment): velocities near the moving wall are biased low")
+        return cam.strips, cam.steadiness, meta
+
+
+class DevelopmentAnalysis(RunAnalysis):
+    """Cross-sectional averaged volume fraction along the scene's loop (FlowDevelopment, Fig 3); the scene makes
+    the compute object, and a scene without a loop says so."""
+
+    def __init__(self, path, t_from_dagger=None, bin_width=0.01, n_blocks=10, t_to_dagger=None):
+        super().__init__(path, t_from_dagger, t_to_dagger, n_blocks)
+        self.bin_width = bin_width
+        self.dev = self.scene.development(bin_width=bin_width, n_blocks=n_blocks)
+
+    def _prepare(self):
+        pass
+
+    def _single_frame(self, frame):
+        self.dev.accumulate(frame.x, frame.species, frame.radius, frame.t)
+
+    def _conclude(self, times):
+        dev, case = self.dev, self.case
+        meta = dict(L=dev.L, Rc=dev.Rc, x1=case.cell.x1, x2=case.cell.x2, bin_width=self.bin_width,
+                    nubar_cell=[s.nu for s in case.species])
+        return dev.profile, pd.DataFrame(), meta
+
+
 def run_profiles(path, t_from_dagger=None, n_slices=20, slice_width=None, n_blocks=10, t_to_dagger=None):
-    """Center-averaged profiles of a run (window: whole window; track: lower straight, x1 <= x < x2).
+    """Center-averaged profiles of a run over its scene's averaged region (window: whole window; track: lower
+    straight, x1 <= x < x2; box: whole box).
 
     Returns AnalysisResult(table = TransverseProfiles.profiles, steadiness, meta); meta adds nubar_A/B
-    (mean volume fractions of the averaged region, used in eq 28) and the slicing.
+    (mean volume fractions of the averaged region, used in eq 28; also `result.nubar`) and the slicing.
     """
-    run, notes = open_run(path)
-    times, t_min = averaging_times(run, t_from_dagger, t_to_dagger=t_to_dagger)
-    case = run.case
-    geo = _Geometry(run)
-    edges = slice_edges(0.0, geo.Y, n_slices, slice_width)
-    prof = TransverseProfiles(edges, geo.cross_section, case.U, [s.mass for s in case.species],
-                              [s.radius for s in case.species], geo.Y, y_theory_offset=0.5 * (geo.d + case.r_AB),
-                              n_blocks=n_blocks)
-    for fr in _frames_at(run, times):
-        x, v, sp, r, _ = geo.to_window(fr)
-        prof.accumulate(x, v, sp, r, fr.t)
-    if len(times) < 2 * n_blocks:
-        notes.append(f"only {len(times)} frames for {n_blocks} error blocks: error bars are rough")
-    meta = _base_meta(run, notes, times, t_min)
-    nbA, nbB = prof.mean_volume_fractions
-    meta.update(nubar_A=nbA, nubar_B=nbB, n_slices=prof.n_slices, slice_width=float(np.diff(edges)[0]),
-                n_blocks=n_blocks)
-    st = prof.steadiness
-    meta["steady"] = bool(st.steady.all()) if len(st) else None
-    return AnalysisResult(prof.profiles, st, meta)
+    return ProfilesAnalysis(path, t_from_dagger, n_slices, slice_width, n_blocks, t_to_dagger).run_analysis()
 
 
 def camera_stride(times, F):
@@ -206,49 +309,13 @@ def camera_stride(times, F):
 def run_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None):
     """Virtual camera of a run (section 5). depth [m] defaults to r_AB. Returns AnalysisResult with the
     VirtualCamera.strips table; meta adds tracking counts, strips, depth, F and camera gaps."""
-    run, notes = open_run(path)
-    times, t_min = averaging_times(run, t_from_dagger, t_to_dagger=t_to_dagger)
-    case = run.case
-    geo = _Geometry(run)
-    k = camera_stride(times, case.F)
-    cam_times = times[::k]
-    depth = case.r_AB if depth is None else float(depth)
-    cam = VirtualCamera(camera_strip_edges(geo.Y, case.cell.image_width, n_strips), geo.x_range, 0.5 * geo.Z,
-                        depth, case.F, case.U, [s.radius for s in case.species], [s.mass for s in case.species],
-                        geo.Y, period=geo.period, n_blocks=n_blocks, strict=False)
-    for fr in _frames_at(run, cam_times):
-        x, _, sp, r, ids = geo.to_window(fr)
-        cam.accumulate(fr.t, x, sp, r, ids)
-    meta = _base_meta(run, notes, cam_times, t_min)
-    meta.update(cam.tracking, n_images=cam.n_frames, n_strips=n_strips, depth=depth, F=case.F,
-                frame_stride=k, gaps=cam.gaps, image_width=case.cell.image_width, x_range=list(geo.x_range))
-    if cam.gaps:
-        notes.append(f"{cam.gaps} gap(s) in the frame sequence: no velocities across them")
-    lost = meta["lost_fraction"]
-    if np.isfinite(lost) and lost > 0.05:
-        notes.append(f"{100 * lost:.1f} % of visible spheres moved more than a radius between images and were "
-                     "not tracked (as in the experiment): velocities near the moving wall are biased low")
-    st = cam.steadiness
-    return AnalysisResult(cam.strips, st, meta)
+    return CameraAnalysis(path, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger).run_analysis()
 
 
 def run_development(path, t_from_dagger=None, bin_width=0.01, n_blocks=10, t_to_dagger=None):
     """Cross-sectional averaged volume fraction along a track run (Fig 3). Returns AnalysisResult with the
     FlowDevelopment.profile table; meta adds L, Rc, x1, x2, bin_width."""
-    run, notes = open_run(path)
-    if run.scene.get("kind") != "track":
-        raise RunDirError(f"{run.path} is a '{run.scene.get('kind')}' run; flow development needs a full-track run "
-                          "-- fix: granseg run CASE --scene track")
-    times, t_min = averaging_times(run, t_from_dagger, t_to_dagger=t_to_dagger)
-    case = run.case
-    geo = _Geometry(run)
-    dev = FlowDevelopment(geo.L, geo.Rc, geo.Y, geo.Z, bin_width=bin_width, n_blocks=n_blocks)
-    for fr in _frames_at(run, times):
-        dev.accumulate(fr.x, fr.species, fr.radius, fr.t)
-    meta = _base_meta(run, notes, times, t_min)
-    meta.update(L=geo.L, Rc=geo.Rc, x1=case.cell.x1, x2=case.cell.x2, bin_width=bin_width,
-                nubar_cell=[s.nu for s in case.species])
-    return AnalysisResult(dev.profile, pd.DataFrame(), meta)
+    return DevelopmentAnalysis(path, t_from_dagger, bin_width, n_blocks, t_to_dagger).run_analysis()
 
 
 def write_result(result, out_dir, stem):

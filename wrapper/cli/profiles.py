@@ -40,9 +40,10 @@ def _profiles(args):
     csv, js = write_result(res, out, "profiles")
     png = plot_profiles(res.table, res.meta, out / "profiles.png")
     m = res.meta
-    print(f"{m['run']}: {m['n_frames_used']} of {m['n_frames_run']} frames, t-dagger {m['t_from_dagger']:.4g}"
-          f"-{m['t_to_dagger']:.4g}, {m['n_slices']} slices; nubar_A = {m['nubar_A']:.4f}, "
-          f"nubar_B = {m['nubar_B']:.4f}")
+    nubar_A, nubar_B = res.nubar
+    print(f"{res.run}: {m['n_frames_used']} of {m['n_frames_run']} frames, t-dagger {res.t_from_dagger:.4g}"
+          f"-{res.t_to_dagger:.4g}, {m['n_slices']} slices; nubar_A = {nubar_A:.4f}, "
+          f"nubar_B = {nubar_B:.4f}")
     st = res.steadiness
     if len(st):
         bad = st[~st.steady]

@@ -88,7 +88,7 @@ class BoxScene(Scene):
     # ---- observation ----
     @property
     def observation(self):
-        return Observation(0.0, self.Lx, self.Ly, self.Lz, self.Lx)
+        return Observation(0.0, self.Lx, self.Ly, self.Lz, self.Lx, y_period=self.Ly)
 
     def to_observation(self, x):
         """Wrapped into the box, z shifted to [-Lz/2, Lz/2); every sphere counts."""

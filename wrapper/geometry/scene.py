@@ -29,13 +29,14 @@ WALLS_LOOPS = 2       # race-track loops: distance from the spine (0,0)-(geo[3],
 @dataclass(frozen=True)
 class Observation:
     """The observation frame: x along the flow in [x_lo, x_hi) [m], y across the gap from the stationary rod axes
-    (0) to the chain rod axes (Y) [m], z in [-Z/2, Z/2] with +Z/2 the camera side; period: Lx [m] of a periodic
-    frame, None otherwise."""
+    (0) to the chain rod axes (Y) [m], z in [-Z/2, Z/2] with +Z/2 the camera side; period: Lx [m] of a frame
+    periodic along x, None otherwise; y_period: Y [m] of a frame periodic across y too (the box), None otherwise."""
     x_lo: float
     x_hi: float
     Y: float
     Z: float
     period: float | None
+    y_period: float | None = None
 
     @property
     def x_range(self):
