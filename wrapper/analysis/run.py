@@ -19,6 +19,7 @@ import pandas as pd
 from ..errors import RunDirError
 from ..rundir import RunDir
 from .camera import VirtualCamera, camera_strip_edges
+from .development import FlowDevelopment
 from .profiles import TransverseProfiles, slice_edges
 
 
@@ -260,13 +261,13 @@ class CameraAnalysis(RunAnalysis):
 
 
 class DevelopmentAnalysis(RunAnalysis):
-    """Cross-sectional averaged volume fraction along the scene's loop (FlowDevelopment, Fig 3); the scene makes
-    the compute object, and a scene without a loop says so."""
+    """Cross-sectional averaged volume fraction along the scene's loop (FlowDevelopment, Fig 3); a scene without a
+    loop says so."""
 
     def __init__(self, path, t_from_dagger=None, bin_width=0.01, n_blocks=10, t_to_dagger=None):
         super().__init__(path, t_from_dagger, t_to_dagger, n_blocks)
         self.bin_width = bin_width
-        self.dev = self.scene.development(bin_width=bin_width, n_blocks=n_blocks)
+        self.dev = FlowDevelopment(*self.scene.loop_geometry(), bin_width=bin_width, n_blocks=n_blocks)
 
     def _prepare(self):
         pass

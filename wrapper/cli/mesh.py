@@ -1,4 +1,4 @@
-"""`granseg mesh CASE --scene track|window --out DIR`: write the boundary meshes of a scene as binary STL."""
+"""`granseg mesh CASE --scene track|window|box --out DIR`: write the boundary meshes of a scene as binary STL."""
 from __future__ import annotations
 
 from ._common import add_case_argument
@@ -7,7 +7,9 @@ from ._common import add_case_argument
 def register(sub):
     p = sub.add_parser("mesh", help="write the scene's boundaries (rods, strips, walls) as binary STL files [m]")
     add_case_argument(p)
-    p.add_argument("--scene", choices=("track", "window"), default="track", help="full race track or periodic window")
+    from ..geometry import Scene
+    p.add_argument("--scene", choices=Scene.kinds(), default="track",
+                   help="full race track, periodic window, or fully periodic box (no boundaries: writes nothing)")
     p.add_argument("--out", default="meshes", help="output directory (created); default ./meshes")
     p.add_argument("--n-periods", type=int, default=None,
                    help="window only: length in common rod periods (default: nearest to the paper's x2 - x1)")

@@ -14,8 +14,10 @@ def register(sub):
     add_case_argument(p)
     p.add_argument("--engine", default=None, choices=engine_names(),
                    help="simulation engine (default: reference for the window, liggghts for the track)")
-    p.add_argument("--scene", default="window", choices=["window", "track"],
-                   help="periodic observation window (theory comparisons) or full track (experiments)")
+    from ..geometry import Scene
+    p.add_argument("--scene", default="window", choices=Scene.kinds(),
+                   help="periodic observation window (theory comparisons), full track (experiments) or fully "
+                        "periodic box (homogeneous tests)")
     p.add_argument("--duration", type=str, default=None,
                    help="simulated t-dagger = t U / Y (default: the case's Table 2 value)")
     p.add_argument("--out", default=None, help="run directory (default runs/CASE-ENGINE-SCENE)")

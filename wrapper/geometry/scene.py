@@ -181,8 +181,9 @@ class Scene:
         region: (x_obs (M, 3), mask (N,)), x_obs = the mapped positions of the masked spheres."""
         raise NotImplementedError
 
-    def development(self, bin_width=0.01, n_blocks=10):
-        """A FlowDevelopment compute object along the scene's loop (Fig 3); only scenes with a loop have one."""
+    def loop_geometry(self):
+        """(L, Rc, Y, Z) [m] of the scene's race-track loop, for the flow development along it (Fig 3); only
+        scenes with a loop have one."""
         raise RunDirError(f"this is a '{self.kind}' run; flow development needs a full-track run "
                           "-- fix: granseg run CASE --scene track")
 

@@ -279,10 +279,9 @@ class TrackScene(Scene):
         m = (x[:, 0] >= self.x1) & (x[:, 0] < self.x2) & (x[:, 1] > -self.Y) & (x[:, 1] < 2 * self.Y)
         return x[m], m
 
-    def development(self, bin_width=0.01, n_blocks=10):
-        """FlowDevelopment along the loop's mid-line (Fig 3)."""
-        from ..analysis.development import FlowDevelopment
-        return FlowDevelopment(self.L, self.Rc, self.Y, self.Z, bin_width=bin_width, n_blocks=n_blocks)
+    def loop_geometry(self):
+        """(L, Rc, Y, Z) [m]: straight length, chain-axis loop radius, gap, depth."""
+        return self.L, self.Rc, self.Y, self.Z
 
     # ---- meshes and pictures ----
     def boundary_meshes(self, t=0.0, n_arc=None, n_z=None, max_edge=None):
