@@ -152,7 +152,7 @@ def test_knobs_set_is_recorded_typed_and_read_back(tmp_path):
     assert rd.record["estimate"]["n_spheres"] == rd.record["stats"]["n_grains"]
     assert rd.record["estimate"]["n_frames"] >= rd.n_frames
     old = {k: v for k, v in rd.record.items() if k != "knobs_set"}   # a run recorded before knobs_set existed
-    assert _knobs_set(old) == {"vtk": "maybe"}
+    assert _knobs_set(old) == {}          # analysis does not parse CLI syntax out of the stored command
 
 
 def test_output_estimate_is_an_upper_bound_of_a_real_run(tmp_path):
