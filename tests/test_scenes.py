@@ -184,3 +184,26 @@ def test_track_record_alone_rebuilds_the_track(case, tmp_path):
     back = RunDir.open(rd.path).scene
     assert np.array_equal(back.chain_s0, t2.chain_s0)
     np.testing.assert_array_equal(back.chain_rods(0.1)[0], t2.chain_rods(0.1)[0])
+
+
+def test_vtk_boundaries_come_from_the_one_mesh_set(case, scenes, tmp_path):
+    import meshio
+    from granseg.geometry.mesh import write_vtk_boundaries
+    w = scenes["window"]
+    p = write_vtk_boundaries(tmp_path / "b.vtu", w, t=0.3 * w.chain_pitch / w.U)
+    m = meshio.read(p)
+    parts = scene_meshes(w, t=0.3 * w.chain_pitch / w.U)
+    part = m.cell_data["part"][0]
+    assert [int((part == k).sum()) for k in range(len(parts))] == [len(F) for _, F in parts.values()]
+    assert write_vtk_boundaries(tmp_path / "none.vtu", scenes["box"]) is None
+    assert not (tmp_path / "none.vtu").exists()
+
+
+def test_cli_profiles_and_status_of_a_box_run(case, scenes, tmp_path, capsys):
+    from granseg.cli import main
+    rd, _ = _box_run(case, scenes["box"], tmp_path / "box")
+    assert main(["status", str(rd.path)]) == 0
+    assert "scene box" in capsys.readouterr().out
+    assert main(["profiles", str(rd.path), "--slices", "8", "--blocks", "2", "--out", str(tmp_path / "p")]) == 0
+    out = capsys.readouterr().out
+    assert "nubar_A = " in out and (tmp_path / "p" / "profiles.csv").is_file()
