@@ -67,7 +67,8 @@ def main(argv=None):
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "reference.json"))
     args = ap.parse_args(argv)
     from granseg.cases import load_case
-    from granseg.engines.reference import DEFAULT_KNOBS
+    from granseg.engines import get_engine
+    DEFAULT_KNOBS = get_engine("reference").default_knobs
     from granseg.geometry import window_scene
     tol = args.tol if args.tol is not None else DEFAULT_KNOBS["overlap_tolerance"]
     skin = args.skin if args.skin is not None else DEFAULT_KNOBS["skin"]

@@ -149,7 +149,7 @@ def test_knobs_set_is_recorded_typed_and_read_back(tmp_path):
     assert rd.record["knobs_set"] == {"vtk": False, "output_dtdagger": 0.25}
     assert rd.record["knobs"]["vtk"] is False and rd.record["knobs"]["overlap_tolerance"] == 0.01
     assert _knobs_set(rd.record) == {"vtk": False, "output_dtdagger": 0.25}   # not re-parsed from the command
-    assert rd.record["estimate"]["n_spheres"] == rd.record["stats"]["n_grains"]
+    assert rd.record["estimate"]["n_spheres"] == rd.record["stats"]["n_spheres"]
     assert rd.record["estimate"]["n_frames"] >= rd.n_frames
     old = {k: v for k, v in rd.record.items() if k != "knobs_set"}   # a run recorded before knobs_set existed
     assert _knobs_set(old) == {"vtk": "maybe"}

@@ -184,7 +184,7 @@ def test_coarse_step_is_rejected_before_running():
 
 @pytest.mark.yade
 def test_deck_renders_script_with_rod_correction(tmp_path, monkeypatch):
-    """`granseg deck --engine yade` goes through write_input: script, inputs and the rod correction on record; a
+    """`granseg deck --engine yade` goes through the calibration step and prepare: script, inputs and the rod correction on record; a
     second deck takes the correction from the cache."""
     import json
     from granseg.cli.deck import render_deck
@@ -245,7 +245,7 @@ def test_missing_binary_names_the_package(monkeypatch):
 def test_bad_panel_fraction_is_rejected(tmp_path):
     eng = YadeEngine()
     with pytest.raises(GransegError, match="panel_fraction"):
-        eng.write_input(None, load_case("test-II"), None, None, 1.0, {"panel_fraction": 0.7})
+        eng.resolve_knobs({"panel_fraction": 0.7})
 
 
 @pytest.mark.yade

@@ -1,6 +1,7 @@
 """Run one engine on one scene of a case into a run directory: the single path every engine takes.
 
-case -> scene geometry -> initial state -> engine.write_input -> execute -> read_results -> run directory
+case -> scene geometry -> initial state -> engine.calculate (precompute -> prepare -> execute -> collect) -> run
+directory
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .engines import get_engine
+from .engines.base import Job
 from .errors import GransegError
 from .outdir import check_claim
 from .rundir import RunDir
@@ -121,9 +123,7 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
     rd.update(run_key=key, initial_digest=state_digest(state), estimate=pre.estimate)
     with _recorded(rd, "wall_time_s"):
         state.save(rd.input_dir / "initial.npz")
-        eng.write_input(rd, case, scene, state, duration_s, knobs)
-        eng.execute(rd, progress=progress)
-        eng.read_results(rd)
+        eng.calculate(rd, Job(case, scene, state, duration_s, knobs), progress=progress)
     return rd
 
 
@@ -229,8 +229,8 @@ def extend(rd, t_dagger, progress=True, command=None):
     """
     from .engines.settings import check_duration
     eng = get_engine(rd.record.get("engine", ""))
-    if not hasattr(eng, "extend"):
-        raise GransegError(f"engine '{eng.name}' cannot continue runs; fix: start a new run with the longer "
+    if not eng.can_extend(rd):
+        raise GransegError(f"engine '{eng.name}' cannot continue this run; fix: start a new run with the longer "
                            "--duration (engines that can: liggghts, reference)")
     t_dagger = check_duration(t_dagger)
     status = rd.status
@@ -246,7 +246,7 @@ def extend(rd, t_dagger, progress=True, command=None):
     eng.check_available()
     rd.begin_segment(command, t_dagger, resumed_from=status)
     with _recorded(rd, "extend_wall_s"):
-        eng.extend(rd, t_dagger, progress=progress)
+        eng.continue_run(rd, t_dagger, progress=progress)
     return rd
 
 

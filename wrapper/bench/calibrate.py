@@ -1,11 +1,10 @@
 """Impact-level calibration chart: every material pair of a case, every engine, incidences head-on to grazing.
 
-Each engine's own single-impact machinery is used (no second copy of any deck or contact tuning):
+Each engine's own single-impact machinery is used, through the one engine protocol `engine.impacts(case, specs,
+workdir, knobs)` (granseg.engines.base; no second copy of any deck or contact tuning):
 
-* liggghts  `granseg.engines.liggghts.run_impacts` (real LIGGGHTS runs of hooke/stiffness contacts calibrated by
-            `granseg.contact.hooke_parameters`), incidences given as absolute psi_1;
-* yade      `granseg.engines.yade.run_impacts` (one real YADE process; flat walls as the window's Box panels,
-            rods as the window's cylinders);
+* liggghts  real LIGGGHTS runs of hooke/stiffness contacts calibrated by `granseg.contact.hooke_parameters`;
+* yade      one real YADE process; flat walls as the window's Box panels, rods as the window's faceted rods;
 * reference `reference_dem.simulate` with one or two spheres: sphere-sphere in a periodic Box, sphere-wall and
             sphere-rod inside the real Test window (`Window`), so detection at the overlap tolerance, the stepping
             and the wall kernels are all exercised.
@@ -36,6 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from ..contact import pair_table, psi1_crossover, walton_psi2
+from ..engines import get_engine
+from ..engines.base import ImpactSpec
 from ..errors import GransegError
 
 __all__ = ["DEFAULT_FRACTIONS", "ENGINES", "impact_sweep", "evaluate", "calibrate", "write_csv", "plot_case",
@@ -77,120 +78,6 @@ def _row(case, engine, a, b, frac, psi1, e, psi2):
                 e_rel_err=float(e) / ip.e - 1.0, psi2_err=float(psi2) - psi2_w, regime=regime)
 
 
-# ---------------------------------------------------------------- engines
-def _liggghts(case, pairs, fractions, workdir, knobs):
-    from ..engines.liggghts import run_impacts
-    rows = []
-    # run_impacts takes one psi_1 list per call; absolute psi_1 = fraction * psi_c differs per pair, so one call
-    # per distinct psi_c (pairs sharing a psi_c, e.g. bumps/chain, share a run)
-    groups = {}
-    for a, b in pairs:
-        ip = case.impact(a, b)
-        groups.setdefault(round(psi1_crossover(ip.e, ip.mu_f, ip.beta0), 12), []).append((a, b))
-    for k, (psi_c, grp) in enumerate(sorted(groups.items())):
-        # impact_layout starts each sphere behind by its drift psi_1 x gap: first touch on the line of centres
-        res, _ = run_impacts(case, psi1_values=[f * psi_c for f in fractions], knobs=knobs,
-                             workdir=Path(workdir) / f"group{k}", pairs=grp, relative=False)
-        per = {}
-        for r in res:
-            per.setdefault((r["a"], r["b"]), []).append(r)
-        for (a, b), lst in per.items():
-            for f, r in zip(fractions, lst):
-                rows.append(_row(case, "liggghts", a, b, f, r["psi1"], r["e"], r["psi2"]))
-    return rows
-
-
-def _yade(case, pairs, fractions, workdir, knobs):
-    from ..engines.yade import run_impacts
-    specs = []
-    for a, b in pairs:
-        ip = case.impact(a, b)
-        psi_c = psi1_crossover(ip.e, ip.mu_f, ip.beta0)
-        for f in fractions:
-            # flat walls as the window's thin Box panels (what the window script uses)
-            specs.append(dict(sphere=a, target=b, psi1=f * psi_c, box=True, _a=a, _b=b, _f=f))
-    res = run_impacts(case, [{k: v for k, v in s.items() if not k.startswith("_")} for s in specs],
-                      Path(workdir), knobs=knobs)
-    rows = []
-    for s, r in zip(specs, res):
-        psi1 = r["psi1"]
-        psi2 = -r["beta"] * psi1 if psi1 > 0 else 0.0
-        row = _row(case, "yade", s["_a"], s["_b"], s["_f"], psi1, r["e"], psi2)
-        row["max_contacts"] = r.get("max_contacts")
-        rows.append(row)
-    return rows
-
-
-def _reference(case, pairs, fractions, knobs):
-    """Reference DEM impacts through reference_dem.simulate (one or two spheres, real stepping and walls)."""
-    from reference_dem import Box, Window, simulate
-    from reference_dem.simulate import OVERLAP_TOLERANCE
-    from ..engines.reference import impact_tables, CASE_WALL_KEYS
-    from ..geometry import window_scene
-    tol = float((knobs or {}).get("overlap_tolerance", OVERLAP_TOLERANCE))
-    pair_tab, wall_tab = impact_tables(case)
-    sp = {s.name: (k, s) for k, s in enumerate(case.species)}
-    scene = window_scene(case)
-    geom = Window(Lx=scene.Lx, Y=scene.Y, Z=scene.Z, d=scene.d, U=scene.U, chain_pitch=scene.chain_pitch,
-                  stationary_pitch=scene.stationary_pitch, chain_x0=float(np.min(scene.chain_x0)),
-                  stationary_x0=float(np.min(scene.stationary_x)))
-    vn = 2.0 * case.U
-    r_rod = 0.5 * scene.d
-    rows = []
-    for a, b in pairs:
-        ia, sa = sp[a]
-        ip = case.impact(a, b)
-        psi_c = psi1_crossover(ip.e, ip.mu_f, ip.beta0)
-        for f in fractions:
-            psi1 = f * psi_c
-            # start inside the Verlet skin (0.3 r_small): reference_dem bounds dt by the listed pairs only, so a
-            # pair starting beyond the skin with no other pair listed is stepped through (reported); the
-            # tangential drift psi1 x gap is kept below 0.1 r_small as well
-            gap = 0.1 * min(s.radius for s in case.species) / max(1.0, psi1)
-            if b in sp:
-                ib, sb = sp[b]
-                L = 20.0 * max(sa.radius, sb.radius) + 2.0 * psi1 * gap
-                ma, mb = sa.mass, sb.mass
-                g = np.array([psi1 * vn, -vn, 0.0])       # n = +y from b to a
-                # a starts behind by its tangential drift psi1 * gap, so the two meet on the line of centres
-                x = np.array([[0.5 * L - psi1 * gap, 0.5 * L + sa.radius + sb.radius + gap, 0.5 * L],
-                              [0.5 * L, 0.5 * L, 0.5 * L]])
-                v = np.array([g * mb / (ma + mb), -g * ma / (ma + mb)])
-                radius = np.array([sa.radius, sb.radius])
-                mass = np.array([ma, mb])
-                species = np.array([ia, ib])
-                res = simulate(x, v, np.zeros((2, 3)), radius, mass, species, Box(L, L, L), pair_tab,
-                               t_end=2.0 * gap / vn, overlap_tolerance=tol)
-                n, t_hat = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
-                gv = res.v[0] - res.v[1] - np.cross(sa.radius * res.omega[0] + sb.radius * res.omega[1], n)
-            else:
-                k = CASE_WALL_KEYS.index(b)
-                u_wall = np.zeros(3)
-                if b == "bumps":      # above a stationary rod axis, approach along -y, tangential along z
-                    n, t_hat = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
-                    x0 = np.array([geom.stationary_x0, r_rod + sa.radius + gap, 0.0])
-                elif b == "chain":    # below a chain rod axis, moving with the chain in x
-                    n, t_hat = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])
-                    x0 = np.array([geom.chain_x0, scene.Y - r_rod - sa.radius - gap, 0.0])
-                    u_wall = np.array([scene.U, 0.0, 0.0])
-                else:                 # flat side wall, tangential along x
-                    sgn = 1.0 if b == "camera_side" else -1.0
-                    n, t_hat = np.array([0.0, 0.0, -sgn]), np.array([1.0, 0.0, 0.0])
-                    x0 = np.array([0.5 * scene.Lx, 0.5 * scene.Y, sgn * (0.5 * scene.Z - sa.radius - gap)])
-                v0 = u_wall + (-vn) * n + psi1 * vn * t_hat
-                res = simulate(x0[None, :], v0[None, :], np.zeros((1, 3)), np.array([sa.radius]),
-                               np.array([sa.mass]), np.array([ia]), geom, pair_tab, wall_tab,
-                               t_end=2.0 * gap / vn, overlap_tolerance=tol)
-                gv = res.v[0] - u_wall - np.cross(sa.radius * res.omega[0], n)
-            if not res.ok:
-                raise GransegError(f"reference impact {a}-{b} at psi1 = {psi1:.3g} failed: {res.message}")
-            if res.stats["collisions"] != 1:
-                raise GransegError(f"reference impact {a}-{b} at psi1 = {psi1:.3g}: {res.stats['collisions']} "
-                                   "collisions instead of one (impact layout)")
-            rows.append(_row(case, "reference", a, b, f, psi1, (gv @ n) / vn, (gv @ t_hat) / vn))
-    return rows
-
-
 def impact_sweep(case, engine, fractions=DEFAULT_FRACTIONS, workdir="calibration_work", knobs=None, pairs=None):
     """Single impacts of `engine` for every pair of `case` (or `pairs`, list of (a, b)) at psi_1 = f psi_c for
     f in `fractions`; normal approach speed 2U (the stiffness criterion's reference speed).
@@ -202,14 +89,22 @@ def impact_sweep(case, engine, fractions=DEFAULT_FRACTIONS, workdir="calibration
     fractions = [float(f) for f in fractions]
     if not fractions or min(fractions) < 0:
         raise GransegError("calibrate: incidence fractions (psi_1 / psi_c) must be a non-empty list of values >= 0")
-    wd = Path(workdir) / f"{case.name}-{engine}"
-    if engine == "liggghts":
-        return _liggghts(case, pairs, fractions, wd, knobs)
-    if engine == "yade":
-        return _yade(case, pairs, fractions, wd, knobs)
-    if engine == "reference":
-        return _reference(case, pairs, fractions, knobs)
-    raise GransegError(f"calibrate: unknown engine '{engine}'; choose from {', '.join(ENGINES)}")
+    eng = get_engine(engine)
+    specs, fracs = [], []
+    for a, b in pairs:
+        ip = case.impact(a, b)
+        psi_c = psi1_crossover(ip.e, ip.mu_f, ip.beta0)
+        for f in fractions:
+            specs.append(ImpactSpec(a, b, f * psi_c))
+            fracs.append(f)
+    rows = []
+    for f, o in zip(fracs, eng.impacts(case, specs, Path(workdir) / f"{case.name}-{engine}", knobs)):
+        # an engine that measures the incidence it produced reports it (extra psi1); else the one asked for
+        row = _row(case, engine, o.spec.a, o.spec.b, f, o.extra.get("psi1", o.spec.psi1), o.e, o.psi2)
+        if "max_contacts" in o.extra:
+            row["max_contacts"] = o.extra["max_contacts"]
+        rows.append(row)
+    return rows
 
 
 # ---------------------------------------------------------------- verdicts

@@ -105,7 +105,7 @@ def interrupt_message(exc):
         msg = f"{head}: {run.path} recorded as {run.status}; {kept}"
         from ..engines import get_engine
         engine = get_engine(run.record.get("engine", ""))
-        can = hasattr(engine, "extend") and getattr(engine, "can_extend", lambda r: True)(run)
+        can = engine.can_extend(run)
         t_dagger = run.record.get("t_dagger")
         if n and can and t_dagger:
             msg += f"; continue with: granseg extend {run.path} --duration {float(t_dagger):g}"

@@ -1,7 +1,7 @@
 """`granseg deck CASE --engine liggghts --scene window|track --out DIR`: render an engine's input without running it;
 `granseg extend RUN_DIR --duration TDAGGER`: continue a run from its last restart file to a longer duration.
 
-`deck` dispatches by engine through the adapter protocol (`engine.write_input`), so every engine that implements
+`deck` dispatches by engine through the adapter protocol (`engine.stage`: precompute and prepare), so every engine that implements
 it (LIGGGHTS, YADE, ...) gets the command for free. DIR becomes a run directory whose record says it was only
 rendered; `input/` holds the deck, data file, meshes and initial.npz. `extend` works for engines whose adapter
 has `extend(run, t_dagger)`: LIGGGHTS window runs (from restart/window_<step>.restart) and track runs (from
@@ -56,7 +56,8 @@ def render_deck(case, engine, scene_kind, out, t_dagger=None, knobs=None, seed=1
     rd = RunDir.create(out, case=case, engine=eng.name, scene=scene, knobs=knobs, seed=seed,
                        engine_version="", duration_s=duration_s, t_dagger=t_dagger, overwrite=overwrite)
     state.save(rd.input_dir / "initial.npz")
-    deck = eng.write_input(rd, case, scene, state, duration_s, knobs)
+    from ..engines.base import Job
+    deck = eng.stage(rd, Job(case, scene, state, duration_s, knobs), progress=False).deck(rd)
     rd.update(message="rendered by `granseg deck`; not run")
     return rd, deck
 

@@ -29,6 +29,6 @@ def _status(args):
               f"{'  [' + cmd + ']' if cmd else ''}")
     if status in ("died", "interrupted", "failed"):
         from ..engines import get_engine
-        if hasattr(get_engine(rec["engine"]), "extend"):
+        if get_engine(rec["engine"]).can_extend(rd):
             print(f"continue with: granseg extend {args.run_dir} --duration {rec.get('t_dagger')}")
     return 0

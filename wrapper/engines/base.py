@@ -1,9 +1,11 @@
 """The one protocol every engine adapter follows (after ASE's FileIOCalculator, whose `calculate` owns
 write_input -> run -> read_results).
 
-    Engine.calculate(run, job, progress)   owned here: prepare -> record the input -> execute -> collect -> stats
+    Engine.calculate(run, job, progress)   owned here: precompute -> prepare -> record the input -> execute ->
+                                           collect -> stats
     Engine.continue_run(run, t_dagger)     owned here: prepare_extension -> record -> execute -> collect -> stats
-    adapter: prepare_<scene kind>(run, job) -> Input     one method per scene the engine simulates
+    adapter: precompute(run, job, progress)              optional: explicit, cached steps prepare reads
+             prepare_<scene kind>(run, job) -> Input     one method per scene the engine simulates
              execute(run, inp, progress)                  run the engine (external process or in-process)
              collect(run, inp) -> RunStats                read its output into run frames
              prepare_extension(run, inp, t_dagger) -> Input   optional: continue from the last complete state
@@ -57,6 +59,10 @@ class EngineInput:
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
+
+    def deck(self, run):
+        """The file a user opens to see the engine's input (deck, script) in RunDir `run`, or None."""
+        return None
 
 
 @dataclass
@@ -204,10 +210,21 @@ class Engine:
     def calculate(self, run, job, progress=True):
         """Prepare, execute and collect one run into RunDir `run` (whose record and initial state exist);
         records the typed input and the statistics. Returns RunStats."""
-        inp = self.prepare(run, job)
-        self.save_input(run, inp)
+        inp = self.stage(run, job, progress=progress)
         self.execute(run, inp, progress=progress)
         return self._record_stats(run, self.collect(run, inp))
+
+    def stage(self, run, job, progress=True):
+        """The engine's input for `job` written into `run` and recorded, without running it (`granseg deck`):
+        precompute, then prepare. Returns the Input."""
+        self.precompute(run, job, progress=progress)
+        inp = self.prepare(run, job)
+        self.save_input(run, inp)
+        return inp
+
+    def precompute(self, run, job, progress=True):
+        """Explicit steps that must exist before `prepare` reads their results (cached calibrations, e.g. YADE's
+        rod calibration); each names itself in the run log. Default: none."""
 
     def prepare(self, run, job):
         """Write the engine's inputs for `job` into run.input_dir through the scene's `prepare_<kind>`."""

@@ -1,12 +1,14 @@
 """Adapter for the project's own hard-sphere reference DEM (reference_dem/, Hopkins & Louge 1991 stepping with
-Walton's impact operator). Runs in-process; simulates the periodic window only.
+Walton's impact operator). Runs in-process; simulates the periodic window.
 
-write_input  maps Case + WindowScene + State onto plain arrays (input/reference_input.npz) and records the
-             impact tables and geometry in the run record;
-execute      runs the simulation with a tqdm bar (simulated t-dagger, collisions/s, ETA), writing a frame (and a
-             VTK file) every output interval; a detected instability raises InstabilityError naming the knob,
-             and the frames written so far stay;
-read_results checks the frames and records the statistics.
+prepare_window    maps the case, window scene and initial state onto plain arrays (input/reference_input.npz);
+                  the typed input record (ReferenceInput) keeps the impact tables, geometry and settings;
+execute           runs the simulation with a tqdm bar (simulated t-dagger, collisions/s, ETA), writing a frame (and
+                  a VTK file) every output interval and the kernel's statistics; a detected instability raises
+                  InstabilityError naming the knob, and the frames written so far stay;
+collect           checks the frames;
+prepare_extension continues bit for bit from the last frame and the kernel state saved with it;
+impacts           single impacts through reference_dem.simulate (the calibration chart).
 """
 from __future__ import annotations
 
@@ -15,19 +17,19 @@ import time
 
 import numpy as np
 
+from dataclasses import dataclass, field
+
 from ..errors import EngineError, GransegError, InstabilityError
-from .base import Engine
+from .base import Engine, EngineInput, ImpactOutcome, RunStats
 from .settings import Setting
 
-try:   # the kernel's defaults: their one home
-    from reference_dem.simulate import OVERLAP_LIMIT, OVERLAP_TOLERANCE
-except ImportError:   # numba missing: the settings can still be listed; check_available names the fix
-    OVERLAP_LIMIT, OVERLAP_TOLERANCE = 0.1, 0.01
+# the kernel's defaults: their one home (reference_dem.simulate imports numba lazily, so this works without it)
+from reference_dem.simulate import OVERLAP_LIMIT, OVERLAP_TOLERANCE
 
 #: case wall keys in the order of reference_dem.WALL_KEYS (stationary rods, chain rods, camera wall, far wall)
 CASE_WALL_KEYS = ("bumps", "chain", "camera_side", "far_side")
 
-#: the reference DEM's settings (`--set KEY=VALUE`); DEFAULT_KNOBS is derived from them
+#: the reference DEM's settings (`--set KEY=VALUE`): each default's one home
 SETTINGS = [
     Setting("overlap_tolerance", "float", OVERLAP_TOLERANCE,
             "largest overlap per step / smaller radius; sets dt = tol r_small / g_max (smaller: slower, safer)",
@@ -52,7 +54,6 @@ SETTINGS = [
             "resolve impacts as at first touch (exact binary impacts); false: at the overlap"),
     Setting("side_walls", "bool", True, "flat walls at z = +-Z/2; false: z periodic with period Z"),
 ]
-DEFAULT_KNOBS = {s.name: s.default for s in SETTINGS}
 
 #: measured speed of the kernel (README, Test II window on one core): particle-steps per second and the mean time
 #: step at overlap_tolerance 0.01 [s]; dt scales as tolerance x smaller radius / speed
@@ -86,12 +87,6 @@ def _regular_phase(axes, pitch, Lx, name):
         raise GransegError(f"window scene: the {name} rods are not a regular row of pitch {pitch} m over Lx = {Lx} m;"
                            " the reference DEM supports uniform rod spacing only (fix: window_scene(case))")
     return float(axes[0])
-
-
-def check_knobs(knobs):
-    """Every reference setting validated (granseg.engines.settings); unknown names are errors."""
-    from .settings import COMMON, merged
-    return merged("reference", SETTINGS, COMMON).resolve(knobs)
 
 
 def write_kernel_state(run, index, t, kern):
@@ -169,10 +164,51 @@ def window_arrays(case, scene, state):
     return arrays, geom
 
 
+@dataclass
+class ReferenceInput(EngineInput):
+    """What prepare wrote for the reference DEM and execute/collect/extension read back.
+
+    input: arrays file (x, v, omega, radius, mass, species, id, pair/wall impact tables, output_times), as written;
+    duration_s: end time [s] from t = 0 (on the frame grid); output_interval_s [s]; n_frames: frames the run ends
+    with; n_spheres; pair_impact (2, 2, 3), wall_impact (2, 4, 3) of (e, mu_f, beta0) in `wall_order`; knobs: the
+    resolved settings; time_scale: Y / U [s]; boundary: the reference_dem class of the boundaries ("Window", "Box")
+    and geometry its keyword arguments (lengths [m], U [m/s]); U: speed of the moving boundary [m/s] (0: none);
+    t_start [s] and resume_frame (frame whose saved kernel state continues the run bit for bit) of an extension."""
+    input: str
+    duration_s: float
+    output_interval_s: float
+    n_frames: int
+    n_spheres: int
+    pair_impact: list
+    wall_impact: list
+    wall_order: list
+    knobs: dict
+    time_scale: float
+    boundary: str = "Window"
+    geometry: dict = field(default_factory=dict)
+    U: float = 0.0
+    t_start: float = 0.0
+    resume_frame: int | None = None
+
+    @classmethod
+    def from_dict(cls, d):
+        d = dict(d)
+        if "geometry" not in d:   # recorded before the typed record: the Window's arguments stood flat
+            names = ("Lx", "Y", "Z", "d", "U", "chain_pitch", "stationary_pitch", "chain_x0", "stationary_x0")
+            d["geometry"] = {n: d[n] for n in names if n in d}
+            d["geometry"]["side_walls"] = bool(d.get("knobs", {}).get("side_walls", True))
+        return super().from_dict(d)
+
+
+def _frame_interval(knobs, time_scale):
+    """Time between frames [s]: output_interval, or output_dtdagger t-dagger."""
+    return knobs["output_interval"] or knobs["output_dtdagger"] * time_scale
+
+
 class ReferenceEngine(Engine):
     name = "reference"
-    scenes = ("window",)
     settings = SETTINGS
+    Input = ReferenceInput
 
     def check_available(self):
         try:
@@ -182,19 +218,18 @@ class ReferenceEngine(Engine):
             raise GransegError(f"engine 'reference' needs numba and the reference_dem package ({exc}); "
                                "fix: pip install -e . in the granseg checkout") from None
 
-    def check_scene(self, scene_kind):
-        if scene_kind != "window":
-            raise GransegError(f"engine 'reference' simulates the periodic window only, not the '{scene_kind}' "
-                               "scene; use --scene window, or --engine liggghts for the whole track")
+    def scene_hint(self, kind):
+        return ("the reference DEM simulates the periodic window only: use --scene window, or --engine liggghts "
+                "for the whole track")
 
     def estimate(self, case, scene, n_spheres, duration_s, knobs):
         """Frames, output bytes, memory and wall time of a run before it starts. Sizes measured on Test II (708
         spheres): a frame file 92 B/sphere, a VTK file 100 B/sphere, peak memory 0.38 GB (mostly numba); time from
         the kernel's measured rate (RATE_PARTICLE_STEPS at mean dt 28 us), dt scaled with tolerance x radius / U."""
-        if getattr(scene, "kind", None) == "window":   # write_input's scene checks, made before any output exists
+        if hasattr(scene, "chain_x0"):   # prepare's rod-row checks, made before any output exists
             _regular_phase(scene.chain_x0, scene.chain_pitch, scene.Lx, "chain")
             _regular_phase(scene.stationary_x, scene.stationary_pitch, scene.Lx, "stationary")
-        interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
+        interval = _frame_interval(knobs, case.time_scale)
         n_frames = int(math.floor(duration_s / interval * (1 + 1e-12))) + 2
         n_vtk = n_frames // knobs["vtk_every_frames"] + 1 if knobs["vtk"] else 0
         out = n_frames * (92.0 * n_spheres + 1200) + n_vtk * (100.0 * n_spheres + 2000)
@@ -209,41 +244,34 @@ class ReferenceEngine(Engine):
         import numba
         return f"reference_dem (numba {numba.__version__})"
 
-    # ---- protocol
-    def write_input(self, run, case, scene, state, duration_s, knobs):
+    # ---- protocol (granseg.engines.base)
+    def prepare_window(self, run, job):
         """Map the case, window scene and initial state onto reference_dem arrays (input/reference_input.npz)."""
-        if getattr(scene, "kind", None) != "window":
-            self.check_scene(getattr(scene, "kind", "?"))
-        knobs = self.resolve_knobs(knobs)
-        a, geom = window_arrays(case, scene, state)
-        interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
-        duration_s = on_grid(duration_s, interval)
+        case, k = job.case, job.knobs
+        a, geom = window_arrays(case, job.scene, job.state)
+        geom["side_walls"] = bool(k["side_walls"])
+        interval = _frame_interval(k, case.time_scale)
+        duration_s = on_grid(job.duration_s, interval)
         times = output_times(duration_s, interval)
         path = run.input_dir / "reference_input.npz"
         np.savez(path, output_times=times, **a)
-        info = dict(input=str(path), duration_s=duration_s, output_interval_s=interval, n_frames=len(times),
-                    n_spheres=len(a["x"]), pair_impact=a["pair_impact"].tolist(),
-                    wall_impact=a["wall_impact"].tolist(), wall_order=list(CASE_WALL_KEYS), knobs=knobs,
-                    time_scale=case.time_scale, **geom)
-        run.update(reference=info)
-        return path
+        return ReferenceInput(input=str(path), duration_s=duration_s, output_interval_s=interval,
+                              n_frames=len(times), n_spheres=len(a["x"]), pair_impact=a["pair_impact"].tolist(),
+                              wall_impact=a["wall_impact"].tolist(), wall_order=list(CASE_WALL_KEYS), knobs=dict(k),
+                              time_scale=case.time_scale, boundary="Window", geometry=geom, U=float(geom["U"]))
 
-    def execute(self, run, progress=True):
-        """Run the simulation in-process; frames (and VTK) are written as the run goes."""
-        from reference_dem import Window, simulate
+    def execute(self, run, inp, progress=True):
+        """Run the simulation in-process; frames (and VTK) are written as the run goes, and the kernel's statistics
+        go to the record as soon as it stops (a failed run keeps them too)."""
+        import reference_dem
+        from reference_dem import simulate
         from ..rundir import Frame
-        info = run.record.get("reference")
-        if not info:
-            raise EngineError(f"{run.path}: no reference DEM input recorded; run write_input first")
-        k = info["knobs"]
-        with np.load(run.local(info["input"])) as z:
+        k = inp.knobs
+        with np.load(run.local(inp.input)) as z:
             a = {n: z[n] for n in z.files}
-        geom = Window(Lx=info["Lx"], Y=info["Y"], Z=info["Z"], d=info["d"], U=info["U"],
-                      chain_pitch=info["chain_pitch"], stationary_pitch=info["stationary_pitch"],
-                      chain_x0=info["chain_x0"], stationary_x0=info["stationary_x0"],
-                      side_walls=bool(k.get("side_walls", True)))
-        ts = info["time_scale"]
-        duration = info["duration_s"]
+        geom = getattr(reference_dem, inp.boundary)(**inp.geometry)
+        ts = inp.time_scale
+        duration = inp.duration_s
         ids, species, radius = a["id"], a["species"], a["radius"]
         every = k["vtk_every_frames"]
         bar = None
@@ -297,21 +325,22 @@ class ReferenceEngine(Engine):
         # frames reached so far are on disk
         interrupt = DeferredInterrupt()
         with open(run.log_path, "a") as log, interrupt:
-            log.write(f"reference DEM: {info['n_spheres']} spheres, window Lx = {info['Lx']} m, "
+            log.write(f"reference DEM: {inp.n_spheres} spheres, {inp.boundary.lower()} Lx = {inp.geometry['Lx']} m, "
                       f"duration {duration} s ({duration / ts:g} t-dagger), knobs {k}\n")
             try:
                 res = simulate(a["x"], a["v"], a["omega"], radius, a["mass"], species, geom, a["pair_impact"],
                                a["wall_impact"], t_end=duration, output_times=a["output_times"],
-                               t0=float(info.get("t_start", 0.0)), checkpoint=on_checkpoint,
-                               resume=read_kernel_state(run, info["resume_frame"]) if "resume_frame" in info else None,
+                               t0=float(inp.t_start), checkpoint=on_checkpoint,
+                               resume=read_kernel_state(run, inp.resume_frame) if inp.resume_frame is not None
+                               else None,
                                callback=on_output, progress=on_progress if bar is not None else None,
                                overlap_tolerance=k["overlap_tolerance"], skin=k["skin"],
                                gravity=(k["gravity_x"], k["gravity_y"], k["gravity_z"]),
                                overlap_fail_factor=k["overlap_fail_factor"], collapse_rate=k["collapse_rate"],
                                overlap_limit=k["overlap_limit"],
-                               speed_limit=k["speed_limit_U"] * abs(info["U"]) if info["U"] else None,
-                               backtrack=bool(k.get("backtrack", True)),
-                               max_chunk=min(info["output_interval_s"], 0.1 * ts), stop=interrupt)
+                               speed_limit=k["speed_limit_U"] * abs(inp.U) if inp.U else None,
+                               backtrack=bool(k["backtrack"]),
+                               max_chunk=min(inp.output_interval_s, 0.1 * ts), stop=interrupt)
             except ValueError as exc:   # the kernel's input checks (e.g. a window too short for the cell list)
                 raise GransegError(f"reference DEM cannot run this input: {exc} -- fix: use a longer window "
                                    "(--periods) or a smaller 'skin'") from None
@@ -325,9 +354,9 @@ class ReferenceEngine(Engine):
             st["sim_wall_s"] = time.perf_counter() - t0
             st["t_dagger_reached"] = res.t / ts
             log.write(f"status {res.status}: {res.message}\nstats {st}\n")
-        stats = run.record.get("stats", {})
-        stats.update({k2: v for k2, v in st.items() if k2 != "t"})
-        run.update(stats=stats)
+        st.pop("t", None)
+        self._record_stats(run, RunStats(steps=st.pop("steps", None), engine_wall_s=st["sim_wall_s"],
+                                         n_spheres=inp.n_spheres, extra=st))
         if res.status == "interrupted" or (res.ok and interrupt.requested):   # (or as the last frame was written)
             raise KeyboardInterrupt(interrupt.signal_name)
         if not res.ok:
@@ -342,53 +371,110 @@ class ReferenceEngine(Engine):
             raise InstabilityError(f"{res.message} at t-dagger = {res.t / ts:.3f}", knob,
                                    advice + f"; {run.n_frames} frames written so far are kept")
 
-    def extend(self, run, t_dagger, progress=True):
+    def prepare_extension(self, run, inp, t_dagger):
         """Continue the run from its last frame (a frame holds the whole state: x, v, omega) to the total duration
-        t_dagger (t U / Y from t = 0), with the same knobs and frame interval; appends frames.
+        t_dagger (t U / Y from t = 0), with the same knobs and frame interval; frames are appended.
 
         With the kernel state saved at that frame (frames/kernel_state.npz: neighbour list, displacements, speed
         bound, counters) the continuation is bit for bit the uninterrupted run. Without it (a kill between writing
         the frame and its kernel state) the kernel rebuilds them from the frame: the same physics, but steps chosen
         differently, so the trajectory departs from the uninterrupted one; the segment records which
         (`exact_continuation`)."""
-        info = dict(run.record.get("reference") or {})
-        if not info:
-            raise GransegError(f"{run.path}: no reference DEM input recorded; it cannot be continued -- fix: start "
-                               "a new run with the longer --duration")
         last = run.frame(-1)
-        with np.load(run.local(info["input"])) as z:
+        with np.load(run.local(inp.input)) as z:
             a = {n: z[n] for n in z.files}
         if not np.array_equal(last.id, a["id"]):
             raise GransegError(f"{run.path}: the last frame's spheres are not the run's input spheres; it cannot be "
                                "continued -- fix: rebuild the run with `granseg rerun`")
-        ts = run.case.time_scale
-        duration_s = on_grid(float(t_dagger) * ts, info["output_interval_s"])
-        times = output_times(duration_s, info["output_interval_s"])
+        duration_s = on_grid(float(t_dagger) * inp.time_scale, inp.output_interval_s)
+        times = output_times(duration_s, inp.output_interval_s)
         times = times[times > last.t * (1 + 1e-12)]
         a.update(x=last.x, v=last.v, omega=last.omega, output_times=times)
         i = run.n_frames - 1
         path = run.input_dir / f"reference_continue_{i:06d}.npz"
         np.savez(path, **a)
-        info.pop("resume_frame", None)
         exact = read_kernel_state(run, i) is not None
-        if exact:
-            info["resume_frame"] = i
         segs = run.record.get("segments") or []
         if segs:
             segs[-1]["exact_continuation"] = exact
-        info.update(input=str(path), duration_s=duration_s, t_start=last.t, n_frames=run.n_frames + len(times))
-        run.update(reference=info, duration_s=duration_s, t_dagger=float(t_dagger))
-        self.execute(run, progress=progress)
-        self.read_results(run)
-        return run
+        run.update(duration_s=duration_s, t_dagger=float(t_dagger))
+        return inp.replace(input=str(path), duration_s=duration_s, t_start=last.t,
+                           n_frames=run.n_frames + len(times), resume_frame=i if exact else None)
 
-    def read_results(self, run):
-        """Frames were written during execute; check them and record the frame count."""
+    def collect(self, run, inp):
+        """Frames were written during execute; check them. Returns RunStats (frames, spheres)."""
         n = run.n_frames
-        expected = run.record["reference"]["n_frames"]
-        if n != expected:
-            raise EngineError(f"{run.path}: the reference DEM wrote {n} frames, expected {expected}; "
+        if n != inp.n_frames:
+            raise EngineError(f"{run.path}: the reference DEM wrote {n} frames, expected {inp.n_frames}; "
                               f"see {run.log_path}")
-        stats = run.record.get("stats", {})
-        stats.update(n_frames=n, n_grains=run.record["reference"]["n_spheres"])
-        run.update(stats=stats)
+        return RunStats(n_frames=n, n_spheres=inp.n_spheres)
+
+    # ---- single impacts (granseg.bench.calibrate)
+    def impacts(self, case, specs, workdir=None, knobs=None):
+        """Single impacts through reference_dem.simulate with one or two spheres: sphere-sphere in a periodic Box,
+        sphere-wall and sphere-rod inside the real window of the case (`Window`), so detection at the overlap
+        tolerance, the stepping and the wall kernels are all exercised. Bodies meet on the first-touch line of
+        centres; e and psi2 are measured along it and the incoming tangent. workdir is not used (in-process).
+        Returns one ImpactOutcome per ImpactSpec."""
+        from reference_dem import Box, Window, simulate
+        from ..geometry import window_scene
+        tol = self.resolve_knobs(knobs)["overlap_tolerance"]
+        pair_tab, wall_tab = impact_tables(case)
+        sp = {s.name: (k, s) for k, s in enumerate(case.species)}
+        scene = window_scene(case)
+        geom = Window(Lx=scene.Lx, Y=scene.Y, Z=scene.Z, d=scene.d, U=scene.U, chain_pitch=scene.chain_pitch,
+                      stationary_pitch=scene.stationary_pitch, chain_x0=float(np.min(scene.chain_x0)),
+                      stationary_x0=float(np.min(scene.stationary_x)))
+        r_rod = 0.5 * scene.d
+        out = []
+        for spec in specs:
+            a, b, psi1 = spec.a, spec.b, float(spec.psi1)
+            vn = 2.0 * case.U if spec.speed is None else float(spec.speed)
+            ia, sa = sp[a]
+            # start inside the Verlet skin (0.3 r_small): reference_dem bounds dt by the listed pairs only, so a
+            # pair starting beyond the skin with no other pair listed is stepped through (reported); the
+            # tangential drift psi1 x gap is kept below 0.1 r_small as well
+            gap = 0.1 * min(s.radius for s in case.species) / max(1.0, psi1)
+            if b in sp:
+                ib, sb = sp[b]
+                L = 20.0 * max(sa.radius, sb.radius) + 2.0 * psi1 * gap
+                ma, mb = sa.mass, sb.mass
+                g = np.array([psi1 * vn, -vn, 0.0])       # n = +y from b to a
+                # a starts behind by its tangential drift psi1 * gap, so the two meet on the line of centres
+                x = np.array([[0.5 * L - psi1 * gap, 0.5 * L + sa.radius + sb.radius + gap, 0.5 * L],
+                              [0.5 * L, 0.5 * L, 0.5 * L]])
+                v = np.array([g * mb / (ma + mb), -g * ma / (ma + mb)])
+                res = simulate(x, v, np.zeros((2, 3)), np.array([sa.radius, sb.radius]), np.array([ma, mb]),
+                               np.array([ia, ib]), Box(L, L, L), pair_tab, t_end=2.0 * gap / vn,
+                               overlap_tolerance=tol)
+                n, t_hat = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+                gv = res.v[0] - res.v[1] - np.cross(sa.radius * res.omega[0] + sb.radius * res.omega[1], n)
+            else:
+                if b not in CASE_WALL_KEYS:
+                    raise GransegError(f"reference impact: body '{b}' is not a species or one of "
+                                       f"{list(CASE_WALL_KEYS)}; fix: use a body key of granseg.cases.BODY_KEYS")
+                u_wall = np.zeros(3)
+                if b == "bumps":      # above a stationary rod axis, approach along -y, tangential along z
+                    n, t_hat = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+                    x0 = np.array([geom.stationary_x0, r_rod + sa.radius + gap, 0.0])
+                elif b == "chain":    # below a chain rod axis, moving with the chain in x
+                    n, t_hat = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+                    x0 = np.array([geom.chain_x0, scene.Y - r_rod - sa.radius - gap, 0.0])
+                    u_wall = np.array([scene.U, 0.0, 0.0])
+                else:                 # flat side wall, tangential along x
+                    sgn = 1.0 if b == "camera_side" else -1.0
+                    n, t_hat = np.array([0.0, 0.0, -sgn]), np.array([1.0, 0.0, 0.0])
+                    x0 = np.array([0.5 * scene.Lx, 0.5 * scene.Y, sgn * (0.5 * scene.Z - sa.radius - gap)])
+                v0 = u_wall + (-vn) * n + psi1 * vn * t_hat
+                res = simulate(x0[None, :], v0[None, :], np.zeros((1, 3)), np.array([sa.radius]),
+                               np.array([sa.mass]), np.array([ia]), geom, pair_tab, wall_tab,
+                               t_end=2.0 * gap / vn, overlap_tolerance=tol)
+                gv = res.v[0] - u_wall - np.cross(sa.radius * res.omega[0], n)
+            if not res.ok:
+                raise GransegError(f"reference impact {a}-{b} at psi1 = {psi1:.3g} failed: {res.message}")
+            if res.stats["collisions"] != 1:
+                raise GransegError(f"reference impact {a}-{b} at psi1 = {psi1:.3g}: {res.stats['collisions']} "
+                                   "collisions instead of one (impact layout)")
+            out.append(ImpactOutcome(spec, e=float((gv @ n) / vn), psi2=float((gv @ t_hat) / vn),
+                                     extra={"psi1": psi1}))
+        return out

@@ -31,7 +31,7 @@ import math
 import os
 import re
 import tempfile
-from dataclasses import dataclass, asdict
+from dataclasses import dataclass, asdict, field
 from pathlib import Path
 
 import numpy as np
@@ -39,9 +39,11 @@ from scipy.optimize import brentq
 
 from .. import contact as _contact
 from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
-from .base import Engine
+from . import yade_calibration
+from .base import Engine, EngineInput, ImpactOutcome, RunStats
 from .process import probe_output, run_process
 from .settings import Setting
+from .yade_calibration import PSI_CAL_FRACTION, ROD_STRIPS, rod_impact_set
 
 __all__ = ["YadeEngine", "YadePair", "yade_contact_table", "yade_pair_settings", "replica_impact",
            "viscel_constants", "render_template", "YADE_MATERIALS"]
@@ -52,8 +54,6 @@ YADE_MATERIALS = _contact.TYPE_KEYS          # ("A", "B", "bumps", "chain", "cam
 #: fewest time steps per contact the calibration accepts (coarser steps make the impact outcome erratic)
 MIN_STEPS_PER_CONTACT = 10.0
 
-#: psi_1 of the calibration impact, as a fraction of Walton's sticking/sliding crossover (walton_model.md).
-PSI_CAL_FRACTION = 0.3
 
 
 # ---------------------------------------------------------------- YADE's contact law, replicated
@@ -398,7 +398,7 @@ def run_impacts(case, impacts, workdir, knobs=None, vn=None, rod_strips=None, ro
     t_max = max(p.t_contact for p in pairs)
     steps = int(math.ceil((6.0 * dt + 2.5 * t_max) / dt))
     ctx = _contact_context(case, pairs)
-    strips = int(rod_strips or YadeEngine.default_knobs["rod_strips"])
+    strips = int(rod_strips or ROD_STRIPS)
     script = render_template("impact.py.j2", impacts=specs, dt=dt, steps=steps, out_file="impacts_out.json",
                              rod_strips=strips,
                              species={k: (radii[k], YADE_MATERIALS.index(k)) for k in radii},
@@ -414,98 +414,40 @@ def run_impacts(case, impacts, workdir, knobs=None, vn=None, rod_strips=None, ro
     return out
 
 
-def rod_impact_set(case, rod_strips=None, psi_fraction=PSI_CAL_FRACTION):
-    """Impacts that sample a faceted rod uniformly: both species against every rod key, normals spread over one
-    strip (5 azimuths) at 5 points along the axis (the strips' diagonals sweep across the strip along z), psi_1 =
-    psi_fraction of Walton's crossover. Returns a list of impact dicts for `run_impacts`."""
-    n = int(rod_strips or YadeEngine.default_knobs["rod_strips"])
-    r_min = min(s.radius for s in case.species)
-    out = []
-    for sp in ("A", "B"):
-        for rod in _contact.ROD_KEYS:
-            imp = case.impact(sp, rod)
-            psi = psi_fraction * _contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)
-            for f in (0.1, 0.3, 0.5, 0.7, 0.9):
-                for z in (-4.0, -2.0, 0.0, 2.0, 4.0):
-                    out.append(dict(sphere=sp, target=rod, psi1=psi, phi=0.5 * math.pi + (f - 0.5) * math.pi / n,
-                                    z=z * r_min))
-    return out
-
-
 def calibrate_rod_pairs(case, knobs, workdir, iterations=2):
-    """Correct the rod-pair settings on YADE itself: run `rod_impact_set`, compare the mean e and beta of each
-    sphere-rod pair with Walton's targets and shift the replica's targets by the difference; repeat.
-
-    Returns (offsets {(a, b): (de, dbeta)}, history: list of per-iteration dicts {pair: (mean e, mean beta)}).
-    """
-    k = YadeEngine().resolve_knobs(knobs)
-    offsets, prev = {}, {}
-    history = []
-    specs = rod_impact_set(case, k["rod_strips"])
-    for it in range(iterations + 1):
-        res = run_impacts(case, specs, Path(workdir) / f"iter{it}", knobs=k, rod_strips=k["rod_strips"],
-                          rod_offsets=offsets)
-        means = {}
-        for key in {(r["sphere"], s["target"]) for r, s in zip(res, specs)}:
-            sel = [r for r, s in zip(res, specs) if (r["sphere"], s["target"]) == key]
-            means[key] = (float(np.mean([r["e"] for r in sel])), float(np.mean([r["beta"] for r in sel])),
-                          float(np.std([r["e"] for r in sel])), float(np.std([r["beta"] for r in sel])))
-        history.append({f"{a}-{b}": v for (a, b), v in means.items()})
-        if it == iterations:
-            break
-        new = {}
-        for (a, b), (em, bm, _, _) in means.items():
-            imp = case.impact(a, b)
-            de, db = offsets.get((a, b), (0.0, 0.0))
-            if (a, b) in prev:      # secant: YADE's mean responds to the replica's target with a gain != 1
-                (de0, db0), (em0, bm0) = prev[(a, b)]
-                ge = (em - em0) / (de - de0) if abs(de - de0) > 1e-12 and abs(em - em0) > 1e-9 else 1.0
-                gb = (bm - bm0) / (db - db0) if abs(db - db0) > 1e-12 and abs(bm - bm0) > 1e-9 else 1.0
-                ge, gb = min(max(ge, 0.2), 5.0), min(max(gb, 0.2), 5.0)
-            else:
-                ge = gb = 1.0
-            new[(a, b)] = (de + (imp.e - em) / ge, db + (imp.beta0 - bm) / gb)
-            prev[(a, b)] = ((de, db), (em, bm))
-        offsets = new
-    return offsets, history
-
-
-def cached_rod_offsets(case, knobs, workdir, version=""):
-    """`calibrate_rod_pairs` through a small on-disk cache (rod corrections take about 12 s of YADE runs and depend
-    only on the case, the contact knobs, rod_strips and the YADE version). Folder: $GRANSEG_CACHE or
-    ~/.cache/granseg. Returns (offsets, history, cache_hit: bool)."""
-    import hashlib
-    k = YadeEngine().resolve_knobs(knobs)
-    key_d = {"case": case.digest(), "version": version, "rod_strips": k["rod_strips"],
-             "contact": {n: k[n] for n in _contact.DEFAULT_KNOBS}, "psi_cal": PSI_CAL_FRACTION, "format": 1}
-    key = hashlib.sha256(json.dumps(key_d, sort_keys=True, default=str).encode()).hexdigest()[:20]
-    folder = Path(os.environ.get("GRANSEG_CACHE") or Path.home() / ".cache" / "granseg")
-    path = folder / f"yade_rods_{key}.json"
-    if path.is_file():
-        try:
-            d = json.loads(path.read_text())
-            return {tuple(p.split("-", 1)): tuple(v) for p, v in d["offsets"].items()}, d["history"], True
-        except (ValueError, KeyError):
-            pass                      # unreadable entry: recompute and overwrite
-    offsets, history = calibrate_rod_pairs(case, k, workdir)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        from ..rundir import atomic_write_text
-        atomic_write_text(path, json.dumps({"key": key_d, "offsets": {f"{a}-{b}": v for (a, b), v in offsets.items()},
-                                            "history": history}, default=str))
-    except OSError:
-        pass                          # a read-only home only costs the recomputation next time
-    return offsets, history, False
+    """The rod correction on YADE itself (granseg.engines.yade_calibration.calibrate, with this module's
+    `run_impacts`); knobs: YADE settings (defaults for the rest). Returns (offsets, history)."""
+    return yade_calibration.calibrate(case, YadeEngine().resolve_knobs(knobs), workdir, run_impacts, iterations)
 
 
 # ---------------------------------------------------------------- the engine adapter
+@dataclass
+class YadeInput(EngineInput):
+    """What prepare wrote for YADE and execute/collect read back. script: the window script, relative to the run
+    (YADE runs from the run directory); dt [s], n_steps, frame_every (steps between frames), threads (-j N);
+    vtk: write VTK files of particles and boundaries; notes: contact-table remarks; out_dir: YADE's own frame
+    folder, relative to the run (converted into frames/ by collect)."""
+    script: str
+    dt: float
+    n_steps: int
+    frame_every: int
+    threads: int = 1
+    vtk: bool = True
+    notes: list = field(default_factory=list)
+    out_dir: str = "yade_out"
+
+    def deck(self, run):
+        """The file a user opens to see the engine's input (`granseg deck`)."""
+        return run.path / self.script
+
+
 class YadeEngine(Engine):
     """YADE backend of `granseg run --engine yade --scene window` (the full track is not available in YADE)."""
     name = "yade"
-    scenes = ("window",)
     command_env = "GRANSEG_YADE_COMMAND"
     default_command = "yade"
     install_hint = "apt-get install yade (Debian/Ubuntu package 'yade')"
+    Input = YadeInput
     settings = [
         *_contact.CONTACT_SETTINGS,
         Setting("np", "int", 1, "YADE threads (-j N, --np); at most the machine's cores unless --oversubscribe",
@@ -513,7 +455,7 @@ class YadeEngine(Engine):
         Setting("n_frames", "int", 100, "output frames over the run (ignored if output_interval is set)", ge=1),
         Setting("output_interval", "float", None, "time between frames; default duration / n_frames", "s", gt=0,
                 optional=True),
-        Setting("rod_strips", "int", 16, "facet strips per rod half-circle (edges on the cylinder)", ge=1),
+        Setting("rod_strips", "int", ROD_STRIPS, "facet strips per rod half-circle (edges on the cylinder)", ge=1),
         Setting("rod_calibration", "bool", True,
                 "correct rod-pair settings on YADE impacts before the run (about 12 s, cached)"),
         # YADE's default 0.5 is 5x slower
@@ -524,7 +466,6 @@ class YadeEngine(Engine):
         Setting("max_overlap_fraction", "float", 0.2,
                 "abort if any overlap exceeds this fraction of the smaller radius", gt=0),
     ]
-    default_knobs = {s.name: s.default for s in settings}
 
     def estimate(self, case, scene, n_spheres, duration_s, knobs):
         """Frames, output bytes, memory and wall time before a run starts: a frame file 92 B/sphere, YADE's own
@@ -542,36 +483,37 @@ class YadeEngine(Engine):
         return dict(n_frames=n_frames, output_bytes=out, output_knob=knob, mem_bytes=0.3e9 + 3e3 * n_spheres,
                     time_s=time_s, dt_s=dt)
 
-    def check_scene(self, scene_kind):
-        if scene_kind == "track":
-            raise GransegError("engine 'yade' simulates only the periodic window (--scene window); the full race "
-                               "track is not available in YADE. Fix: use --scene window, or --engine liggghts for "
-                               "--scene track (the reference DEM also simulates the window only)")
-        super().check_scene(scene_kind)
+    def scene_hint(self, kind):
+        return ("the full race track is not available in YADE. Fix: use --scene window, or --engine liggghts for "
+                "--scene track (the reference DEM also simulates the window only)")
 
     def version(self):
         """YADE's version from `yade --version` (run in a temporary directory; cached per command), or ''."""
         m = re.search(r"Yade version:\s*(\S+)", _probe(tuple(self.command()) + ("--version",)))
         return m.group(1) if m else ""
 
-    # ---- protocol ----
-    def write_input(self, run, case, scene, state, duration_s, knobs):
-        """Render input/window.py and write input/spheres.npy, ids.npy, species.npy and contacts.json; returns the
-        script path. Paths inside the script are relative to the run directory (run it from there).
+    # ---- protocol (granseg.engines.base) ----
+    def precompute(self, run, job, progress=True):
+        """The rod calibration (granseg.engines.yade_calibration), cached, before prepare; its result is copied
+        into input/rod_calibration.json for prepare. Nothing when the setting rod_calibration is false."""
+        if not job.knobs["rod_calibration"]:
+            return
+        with open(run.log_path, "a") as log:
+            res = yade_calibration.ensure(job.case, job.knobs, self.version(), run.input_dir / "rod_calibration",
+                                          run_impacts, log=log, progress=progress)
+        (run.input_dir / yade_calibration.RUN_FILE).write_text(res.to_json())
 
-        state: the initial State (x, v, omega (N, 3); species, radius, id (N,)), in window coordinates.
-        """
-        if getattr(scene, "kind", "window") != "window":
-            self.check_scene(getattr(scene, "kind", "?"))
-        k = self.resolve_knobs(knobs)
-        threads = k["np"]   # every setting is checked by resolve_knobs (the schema above)
+    def prepare_window(self, run, job):
+        """Render input/window.py and write input/spheres.npy, ids.npy, species.npy and contacts.json. Paths inside
+        the script are relative to the run directory (run it from there). The rod correction is read from the
+        calibration step's result (`precompute`).
+
+        job.state: the initial State (x, v, omega (N, 3); species, radius, id (N,)), in window coordinates."""
+        case, scene, state, k = job.case, job.scene, job.state, job.knobs
         frac = k["panel_fraction"]
-        rod_offsets, rod_history, cache_hit = {}, [], False
-        if k["rod_calibration"]:
-            rod_offsets, rod_history, cache_hit = cached_rod_offsets(case, k, run.input_dir / "rod_calibration",
-                                                                     self.version())
-        pairs, dt, notes = yade_contact_table(case, k, rod_offsets=rod_offsets)
-        n_steps = max(1, int(round(duration_s / dt)))
+        cal = yade_calibration.RodCalibration.load(run) if k["rod_calibration"] else yade_calibration.RodCalibration()
+        pairs, dt, notes = yade_contact_table(case, k, rod_offsets=cal.offsets)
+        n_steps = max(1, int(round(job.duration_s / dt)))
         if k["output_interval"]:
             frame_every = max(1, int(round(float(k["output_interval"]) / dt)))
         else:
@@ -579,8 +521,7 @@ class YadeEngine(Engine):
             frame_every = max(1, n_steps // n_frames)
             n_steps = frame_every * max(1, int(round(n_steps / frame_every)))   # last step is a frame step
         x = np.asarray(state.x, float)
-        n = len(x)
-        if n == 0:
+        if len(x) == 0:
             raise GransegError("the initial state holds no spheres; fix: check the case volume fractions")
         cols = np.column_stack([x, np.asarray(state.v, float), np.asarray(state.omega, float),
                                 np.asarray(state.radius, float), np.asarray(state.species, float)])
@@ -588,7 +529,9 @@ class YadeEngine(Engine):
         np.save(inp / "spheres.npy", cols)
         np.save(inp / "ids.npy", np.asarray(state.id, np.int64))
         np.save(inp / "species.npy", np.asarray(state.species, np.int8))
-        out_dir = run.path / "yade_out"
+        out = YadeInput(script="input/window.py", dt=dt, n_steps=n_steps, frame_every=frame_every,
+                        threads=k["np"], vtk=bool(k["vtk"]), notes=notes)
+        out_dir = run.path / out.out_dir
         out_dir.mkdir(exist_ok=True)
         for f in out_dir.glob("frame_*"):
             f.unlink()
@@ -601,7 +544,7 @@ class YadeEngine(Engine):
             "window.py.j2", case_name=case.name, yade_version=self.version() or "2023.02a",
             script_name="window.py", cell_factor=cell_factor, Lx=scene.Lx, Ly=Ly, Lz=Lz, Y=scene.Y, Z=scene.Z,
             d=scene.d, U=scene.U, y_off=0.5 * (Ly - scene.Y), z_off=0.5 * Lz, dt=dt, n_steps=n_steps,
-            frame_every=frame_every, out_dir="yade_out", max_overlap=float(k["max_overlap_fraction"]) * r_min,
+            frame_every=frame_every, out_dir=out.out_dir, max_overlap=float(k["max_overlap_fraction"]) * r_min,
             stationary_x=[float(v) for v in scene.stationary_x], chain_x0=[float(v) for v in scene.chain_x0],
             n_panels=int(math.ceil(1.0 / frac)), spheres_file="input/spheres.npy", rod_strips=int(k["rod_strips"]),
             verlet_fraction=float(k["verlet_fraction"]),
@@ -610,20 +553,17 @@ class YadeEngine(Engine):
         (inp / "contacts.json").write_text(json.dumps(
             {"dt": dt, "notes": notes, "pairs": [asdict(p) for p in pairs],
              "psi_cal_fraction": PSI_CAL_FRACTION,
-             "rod_offsets": {f"{a}-{b}": v for (a, b), v in rod_offsets.items()}, "rod_cache_hit": cache_hit,
-             "rod_calibration_history": rod_history}, indent=1))
-        run.update(yade={"dt": dt, "n_steps": n_steps, "frame_every": frame_every, "threads": threads,
-                         "notes": notes, "script": "input/window.py"})
-        return inp / "window.py"
+             "rod_offsets": {f"{a}-{b}": v for (a, b), v in cal.offsets.items()}, "rod_cache_hit": cal.cache_hit,
+             "rod_calibration_history": cal.history}, indent=1))
+        return out
 
-    def execute(self, run, progress=True):
-        """Run input/window.py under YADE with a tqdm progress bar fed by the script's GRANSEG-PROGRESS lines."""
-        info = run.record.get("yade", {})
-        n_steps, threads = int(info.get("n_steps", 0)), int(info.get("threads", 1))
+    def execute(self, run, inp, progress=True):
+        """Run the window script under YADE with a tqdm progress bar fed by the script's GRANSEG-PROGRESS lines.
+        On a failure or an interrupt the frames YADE finished are converted into frames/ before it is raised."""
         bar = None
         if progress:
             from tqdm import tqdm
-            bar = tqdm(total=n_steps, unit="step", desc=f"yade {run.path.name}", leave=True, dynamic_ncols=True)
+            bar = tqdm(total=inp.n_steps, unit="step", desc=f"yade {run.path.name}", leave=True, dynamic_ncols=True)
         pat = re.compile(r"GRANSEG-PROGRESS iter (\d+) of (\d+)")
 
         def on_line(line):
@@ -633,19 +573,17 @@ class YadeEngine(Engine):
                 bar.refresh()
 
         try:
-            run_yade_script(run.input_dir / "window.py", run.path, threads=threads, log_path=run.log_path,
+            run_yade_script(run.path / inp.script, run.path, threads=inp.threads, log_path=run.log_path,
                             on_line=on_line)
         except KeyboardInterrupt:
-            # interrupted: the frames YADE finished stay readable in frames/ too
             try:
-                self.read_results(run)
+                self._record_stats(run, self.collect(run, inp))
             except Exception:   # noqa: BLE001 -- the interrupt is the one to report
                 pass
             raise
         except EngineError:
-            # keep what was simulated: frames written before the failure stay readable in frames/
             try:
-                self.read_results(run)
+                self._record_stats(run, self.collect(run, inp))
             except GransegError:
                 pass
             log = run.log_path.read_text() if run.log_path.exists() else ""
@@ -658,54 +596,60 @@ class YadeEngine(Engine):
             if bar is not None:
                 bar.close()
 
-    def read_results(self, run):
-        """Convert yade_out/frame_NNNNNN.npy (+ .json time) into frames/ (and vtk/), record YADE's statistics."""
-        out_dir = run.path / "yade_out"
+    def collect(self, run, inp):
+        """Convert YADE's frames (out_dir/frame_NNNNNN.npy + .json time) into frames/ (and vtk/, with the scene's
+        boundaries at each frame time). Returns RunStats from YADE's stats.json (its figures also as yade_*)."""
+        out_dir = run.path / inp.out_dir
         files = sorted(out_dir.glob("frame_*[0-9].npy"))
         if not files:
             raise EngineError(f"YADE wrote no frames into {out_dir}; see {run.log_path}")
         ids = np.load(run.input_dir / "ids.npy")
         species = np.load(run.input_dir / "species.npy")
         radius = np.load(run.input_dir / "spheres.npy")[:, 9]
-        vtk = bool(run.record.get("knobs", {}).get("vtk", True))
-        scene = self._scene_of(run) if vtk else None
+        scene = run.scene if inp.vtk else None
         for i, f in enumerate(files):
             a = np.load(f)
             t = json.loads(f.with_suffix(".json").read_text())["t"]
             idx = run.write_frame(t, a[:, 0:3], a[:, 3:6], a[:, 6:9], species, radius, ids, index=i)
-            if vtk:
+            if inp.vtk:
                 run.write_vtk_particles(idx, run.frame(idx))
-                if scene is not None:
-                    _write_vtk_mesh(run.vtk_dir / f"boundaries_{idx:06d}.vtu", scene, t)
+                _write_vtk_mesh(run.vtk_dir / f"boundaries_{idx:06d}.vtu", scene.boundary_meshes(t=t))
         stats_path = out_dir / "stats.json"
-        stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
-        run.record["stats"].update({f"yade_{k}": v for k, v in stats.items()})
-        run.save_record()
+        st = json.loads(stats_path.read_text()) if stats_path.exists() else {}
         # the frames now live in frames/; the raw YADE output is a duplicate
         for f in out_dir.glob("frame_*"):
             f.unlink()
         if not any(out_dir.iterdir()):
             out_dir.rmdir()
+        return RunStats(steps=st.get("steps"), engine_wall_s=st.get("wall_s"), n_frames=len(files),
+                        n_spheres=st.get("n_spheres"), extra={f"yade_{k}": v for k, v in st.items()})
 
-    @staticmethod
-    def _scene_of(run):
-        """The WindowScene of a run (rebuilt from its case and stored period count), or None if unavailable."""
-        try:
-            from ..geometry import window_scene
-            return window_scene(run.case, n_periods=run.scene.get("n_periods"))
-        except (ImportError, GransegError, KeyError):
-            return None
+    # ---- single impacts (granseg.bench.calibrate) ----
+    def impacts(self, case, specs, workdir, knobs=None):
+        """Single impacts in YADE (one process per approach speed): spheres, rods as the window's faceted rods
+        and flat walls as the window's thin Box panels (what the window script uses); no rod correction. Returns
+        one ImpactOutcome per ImpactSpec, with the measured psi1, beta and the most simultaneous contacts in
+        `extra`."""
+        out = [None] * len(specs)
+        speeds = sorted({s.speed for s in specs}, key=lambda v: -1.0 if v is None else v)
+        for k, speed in enumerate(speeds):
+            idx = [i for i, s in enumerate(specs) if s.speed == speed]
+            wd = Path(workdir) if len(speeds) == 1 else Path(workdir) / f"speed{k}"
+            res = run_impacts(case, [dict(sphere=specs[i].a, target=specs[i].b, psi1=specs[i].psi1, box=True)
+                                     for i in idx], wd, knobs=knobs, vn=speed)
+            for i, r in zip(idx, res):
+                psi1 = r["psi1"]
+                out[i] = ImpactOutcome(specs[i], e=r["e"], psi2=-r["beta"] * psi1 if psi1 > 0 else 0.0,
+                                       extra={"psi1": psi1, "beta": r["beta"], "max_contacts": r["max_contacts"]})
+        return out
 
 
-def _write_vtk_mesh(path, scene, t):
-    """Boundaries of the window at time t [s] (chain advanced by U t) as one triangle .vtu, with a 'part' id
-    per cell (0 chain, 1 stationary rods, 2 camera side, 3 far side), for viewing next to the particles."""
+def _write_vtk_mesh(path, meshes):
+    """Named boundary meshes {name: (V, F)} (the scene's, at a frame time) as one triangle .vtu, with a 'part' id
+    per cell (the position of its mesh in `meshes`), for viewing next to the particles."""
     import meshio
-    from ..geometry.mesh import window_meshes
-    parts = window_meshes(scene, t=t)
     Vs, Fs, tags, off = [], [], [], 0
-    for k, name in enumerate(("chain", "stationary", "side_camera", "side_far")):
-        V, F = parts[name]
+    for k, (V, F) in enumerate(meshes.values()):
         Vs.append(V)
         Fs.append(F + off)
         tags.append(np.full(len(F), k, np.int32))
