@@ -695,7 +695,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
         x0_s = x0_c = U = 0.0
     if not (0 < overlap_tolerance < 0.5):
         raise ValueError(f"overlap_tolerance = {overlap_tolerance}: must be in (0, 0.5), a fraction of the "
-                         "smallest radius (e.g. 0.005)")
+                         f"smallest radius (e.g. the default {OVERLAP_TOLERANCE:g})")
     if not (skin > 0):
         raise ValueError(f"skin = {skin}: must be > 0 (fraction of the smallest radius, e.g. 1.0)")
     lo, L, periodic = geometry.lo, geometry.L, geometry.periodic

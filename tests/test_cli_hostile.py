@@ -254,6 +254,10 @@ SETTINGS = [
     Bad("liggghts-window-chain-choice", _LIG + ["--set", "window_chain=rotating"], ("window_chain", "moving")),
     Bad("yade-panel-fraction", _YADE + ["--set", "panel_fraction=0.7"], ("panel_fraction", "< 0.5")),
     Bad("max-output-gb-zero", _RUN + ["--set", "max_output_gb=0"], ("max_output_gb",)),
+    Bad("calibrate-setting-out-of-range", ["calibrate", "--engine", "reference", "--out", "cal", "--set",
+                                           "reference:overlap_tolerance=0.5"], ("overlap_tolerance", "< 0.5")),
+    Bad("calibrate-setting-of-engine-not-run", ["calibrate", "--engine", "reference", "--out", "cal", "--set",
+                                                "yade:np=2"], ("yade", "--engine")),
     # unknown names: did you mean
     Bad("typo-setting", _RUN + ["--set", "overlap_tolerence=0.01"], ("overlap_tolerence", "did you mean",
                                                                      "'overlap_tolerance'")),

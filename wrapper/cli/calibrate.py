@@ -22,19 +22,22 @@ def register(sub):
     p.set_defaults(func=_run)
 
 
-def _knobs(items):
-    out = {}
+def _knobs(items, engines):
+    """{engine: {setting: value}} from ENGINE:KEY=VALUE items, each checked against that engine's declared settings
+    (granseg.engines.settings) before anything is written."""
+    from ..engines import get_engine
+    raw = {}
     for item in items or []:
         if ":" not in item or "=" not in item:
             raise GransegError(f"--set expects ENGINE:KEY=VALUE (e.g. yade:steps_per_contact=80), got {item!r}")
         eng, kv = item.split(":", 1)
         k, v = kv.split("=", 1)
-        try:
-            val = float(v)
-        except ValueError:
-            raise GransegError(f"--set {item}: value must be a number") from None
-        out.setdefault(eng.strip(), {})[k.strip()] = val
-    return out
+        eng = eng.strip()
+        if eng not in engines:
+            raise GransegError(f"--set {item}: engine '{eng}' is not calibrated here; fix: use one of "
+                               f"{', '.join(engines)} or add it to --engine")
+        raw.setdefault(eng, {})[k.strip()] = v.strip()
+    return {eng: get_engine(eng).knobs_given(kv) for eng, kv in raw.items()}
 
 
 def _run(args):
@@ -60,9 +63,10 @@ def _run(args):
             if "-" not in item:
                 raise GransegError(f"--pair expects A-B (e.g. A-bumps), got {item!r}")
             pairs.append(tuple(item.split("-", 1)))
+    knobs = _knobs(args.set, engines)
     from ..outdir import claim
     claim(args.out, "calibration")
-    rows, verdicts = calibrate(cases, engines, args.out, fractions, knobs=_knobs(args.set), pairs=pairs,
+    rows, verdicts = calibrate(cases, engines, args.out, fractions, knobs=knobs, pairs=pairs,
                                progress=lambda m: print(m, flush=True))
     print(format_table(verdicts))
     n_fail = sum(not v.passed for v in verdicts)
