@@ -82,3 +82,36 @@ def test_instability_stops_the_run_and_keeps_frames(case, still_state, tmp_path)
     rd = RunDir.open(tmp_path / "f")
     assert rd.status == "failed" and "collapse" in rd.record["message"]
     assert rd.n_frames >= 1 and rd.record["stats"]["failure"] == "collapse"
+
+
+def test_input_record_is_typed_and_stats_follow_runstats(case, tmp_path):
+    """The adapter's input record reads back as its typed dataclass (the one reader: input_of); the statistics carry
+    the engine-neutral RunStats fields; a record written before the typed input (flat Window arguments) still
+    reads back to the same geometry."""
+    from granseg.engines.base import RunStats
+    from granseg.engines.reference import ReferenceInput
+    rd = runner.run(case, "reference", t_dagger=0.2, out=tmp_path / "r", knobs={"vtk": False}, progress=False)
+    eng = get_engine("reference")
+    inp = eng.input_of(rd)
+    assert isinstance(inp, ReferenceInput) and inp.n_frames == rd.n_frames and inp.boundary == "Window"
+    assert inp.geometry["Lx"] == rd.record["scene"]["Lx"] and inp.geometry["side_walls"] is True
+    st = RunStats.from_dict(rd.record["stats"])
+    assert st.steps > 0 and st.n_frames == rd.n_frames and st.n_spheres == len(rd.frame(0).x)
+    assert st.engine_wall_s > 0
+    flat = {k: v for k, v in inp.to_dict().items() if k != "geometry"}
+    flat.update({k: v for k, v in inp.geometry.items() if k != "side_walls"})
+    assert ReferenceInput.from_dict(flat).geometry == inp.geometry
+
+
+def test_impacts_follow_the_one_signature(case, tmp_path):
+    """engine.impacts takes ImpactSpecs and returns ImpactOutcomes in order; a head-on wall impact gives the
+    case's restitution at any approach speed, and an unknown body is named."""
+    from granseg.engines.base import ImpactSpec
+    eng = get_engine("reference")
+    specs = [ImpactSpec("A", "far_side", 0.0), ImpactSpec("B", "A", 0.0, speed=0.5 * case.U)]
+    out = eng.impacts(case, specs, tmp_path)
+    assert [o.spec for o in out] == specs
+    for o in out:
+        assert o.e == pytest.approx(case.impact(o.spec.a, o.spec.b).e, rel=1e-6) and abs(o.psi2) < 1e-9
+    with pytest.raises(GransegError, match="glass"):
+        eng.impacts(case, [ImpactSpec("A", "glass", 0.1)], tmp_path)

@@ -254,3 +254,20 @@ def test_script_failure_shows_yade_traceback(tmp_path):
     with pytest.raises(EngineError, match="boom here") as exc:
         run_yade_script("bad.py", tmp_path)
     assert "Traceback" in str(exc.value)
+
+
+def test_prepare_only_reads_the_rod_calibration_step(tmp_path):
+    """prepare never runs YADE: without the calibration step's result in the run it stops, naming the step and
+    the setting that skips it (the step itself runs in Engine.precompute, see the deck test)."""
+    from granseg.engines.base import Job
+    from granseg.initial import make_initial_state
+    from granseg.rundir import RunDir
+    from granseg.runner import build_scene
+    case = load_case("test-II")
+    eng = YadeEngine()
+    scene = build_scene(case, "window")
+    job = Job(case, scene, make_initial_state(case, scene, seed=1), 0.01, eng.resolve_knobs())
+    rd = RunDir.create(tmp_path / "r", case=case, engine="yade", scene=scene)
+    with pytest.raises(EngineError, match="rod calibration.*rod_calibration=false"):
+        eng.prepare(rd, job)
+    assert not (rd.input_dir / "window.py").exists()

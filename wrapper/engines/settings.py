@@ -2,7 +2,8 @@
 
 A Setting names its type, default, allowed range or choices, unit and one-line meaning; the Schema validates a
 dict of user values (strings from `--set`, or Python values from the API) and returns them typed and checked. It
-is the only place a setting's default lives; the engines' DEFAULT_KNOBS dicts are derived from it, and
+is the only place a setting's default lives (`Engine.default_knobs` is derived from it; a default that a kernel
+also needs, like the reference DEM's overlap_tolerance, is read from the kernel's constant), and
 `granseg settings ENGINE` prints it.
 
 Rules: booleans are only true/false, 1/0, yes/no, on/off (any case); numbers are finite and in range, integers

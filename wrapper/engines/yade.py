@@ -3,7 +3,8 @@
 YADE's Python is Debian's system python3, not granseg's venv, so YADE runs as an external process
 (``yade -n -x script.py``, ``-j N`` threads), exactly like LIGGGHTS. The rendered script reads plain ``.npy``
 arrays and a JSON file from ``RUN_DIR/input`` and writes one ``.npy`` frame set per output time into
-``RUN_DIR/yade_out``; `read_results` converts them into the common ``frames/`` (and ``vtk/``).
+``RUN_DIR/yade_out``; `collect` converts them into the common ``frames/`` (and ``vtk/``). The adapter follows
+granseg.engines.base: precompute (the rod calibration step), prepare_window, execute, collect, impacts.
 
 Contacts (Walton's e, mu_f, beta0 of Table 1, through ``case.impact``) use ``ViscElMat`` with per-pair
 ``tc, en, et`` and friction angle passed through ``MatchMaker`` objects. YADE builds the contact from them as
@@ -19,7 +20,8 @@ per pair, the settings (tc, en, et) for which an exact replica of YADE's contact
 (`replica_impact`) reproduces the targets e and beta0 with the real effective masses; the single-impact tests
 check the result against YADE itself. Rods are faceted (the only rod body that is exact across periodic images in
 2023.02a, see templates/yade/_rods.py.j2); a sphere often touches two of their facets at once, so
-`calibrate_rod_pairs` corrects the rod settings once more on YADE impacts averaged over the impact position.
+the rod calibration (granseg.engines.yade_calibration, an explicit cached step before prepare) corrects the rod
+settings once more on YADE impacts averaged over the impact position.
 Flat boundaries are thin Box panels shorter than half the periodic length.
 """
 from __future__ import annotations
