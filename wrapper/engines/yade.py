@@ -278,7 +278,7 @@ def _contact_context(case, pairs):
 
 @functools.lru_cache(maxsize=8)
 def _probe(argv):
-    """Output of a probe command (cached: write_input asks for the version several times)."""
+    """Output of a probe command (cached: precompute and prepare ask for the version)."""
     return probe_output(list(argv), timeout=60)
 
 
