@@ -199,6 +199,10 @@ class ReferenceInput(EngineInput):
             d["geometry"]["side_walls"] = bool(d.get("knobs", {}).get("side_walls", True))
         return super().from_dict(d)
 
+    def deck(self, run):
+        """The arrays file (`granseg deck` names it)."""
+        return run.local(self.input)
+
 
 def _frame_interval(knobs, time_scale):
     """Time between frames [s]: output_interval, or output_dtdagger t-dagger."""
