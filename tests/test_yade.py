@@ -11,8 +11,9 @@ from granseg import contact
 from granseg.cases import load_case
 from granseg.errors import EngineError, EngineNotFound, GransegError
 from granseg.engines import get_engine
-from granseg.engines.yade import (YadeEngine, calibrate_rod_pairs, replica_impact, rod_impact_set, run_impacts,
-                                  run_yade_script, viscel_constants, yade_contact_table)
+from granseg.engines.yade import (YadeEngine, calibrate_rod_pairs, replica_impact, run_impacts, run_yade_script,
+                                  viscel_constants, yade_contact_table)
+from granseg.engines.yade_calibration import rod_impact_set
 
 TARGETS = ("A", "B", "bumps", "chain", "camera_side", "far_side")
 

@@ -414,7 +414,7 @@ class ReferenceEngine(Engine):
         return RunStats(n_frames=n, n_spheres=inp.n_spheres)
 
     # ---- single impacts (granseg.bench.calibrate)
-    def impacts(self, case, specs, workdir=None, knobs=None):
+    def impacts(self, case, specs, workdir, knobs=None):
         """Single impacts through reference_dem.simulate with one or two spheres: sphere-sphere in a periodic Box,
         sphere-wall and sphere-rod inside the real window of the case (`Window`), so detection at the overlap
         tolerance, the stepping and the wall kernels are all exercised. Bodies meet on the first-touch line of

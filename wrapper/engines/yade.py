@@ -45,7 +45,7 @@ from . import yade_calibration
 from .base import Engine, EngineInput, ImpactOutcome, RunStats
 from .process import probe_output, run_process
 from .settings import Setting
-from .yade_calibration import PSI_CAL_FRACTION, ROD_STRIPS, rod_impact_set
+from .yade_calibration import PSI_CAL_FRACTION, ROD_STRIPS
 
 __all__ = ["YadeEngine", "YadePair", "yade_contact_table", "yade_pair_settings", "replica_impact",
            "viscel_constants", "render_template", "YADE_MATERIALS"]
