@@ -11,8 +11,9 @@ from granseg import contact
 from granseg.cases import load_case
 from granseg.errors import EngineError, EngineNotFound, GransegError
 from granseg.engines import get_engine
-from granseg.engines.yade import (YadeEngine, calibrate_rod_pairs, replica_impact, rod_impact_set, run_impacts,
-                                  run_yade_script, viscel_constants, yade_contact_table)
+from granseg.engines.yade import (YadeEngine, calibrate_rod_pairs, replica_impact, run_impacts, run_yade_script,
+                                  viscel_constants, yade_contact_table)
+from granseg.engines.yade_calibration import rod_impact_set
 
 TARGETS = ("A", "B", "bumps", "chain", "camera_side", "far_side")
 
@@ -184,7 +185,7 @@ def test_coarse_step_is_rejected_before_running():
 
 @pytest.mark.yade
 def test_deck_renders_script_with_rod_correction(tmp_path, monkeypatch):
-    """`granseg deck --engine yade` goes through write_input: script, inputs and the rod correction on record; a
+    """`granseg deck --engine yade` goes through the calibration step and prepare: script, inputs and the rod correction on record; a
     second deck takes the correction from the cache."""
     import json
     from granseg.cli.deck import render_deck
@@ -245,7 +246,7 @@ def test_missing_binary_names_the_package(monkeypatch):
 def test_bad_panel_fraction_is_rejected(tmp_path):
     eng = YadeEngine()
     with pytest.raises(GransegError, match="panel_fraction"):
-        eng.write_input(None, load_case("test-II"), None, None, 1.0, {"panel_fraction": 0.7})
+        eng.resolve_knobs({"panel_fraction": 0.7})
 
 
 @pytest.mark.yade
@@ -254,3 +255,20 @@ def test_script_failure_shows_yade_traceback(tmp_path):
     with pytest.raises(EngineError, match="boom here") as exc:
         run_yade_script("bad.py", tmp_path)
     assert "Traceback" in str(exc.value)
+
+
+def test_prepare_only_reads_the_rod_calibration_step(tmp_path):
+    """prepare never runs YADE: without the calibration step's result in the run it stops, naming the step and
+    the setting that skips it (the step itself runs in Engine.precompute, see the deck test)."""
+    from granseg.engines.base import Job
+    from granseg.initial import make_initial_state
+    from granseg.rundir import RunDir
+    from granseg.runner import build_scene
+    case = load_case("test-II")
+    eng = YadeEngine()
+    scene = build_scene(case, "window")
+    job = Job(case, scene, make_initial_state(case, scene, seed=1), 0.01, eng.resolve_knobs())
+    rd = RunDir.create(tmp_path / "r", case=case, engine="yade", scene=scene)
+    with pytest.raises(EngineError, match="rod calibration.*rod_calibration=false"):
+        eng.prepare(rd, job)
+    assert not (rd.input_dir / "window.py").exists()
