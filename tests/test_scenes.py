@@ -207,3 +207,29 @@ def test_cli_profiles_and_status_of_a_box_run(case, scenes, tmp_path, capsys):
     assert main(["profiles", str(rd.path), "--slices", "8", "--blocks", "2", "--out", str(tmp_path / "p")]) == 0
     out = capsys.readouterr().out
     assert "nubar_A = " in out and (tmp_path / "p" / "profiles.csv").is_file()
+
+
+def test_box_is_a_scene_of_the_reference_engine_end_to_end(case, tmp_path, monkeypatch):
+    """The periodic box came to the reference DEM as one scene class plus one adapter method (prepare_box):
+    `run`, `extend` (bit for bit the uninterrupted run), `profiles` and `render` work on it through the CLI."""
+    from granseg.cli import main
+    monkeypatch.setenv("GRANSEG_RENDER_FAST", "1")
+    monkeypatch.chdir(tmp_path)
+    common = ["--scene", "box", "--engine", "reference", "--set", "output_dtdagger=0.05", "--set", "vtk=false"]
+    assert main(["run", "test-II", *common, "--duration", "0.3", "--out", "whole"]) == 0
+    assert main(["run", "test-II", *common, "--duration", "0.15", "--out", "part"]) == 0
+    assert main(["extend", "part", "--duration", "0.3"]) == 0
+    whole, part = RunDir.open("whole"), RunDir.open("part")
+    assert isinstance(part.scene, BoxScene) and part.status == "complete"
+    assert np.array_equal(part.times, whole.times) and whole.n_frames == 7
+    for i in range(whole.n_frames):
+        a, b = part.frame(i), whole.frame(i)
+        assert all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("x", "v", "omega", "id"))
+    # inelastic spheres in a box without walls or shear: no boundary feeds energy, so they cool
+    f0, f1 = whole.frame(0), whole.frame(-1)
+    assert np.mean(np.sum(f1.v ** 2, 1)) < np.mean(np.sum(f0.v ** 2, 1))
+    assert part.record["stats"]["steps"] > 0
+    assert main(["profiles", "whole", "--from", "0", "--slices", "5", "--blocks", "2", "--out", "p"]) == 0
+    assert (tmp_path / "p" / "profiles.csv").is_file()
+    assert main(["render", "whole", "--out", "box.png"]) == 0
+    assert Image.open(tmp_path / "box.png").size[0] > 100

@@ -480,7 +480,7 @@ class _Scene:
         pl.add_text(title, position="upper_edge", font_size=14, color="black", name="title", render=False)
         where = self.scene.caption if self.scene is not None else "no scene geometry"
         parts = [where, f"frame {index} of {n_frames}", f"t = {frame.t:.4g} s", f"{frame.n} spheres",
-                 "seen through the glass wall z = +Z/2, +x to the right"]
+                 self.scene.view if self.scene is not None else "seen from +z, +x to the right"]
         if n_bad:
             parts.insert(4, f"{n_bad} spheres with non-finite position or radius not drawn")
         lines = _wrap(parts, max_chars=int(self.window_size[0] / 7.5))

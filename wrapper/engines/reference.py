@@ -19,6 +19,7 @@ import numpy as np
 
 from dataclasses import dataclass, field
 
+from ..cases import WALL_KEYS
 from ..errors import EngineError, GransegError, InstabilityError
 from .base import Engine, EngineInput, ImpactOutcome, RunStats
 from .settings import Setting
@@ -27,7 +28,6 @@ from .settings import Setting
 from reference_dem.simulate import OVERLAP_LIMIT, OVERLAP_TOLERANCE
 
 #: case wall keys in the order of reference_dem.WALL_KEYS (stationary rods, chain rods, camera wall, far wall)
-CASE_WALL_KEYS = ("bumps", "chain", "camera_side", "far_side")
 
 #: the reference DEM's settings (`--set KEY=VALUE`): each default's one home
 SETTINGS = [
@@ -71,7 +71,7 @@ def impact_tables(case):
         for b in range(2):
             imp = case.impact(names[a], names[b])
             pair[a, b] = (imp.e, imp.mu_f, imp.beta0)
-        for k, key in enumerate(CASE_WALL_KEYS):
+        for k, key in enumerate(WALL_KEYS):
             imp = case.impact(names[a], key)
             wall[a, k] = (imp.e, imp.mu_f, imp.beta0)
     return pair, wall
@@ -128,26 +128,19 @@ def output_times(duration_s, interval):
     return np.array(times)
 
 
-def window_arrays(case, scene, state):
-    """Plain arrays for reference_dem from a Case, WindowScene and State.
+def sphere_arrays(case, state):
+    """Plain arrays for reference_dem from a Case and State, for any scene.
 
-    Returns (arrays, geometry): arrays has x, v, omega (N, 3) [m, m/s, rad/s], radius, mass (N,) [m, kg],
-    species (N,) int64, id (N,) int64, pair_impact (2, 2, 3), wall_impact (2, 4, 3); geometry has the keyword
-    arguments of reference_dem.Window (lengths [m], U [m/s]). Raises GransegError for a state that does not fit.
-    """
+    Returns a dict: x, v, omega (N, 3) [m, m/s, rad/s], radius, mass (N,) [m, kg], species (N,) int64, id (N,) int64,
+    pair_impact (2, 2, 3), wall_impact (2, 4, 3). Raises GransegError for a state that does not fit the case."""
     x = np.asarray(state.x, float)
     r = np.asarray(state.radius, float)
     sp = np.asarray(state.species, np.int64)
     if x.ndim != 2 or x.shape[1] != 3 or len(x) == 0:
         raise GransegError("initial state has no spheres (x must be (N, 3)); fix: build it with "
-                           "granseg.initial.make_initial_state(case, window_scene(case))")
+                           "granseg.initial.make_initial_state(case, scene)")
     if sp.min() < 0 or sp.max() > 1:
         raise GransegError("initial state: species must be 0 (A) or 1 (B)")
-    bad = (x[:, 1] <= 0) | (x[:, 1] >= scene.Y) | (np.abs(x[:, 2]) + r > 0.5 * scene.Z + 1e-9)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise GransegError(f"initial state: sphere {i} at {x[i].tolist()} m is outside the window gap "
-                           "(0 < y < Y, |z| + r <= Z/2); fix: make_initial_state(case, window_scene(case))")
     expect_r = np.array([s.radius for s in case.species])[sp]
     if not np.allclose(r, expect_r, rtol=1e-9):
         raise GransegError("initial state: sphere radii do not match the case's species radii; fix: make the "
@@ -155,10 +148,22 @@ def window_arrays(case, scene, state):
     dens = np.array([s.density for s in case.species])[sp]
     mass = dens * 4.0 / 3.0 * math.pi * r ** 3
     pair, wall = impact_tables(case)
+    return dict(x=x, v=np.asarray(state.v, float), omega=np.asarray(state.omega, float), radius=r, mass=mass,
+                species=sp, id=np.asarray(state.id, np.int64), pair_impact=pair, wall_impact=wall)
+
+
+def window_arrays(case, scene, state):
+    """`sphere_arrays` of a state in a WindowScene, checked to lie in the gap, and the keyword arguments of
+    reference_dem.Window (lengths [m], U [m/s]). Returns (arrays, geometry)."""
+    arrays = sphere_arrays(case, state)
+    x, r = arrays["x"], arrays["radius"]
+    bad = (x[:, 1] <= 0) | (x[:, 1] >= scene.Y) | (np.abs(x[:, 2]) + r > 0.5 * scene.Z + 1e-9)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise GransegError(f"initial state: sphere {i} at {x[i].tolist()} m is outside the window gap "
+                           "(0 < y < Y, |z| + r <= Z/2); fix: make_initial_state(case, window_scene(case))")
     x0_c = _regular_phase(scene.chain_x0, scene.chain_pitch, scene.Lx, "chain")
     x0_s = _regular_phase(scene.stationary_x, scene.stationary_pitch, scene.Lx, "stationary")
-    arrays = dict(x=x, v=np.asarray(state.v, float), omega=np.asarray(state.omega, float), radius=r, mass=mass,
-                  species=sp, id=np.asarray(state.id, np.int64), pair_impact=pair, wall_impact=wall)
     geom = dict(Lx=scene.Lx, Y=scene.Y, Z=scene.Z, d=scene.d, U=scene.U, chain_pitch=scene.chain_pitch,
                 stationary_pitch=scene.stationary_pitch, chain_x0=x0_c, stationary_x0=x0_s)
     return arrays, geom
@@ -223,8 +228,8 @@ class ReferenceEngine(Engine):
                                "fix: pip install -e . in the granseg checkout") from None
 
     def scene_hint(self, kind):
-        return ("the reference DEM simulates the periodic window only: use --scene window, or --engine liggghts "
-                "for the whole track")
+        return ("the reference DEM simulates the periodic window and the periodic box, not the whole track: use "
+                "--scene window, or --engine liggghts for the whole track")
 
     def estimate(self, case, scene, n_spheres, duration_s, knobs):
         """Frames, output bytes, memory and wall time of a run before it starts. Sizes measured on Test II (708
@@ -250,10 +255,20 @@ class ReferenceEngine(Engine):
 
     # ---- protocol (granseg.engines.base)
     def prepare_window(self, run, job):
-        """Map the case, window scene and initial state onto reference_dem arrays (input/reference_input.npz)."""
+        """The periodic window (reference_dem.Window): rods, side walls, moving chain."""
+        a, geom = window_arrays(job.case, job.scene, job.state)
+        geom["side_walls"] = bool(job.knobs["side_walls"])
+        return self._write_input(run, job, a, "Window", geom, U=float(geom["U"]))
+
+    def prepare_box(self, run, job):
+        """The fully periodic box (reference_dem.Box): no walls, no shear; only the pair impacts act."""
+        b = job.scene
+        return self._write_input(run, job, sphere_arrays(job.case, job.state), "Box",
+                                 dict(Lx=b.Lx, Ly=b.Ly, Lz=b.Lz), U=0.0)
+
+    def _write_input(self, run, job, a, boundary, geometry, U):
+        """Write the arrays and frame times (input/reference_input.npz); returns the ReferenceInput."""
         case, k = job.case, job.knobs
-        a, geom = window_arrays(case, job.scene, job.state)
-        geom["side_walls"] = bool(k["side_walls"])
         interval = _frame_interval(k, case.time_scale)
         duration_s = on_grid(job.duration_s, interval)
         times = output_times(duration_s, interval)
@@ -261,8 +276,8 @@ class ReferenceEngine(Engine):
         np.savez(path, output_times=times, **a)
         return ReferenceInput(input=str(path), duration_s=duration_s, output_interval_s=interval,
                               n_frames=len(times), n_spheres=len(a["x"]), pair_impact=a["pair_impact"].tolist(),
-                              wall_impact=a["wall_impact"].tolist(), wall_order=list(CASE_WALL_KEYS), knobs=dict(k),
-                              time_scale=case.time_scale, boundary="Window", geometry=geom, U=float(geom["U"]))
+                              wall_impact=a["wall_impact"].tolist(), wall_order=list(WALL_KEYS), knobs=dict(k),
+                              time_scale=case.time_scale, boundary=boundary, geometry=geometry, U=U)
 
     def execute(self, run, inp, progress=True):
         """Run the simulation in-process; frames (and VTK) are written as the run goes, and the kernel's statistics
@@ -454,9 +469,9 @@ class ReferenceEngine(Engine):
                 n, t_hat = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
                 gv = res.v[0] - res.v[1] - np.cross(sa.radius * res.omega[0] + sb.radius * res.omega[1], n)
             else:
-                if b not in CASE_WALL_KEYS:
+                if b not in WALL_KEYS:
                     raise GransegError(f"reference impact: body '{b}' is not a species or one of "
-                                       f"{list(CASE_WALL_KEYS)}; fix: use a body key of granseg.cases.BODY_KEYS")
+                                       f"{list(WALL_KEYS)}; fix: use a body key of granseg.cases.BODY_KEYS")
                 u_wall = np.zeros(3)
                 if b == "bumps":      # above a stationary rod axis, approach along -y, tangential along z
                     n, t_hat = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])

@@ -24,6 +24,7 @@ class BoxScene(Scene):
     kind = "box"
     U = 0.0
     caption = "fully periodic box, no walls"
+    view = "seen from +z, +x to the right"
 
     def __post_init__(self):
         for name in ("Lx", "Ly", "Lz"):

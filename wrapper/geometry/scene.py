@@ -87,6 +87,8 @@ class Scene:
     moving_pieces = ()
     #: one-line description shown under pictures
     caption = ""
+    #: where pictures look from (the camera looks towards -z)
+    view = "seen through the glass wall z = +Z/2, +x to the right"
     #: default picture width [px]
     picture_width = 1200
     _kinds = {}
