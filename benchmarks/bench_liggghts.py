@@ -27,7 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from granseg.cases import load_case          # noqa: E402
 from granseg.runner import run                # noqa: E402
-from granseg.engines.liggghts import liggghts_version   # noqa: E402
+from granseg.engines import get_engine     # noqa: E402
+from granseg.engines.liggghts_io import liggghts_version   # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "liggghts_window.json"
 RESULTS_IMPACTS = Path(__file__).resolve().parent / "results" / "liggghts_impacts.json"
@@ -37,7 +38,7 @@ CHART_FRACTIONS = (0.05, 0.1, 0.25, 0.4, 0.6, 0.8, 0.9, 1.0, 1.1, 1.25, 1.5, 2.0
 
 def bench_impacts(cases, out):
     """Real LIGGGHTS impacts over CHART_FRACTIONS x psi_c for every pair; deviation from Walton by regime."""
-    from granseg.contact import psi1_crossover
+    from granseg.walton import psi1_crossover
     from granseg.engines.liggghts import run_impacts
     rec = dict(benchmark="LIGGGHTS single impacts against Walton's model", liggghts=liggghts_version(),
                fractions=list(CHART_FRACTIONS), cases={})
@@ -84,7 +85,7 @@ def bench_one(case, ranks, chain, t_dagger, workdir):
                particle_steps_per_s=st["particle_steps_per_s"],
                simulated_s_per_wall_hour=st["steps"] * st["dt"] / st["loop_time_s"] * 3600.0,
                mean_vx_over_U_end=float(f.v[:, 0].mean() / case.U),
-               processors=rd.record["liggghts"]["processors"], load_average_1min_before=load)
+               processors=get_engine("liggghts").input_of(rd).processors, load_average_1min_before=load)
     shutil.rmtree(out, ignore_errors=True)
     return row
 

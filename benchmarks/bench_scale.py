@@ -81,8 +81,8 @@ def track_ranks(args):
     from granseg.bench.calibrate import write_csv
     from granseg.bench.scale import track_rank_point
     from granseg.cases import load_case
-    from granseg.contact import hooke_parameters
-    from granseg.engines.liggghts import liggghts_version
+    from granseg.engines.hooke import hooke_parameters
+    from granseg.engines.liggghts_io import liggghts_version
     from granseg.geometry import track_scene
     from granseg.initial import make_initial_state
     case = load_case(args.case)

@@ -33,9 +33,10 @@ from pathlib import Path
 import numpy as np
 
 from granseg.cases import load_case
-from granseg.contact import hooke_parameters
+from granseg.engines.hooke import hooke_parameters
 from granseg.engines import liggghts_track as lt
-from granseg.engines.liggghts import liggghts_version, run_liggghts
+from granseg.engines.liggghts_io import liggghts_version, read_dump, run_liggghts
+from granseg.geometry.chain import chain_loop, sphere_column_ridge
 from granseg.geometry import track_scene
 from granseg.initial import make_initial_state
 
@@ -49,7 +50,7 @@ def _cpu_children():
 
 def run_design(case, scene, state, params, design, spacing, pitches, np_ranks, work):
     """Render and run one design; returns a dict of cost and geometric-error figures."""
-    loop = lt.chain_loop(case, scene)
+    loop = chain_loop(case, scene)
     knobs = {"chain": design, "sphere_spacing": spacing, "duration_s": pitches * loop.tau, "vtk": False,
              "output_interval": loop.tau, "chain_dump_interval": 0.25 * loop.tau}
     if np_ranks > 1:
@@ -81,7 +82,7 @@ def run_design(case, scene, state, params, design, spacing, pitches, np_ranks, w
             geo.append({"t_over_tau": t / loop.tau, "max_um": 1e6 * float(e.max()), "rms_um": 1e6 * float(
                 np.sqrt(np.mean(e ** 2))), "rods_off_1um": int((e > 1e-6).sum()),
                 "max_non_junction_um": 1e6 * float(np.sort(e)[-5]) if len(e) > 4 else 0.0})
-        h, tilt = lt.sphere_column_ridge(scene.d, info_spacing(info, scene), min(s.radius for s in case.species))
+        h, tilt = sphere_column_ridge(scene.d, info_spacing(info, scene), min(s.radius for s in case.species))
         res.update(ridge_um=1e6 * h, ridge_tilt_rad=tilt, sphere_dz_m=info_spacing(info, scene))
     elif design == "sections":
         per_rod = 2 * 8
@@ -94,7 +95,7 @@ def run_design(case, scene, state, params, design, spacing, pitches, np_ranks, w
     res["geometry"] = geo
     # no grain lost: the last grain dump holds every id
     last = sorted(Path(info["dump_dir"]).glob("grains_*.dump"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
-    step, cols = lt.read_dump(last[-1])
+    step, cols = read_dump(last[-1])
     res["grains_at_end"] = int(len(cols["id"]))
     res["grains_lost"] = info["n_grains"] - res["grains_at_end"]
     return res
@@ -124,7 +125,7 @@ def main(argv=None):
     nu = tuple(float(v) for v in a.nu.split(",")) if a.nu else None
     state = make_initial_state(case, scene, seed=10007, nu=nu)
     params = hooke_parameters(case, {"steps_per_contact": a.steps_per_contact} if a.steps_per_contact else None)
-    loop = lt.chain_loop(case, scene)
+    loop = chain_loop(case, scene)
     work = Path(a.work)
     work.mkdir(parents=True, exist_ok=True)
     runs = []

@@ -73,7 +73,8 @@ def main(argv=None):
 
 def impacts(out):
     """Single impacts of every pair of both paper cases; prints e and beta against Walton's targets."""
-    from granseg import contact
+    from granseg import walton
+    from granseg.cases import BODY_KEYS
     from granseg.engines.yade import calibrate_rod_pairs, run_impacts
     fractions = (0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.5, 3.0)
     rows = []
@@ -81,19 +82,19 @@ def impacts(out):
         case = load_case(name)
         specs = []
         for s in ("A", "B"):
-            for t in contact.TYPE_KEYS:
+            for t in BODY_KEYS:
                 imp = case.impact(s, t)
                 for f in fractions:
                     specs.append(dict(sphere=s, target=t, box=True,
-                                      psi1=f * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)))
+                                      psi1=f * walton.psi1_crossover(imp.e, imp.mu_f, imp.beta0)))
         with tempfile.TemporaryDirectory() as tmp:
             offsets, _ = calibrate_rod_pairs(case, {}, Path(tmp) / "rods")   # as write_input does before a run
             res = run_impacts(case, specs, tmp, rod_offsets=offsets)
         for spec, r in zip(specs, res):
             imp = case.impact(spec["sphere"], spec["target"])
-            beta_w = float(contact.walton_beta(r["psi1"], imp.e, imp.mu_f, imp.beta0))
+            beta_w = float(walton.walton_beta(r["psi1"], imp.e, imp.mu_f, imp.beta0))
             rows.append({"case": name, "sphere": spec["sphere"], "target": spec["target"], "psi1": r["psi1"],
-                         "psi1_over_crossover": r["psi1"] / contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0),
+                         "psi1_over_crossover": r["psi1"] / walton.psi1_crossover(imp.e, imp.mu_f, imp.beta0),
                          "e": r["e"], "e_target": imp.e, "beta": r["beta"], "beta_walton": beta_w,
                          "contacts": r["max_contacts"]})
     stick = [r for r in rows if r["psi1_over_crossover"] <= 0.31]

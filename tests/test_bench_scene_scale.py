@@ -20,7 +20,7 @@ def test_parse_loop_times_reads_every_run():
 @pytest.fixture(scope="module")
 def track_setup():
     from granseg.cases import load_case
-    from granseg.contact import hooke_parameters
+    from granseg.engines.hooke import hooke_parameters
     from granseg.geometry import track_scene
     from granseg.initial import make_initial_state
     case = load_case("test-II")
@@ -59,7 +59,7 @@ def test_window_vs_track_compares_a_track_run_with_the_windows(tmp_path, capsys)
     from granseg.bench.scene import format_window_vs_track, window_vs_track, write_window_vs_track
     from granseg.cli import main
     from granseg.cases import load_case
-    from granseg.engines.liggghts_track import chain_loop
+    from granseg.geometry.chain import chain_loop
     from granseg.geometry import track_scene
     from granseg.initial import make_initial_state
     from granseg.runner import run

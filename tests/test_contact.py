@@ -1,14 +1,15 @@
-"""granseg.contact: Walton's model (the target) and the hooke/stiffness parameters derived from it."""
+"""granseg.walton (Walton's model, the target) and granseg.engines.hooke (the hooke/stiffness parameters derived
+from it)."""
 import math
 
 import numpy as np
 import pytest
 
 from granseg.cases import load_case
-from granseg.contact import (N_TYPES, TYPE_KEYS, calibrate_pair, contact_time, damping_ratio, gamman_from_e,
-                             hooke_parameters, kn_for_contact_time, kn_for_overlap, max_overlap_factor, pair_table,
-                             psi1_crossover, simulate_hooke_impact, sticking_beta, walton_beta, walton_psi2,
-                             zeta_t_for_beta)
+from granseg.engines.hooke import (N_TYPES, TYPE_KEYS, calibrate_pair, contact_time, damping_ratio, gamman_from_e,
+                                   hooke_parameters, kn_for_contact_time, kn_for_overlap, max_overlap_factor,
+                                   simulate_hooke_impact, sticking_beta, zeta_t_for_beta)
+from granseg.walton import pair_table, psi1_crossover, walton_beta, walton_psi2
 from granseg.errors import GransegError
 
 

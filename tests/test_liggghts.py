@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from granseg.cases import load_case
-from granseg.contact import hooke_parameters
+from granseg.engines.hooke import hooke_parameters
 from granseg.engines import get_engine
-from granseg.engines.liggghts import (diagnose_output, mpi_command, processors_grid, read_dump, run_liggghts)
+from granseg.engines.liggghts_io import diagnose_output, mpi_command, processors_grid, read_dump, run_liggghts
 from granseg.errors import EngineError, EngineNotFound, GransegError
 
 
@@ -47,8 +47,8 @@ def test_deck_contains_the_case_numbers(case, tmp_path):
     # every pair's derived numbers are recorded in comments
     for pe in p.pairs:
         assert f"{pe.a}-{pe.b}: e={pe.impact.e:g}" in text
-    rec = rd.record["liggghts"]
-    assert rec["dt"] == p.dt and rec["contact"]["kn"][0][0] == pytest.approx(p.kn[0, 0])
+    rec = get_engine("liggghts").input_of(rd)
+    assert rec.dt == p.dt and rec.contact["kn"][0][0] == pytest.approx(p.kn[0, 0])
 
 
 def test_residual_acceleration_knob(case, tmp_path):
@@ -159,7 +159,7 @@ def test_chain_mesh_really_moves(case, window_run):
     rd = window_run
     files = sorted(rd.vtk_dir.glob("liggghts_meshes_*.vtk"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
     assert len(files) == 3
-    lx, dt = rd.scene["Lx"], rd.record["liggghts"]["dt"]
+    lx, dt = rd.scene["Lx"], get_engine("liggghts").input_of(rd).dt
     x0 = np.array(rd.scene["chain_x0"])
     for f in (files[0], files[-1]):
         t = int(re.findall(r"\d+", f.name)[-1]) * dt

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from granseg.cases import load_case
-from granseg.contact import TYPE_KEYS
+from granseg.engines.hooke import TYPE_KEYS
 from granseg.engines.liggghts import run_impacts
 
 pytestmark = pytest.mark.liggghts
@@ -68,7 +68,7 @@ def test_replay_matches_liggghts_impact_by_impact(impacts):
     incidence; for curved contacts (spheres, rods) the contact normal turns by about v_t tc / (r1 + r2), which the
     1-D replay ignores, so those are compared nearly head-on only."""
     import math
-    from granseg.contact import simulate_hooke_impact
+    from granseg.engines.hooke import simulate_hooke_impact
     case, res, params = impacts
     for r in res:
         if r["b"] not in ("camera_side", "far_side") and r["psi1"] > 0.05:
@@ -127,8 +127,9 @@ def test_grazing_impact_touches_on_the_line_of_centres(b, tmp_path):
     first touches with the contact normal along +y and the incidence is the requested one. (Started on the line
     of centres it touched ~0.04 rad off-normal on a sphere or rod, psi1 ~ 6.) Pairs with B alone also exercise the
     resting type-1 filler sphere the deck then needs, which must touch nothing (on the plane LIGGGHTS segfaulted)."""
-    from granseg.contact import hooke_parameters
-    from granseg.engines.liggghts import read_dump_series, render_impact_deck, run_liggghts
+    from granseg.engines.hooke import hooke_parameters
+    from granseg.engines.liggghts import render_impact_deck
+    from granseg.engines.liggghts_io import read_dump_series, run_liggghts
     case = load_case("test-II")
     params = hooke_parameters(case)
     psi1 = 10.0

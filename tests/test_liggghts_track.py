@@ -12,10 +12,12 @@ import numpy as np
 import pytest
 
 from granseg.cases import load_case
-from granseg.contact import hooke_parameters
+from granseg.engines.hooke import hooke_parameters
 from granseg.errors import GransegError
 from granseg.geometry import track_scene
-from granseg.engines import liggghts_track as lt
+from granseg.engines import get_engine, liggghts_track as lt
+from granseg.engines.liggghts_io import read_dump
+from granseg.geometry.chain import base_reachable, chain_loop, sphere_column_ridge
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +32,7 @@ def scene(case):
 
 @pytest.fixture(scope="module")
 def loop(case, scene):
-    return lt.chain_loop(case, scene)
+    return chain_loop(case, scene)
 
 
 # ---------------------------------------------------------------- bookkeeping (no engine)
@@ -66,14 +68,14 @@ def test_sphere_column_ridge_matches_measured_values():
     # engine_facts.md: spacing d/2, d/4, d/8 -> ridge 102, 25, 6 um and normal tilt 0.27, 0.13, 0.065 (r = 1.6 mm)
     d, r = 3.2e-3, 1.6e-3
     for f, h, tilt in ((0.5, 102e-6, 0.25), (0.25, 25e-6, 0.125), (0.125, 6.3e-6, 0.0625)):
-        hh, tt = lt.sphere_column_ridge(d, f * d, r)
+        hh, tt = sphere_column_ridge(d, f * d, r)
         assert hh == pytest.approx(h, rel=0.03) and tt == pytest.approx(tilt, rel=0.05)
 
 
 def test_base_reachable_rule():
-    assert not lt.base_reachable(3.2e-3, 0.0, 1.59e-3)
-    assert not lt.base_reachable(3.2e-3, 1.6e-3, 1.59e-3)    # the widest spacing of the paper
-    assert lt.base_reachable(3.2e-3, 3.2e-3, 1.59e-3)
+    assert not base_reachable(3.2e-3, 0.0, 1.59e-3)
+    assert not base_reachable(3.2e-3, 1.6e-3, 1.59e-3)    # the widest spacing of the paper
+    assert base_reachable(3.2e-3, 3.2e-3, 1.59e-3)
 
 
 @pytest.mark.parametrize("knob,value", [("chain", "links"), ("sphere_spacing", 0.9), ("sphere_spacing", 0),
@@ -131,7 +133,7 @@ def test_render_rejects_window_scene(case, small_state, tmp_path):
 
 # ---------------------------------------------------------------- real LIGGGHTS runs
 def _run(case, scene, state, knobs, out):
-    from granseg.engines.liggghts import run_liggghts
+    from granseg.engines.liggghts_io import run_liggghts
     deck = lt.render_track_deck(case, scene, state, None, knobs, out / "input")
     run_liggghts(deck, out / "input", out / "screen.txt", out / "log.lammps")
     return lt.track_deck_info(out / "input")
@@ -140,7 +142,7 @@ def _run(case, scene, state, knobs, out):
 def _check_no_grain_lost(info, n):
     from pathlib import Path
     dumps = sorted(Path(info["dump_dir"]).glob("grains_*.dump"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
-    step, cols = lt.read_dump(dumps[-1])
+    step, cols = read_dump(dumps[-1])
     assert step == info["steps_per_pitch"] * info["n_cycles"]
     assert np.array_equal(cols["id"].astype(int), np.arange(1, n + 1))
 
@@ -211,7 +213,7 @@ def test_track_run_through_the_runner(case, scene, loop, small_state, tmp_path):
     from granseg.geometry.track import spine_distance
     rho, _ = spine_distance(f.x[:, :2], scene.L)
     assert rho.min() > loop.Rc and rho.max() < loop.Rc + scene.Y
-    assert rd.record["liggghts"]["track"]["chain"] == "spheres"
+    assert get_engine("liggghts").input_of(rd).track["chain"] == "spheres"
 
 
 def _grains_in_valleys(case, loop, heights=2.85e-3):
@@ -246,7 +248,7 @@ def test_moving_rods_carry_grains_along_the_loop(case, scene, loop, design, tmp_
     info = _run(case, scene, state, knobs, tmp_path)
     from pathlib import Path
     last = max(Path(info["dump_dir"]).glob("grains_*.dump"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
-    step, cols = lt.read_dump(last)
+    step, cols = read_dump(last)
     assert step == 2 * info["steps_per_pitch"] and len(cols["id"]) == 3
     v = np.column_stack([cols["vx"], cols["vy"]])
     along = np.sum(v * dirs, axis=1)
@@ -294,20 +296,20 @@ def test_granseg_extend_continues_a_track_run_at_its_pitch_cycle(case, scene, lo
     assert main(["extend", str(rd.path), "--duration", str(2.5 * t1)]) == 0
     rd = RunDir.open(rd.path)
     assert rd.record["status"] == "complete" and rd.record["t_dagger"] == pytest.approx(2.5 * t1)
-    info = rd.record["liggghts"]
-    spp = info["track"]["steps_per_pitch"]
-    assert info["track"]["start_cycle"] == 1 and info["track"]["n_cycles"] == 2
-    assert info["start_step"] == spp and info["end_step"] == 3 * spp and rd.record["stats"]["steps"] == 3 * spp
+    info = get_engine("liggghts").input_of(rd)
+    spp = info.track["steps_per_pitch"]
+    assert info.track["start_cycle"] == 1 and info.track["n_cycles"] == 2
+    assert info.start_step == spp and info.end_step == 3 * spp and rd.record["stats"]["steps"] == 3 * spp
     assert np.allclose(rd.times, loop.tau * np.arange(4), rtol=1e-9)
     # chain phase: every dumped rod of both runs (one dump folder) is where the movers put it at its absolute time
-    snaps = lt.chain_snapshots(Path(info["workdir"]))
+    snaps = lt.chain_snapshots(Path(info.workdir))
     assert [round(t / loop.tau, 3) for t, _ in snaps] == [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
     for t, xy in snaps:
         ref = loop.positions(t) if round(t / loop.tau, 6) == 1.0 else loop.driven_positions(t)
         assert np.abs(xy - ref).max() < 1e-6, t
     # the continuation starts from the grains as the first run left them (its dump at step spp re-writes them)
-    dump = next(p for p in Path(info["dump_dir"]).glob("grains_*.dump") if lt.read_dump(p)[0] == spp)
-    _, cols = lt.read_dump(dump)
+    dump = next(p for p in Path(info.dump_dir).glob("grains_*.dump") if read_dump(p)[0] == spp)
+    _, cols = read_dump(dump)
     assert np.allclose(np.column_stack([cols["x"], cols["y"], cols["z"]]), x_stop, rtol=0, atol=1e-9)
     f = rd.frame(rd.n_frames - 1)
     assert len(f.x) == small_state.n and np.array_equal(np.sort(f.id), np.arange(small_state.n))

@@ -7,7 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from granseg import contact
+from granseg import walton
+from granseg.cases import BODY_KEYS
 from granseg.cases import load_case
 from granseg.errors import EngineError, EngineNotFound, GransegError
 from granseg.engines import get_engine
@@ -27,7 +28,7 @@ def test_replica_settings_hit_targets_and_compensate_wall_mass():
         e, beta, dur = replica_impact(kn, cn, ks, cs, p.meff, p.mu, p.psi_cal, dt)
         assert e == pytest.approx(p.e, abs=1e-6)
         assert beta == pytest.approx(p.beta0_used, abs=1e-6)
-        if p.b in contact.WALL_KEYS:
+        if p.b in walton.WALL_KEYS:
             # YADE sees half the real mass against a wall: the real contact lasts about sqrt(2) times the setting
             assert dur / p.tc == pytest.approx(math.sqrt(2), rel=0.05)
             assert p.en < p.e       # restitution setting pre-compensated downwards
@@ -51,7 +52,7 @@ def _impacts(case, fractions):
         for t in TARGETS:
             imp = case.impact(s, t)
             for f in fractions:
-                out.append(dict(sphere=s, target=t, psi1=f * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0),
+                out.append(dict(sphere=s, target=t, psi1=f * walton.psi1_crossover(imp.e, imp.mu_f, imp.beta0),
                                 box=True))
     return out
 
@@ -62,11 +63,11 @@ def test_single_impacts_reproduce_walton(name, tmp_path):
     """Real YADE impacts on spheres and flat walls: e within 1 % and sticking-regime beta within 0.03, each impact
     touching exactly one body."""
     case = load_case(name)
-    specs = [s for s in _impacts(case, (0.1, 0.3)) if s["target"] not in contact.ROD_KEYS]
+    specs = [s for s in _impacts(case, (0.1, 0.3)) if s["target"] not in walton.ROD_KEYS]
     res = run_impacts(case, specs, tmp_path)
     bad = []
     for r in res:
-        target = r.get("other") or contact.TYPE_KEYS[r["mat"]]
+        target = r.get("other") or BODY_KEYS[r["mat"]]
         imp = case.impact(r["sphere"], target)
         if abs(r["e"] - imp.e) > 0.01 * imp.e or abs(r["beta"] - imp.beta0) > 0.03 or r["max_contacts"] != 1:
             bad.append((r["sphere"], target, round(r["psi1"], 3), r["e"], imp.e, r["beta"], imp.beta0,
@@ -81,12 +82,12 @@ def test_rod_impacts_after_calibration(name, tmp_path):
     and beta within 0.03; single impacts scatter (two facets touched at once) but stay within 6 % / 0.08."""
     case = load_case(name)
     offsets, history = calibrate_rod_pairs(case, {}, tmp_path / "cal")
-    assert set(offsets) == {(a, b) for a in ("A", "B") for b in contact.ROD_KEYS}
+    assert set(offsets) == {(a, b) for a in ("A", "B") for b in walton.ROD_KEYS}
     res = run_impacts(case, rod_impact_set(case), tmp_path / "check", rod_offsets=offsets)
     for a in ("A", "B"):
-        for b in contact.ROD_KEYS:
+        for b in walton.ROD_KEYS:
             imp = case.impact(a, b)
-            sel = [r for r in res if r["sphere"] == a and contact.TYPE_KEYS[r["mat"]] == b]
+            sel = [r for r in res if r["sphere"] == a and BODY_KEYS[r["mat"]] == b]
             e = np.array([r["e"] for r in sel])
             beta = np.array([r["beta"] for r in sel])
             assert abs(e.mean() - imp.e) < 0.01 * imp.e, (a, b, e.mean())
@@ -112,9 +113,9 @@ def test_sliding_impact_follows_coulomb(tmp_path):
     """Far into the sliding regime beta follows Walton's sliding branch -1 + (7/2) mu (1 + e) / psi1."""
     case = load_case("test-II")
     imp = case.impact("A", "A")
-    psi1 = 3.0 * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)
+    psi1 = 3.0 * walton.psi1_crossover(imp.e, imp.mu_f, imp.beta0)
     (r,) = run_impacts(case, [dict(sphere="A", target="A", psi1=psi1)], tmp_path)
-    assert r["beta"] == pytest.approx(float(contact.walton_beta(psi1, imp.e, imp.mu_f, imp.beta0)), abs=0.03)
+    assert r["beta"] == pytest.approx(float(walton.walton_beta(psi1, imp.e, imp.mu_f, imp.beta0)), abs=0.03)
 
 
 @pytest.mark.yade
@@ -154,7 +155,7 @@ def test_panel_junction_disturbs_only_a_thin_band(tmp_path):
     r = case.species[0].radius
     band = math.sqrt(2.0 * r * p.max_overlap)
     imp = case.impact("A", "camera_side")
-    psi = 0.3 * contact.psi1_crossover(imp.e, imp.mu_f, imp.beta0)
+    psi = 0.3 * walton.psi1_crossover(imp.e, imp.mu_f, imp.beta0)
     res = run_impacts(case, [dict(sphere="A", target="camera_side", psi1=psi, box=True, edge_offset=o)
                              for o in (0.0, 1.5 * band)], tmp_path)
     assert res[0]["max_contacts"] == 2 and res[0]["e"] < imp.e - 0.02
@@ -193,7 +194,7 @@ def test_deck_renders_script_with_rod_correction(tmp_path, monkeypatch):
     assert deck.name == "window.py" and deck.exists()
     compile(deck.read_text(), str(deck), "exec")          # valid Python for YADE's interpreter
     rec = json.loads((rd.input_dir / "contacts.json").read_text())
-    assert set(rec["rod_offsets"]) == {f"{a}-{b}" for a in "AB" for b in contact.ROD_KEYS}
+    assert set(rec["rod_offsets"]) == {f"{a}-{b}" for a in "AB" for b in walton.ROD_KEYS}
     final = rec["rod_calibration_history"][-1]
     assert abs(final["A-bumps"][0] - 0.97) < 0.01 * 0.97
     assert (rd.input_dir / "spheres.npy").exists() and (rd.input_dir / "initial.npz").exists()

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .engines import get_engine
+from .engines.base import Engine, Job
 from .errors import GransegError
 from .outdir import check_claim
 from .rundir import RunDir
@@ -121,9 +122,12 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
     rd.update(run_key=key, initial_digest=state_digest(state), estimate=pre.estimate)
     with _recorded(rd, "wall_time_s"):
         state.save(rd.input_dir / "initial.npz")
-        eng.write_input(rd, case, scene, state, duration_s, knobs)
-        eng.execute(rd, progress=progress)
-        eng.read_results(rd)
+        if hasattr(eng, "write_input"):   # LEAD: drop this branch at the merge (engcore's adapters use calculate)
+            eng.write_input(rd, case, scene, state, duration_s, knobs)
+            eng.execute(rd, progress=progress)
+            eng.read_results(rd)
+        else:
+            eng.calculate(rd, Job(case, scene, state, duration_s, knobs), progress=progress)
     return rd
 
 
@@ -229,7 +233,8 @@ def extend(rd, t_dagger, progress=True, command=None):
     """
     from .engines.settings import check_duration
     eng = get_engine(rd.record.get("engine", ""))
-    if not hasattr(eng, "extend"):
+    # LEAD: `hasattr(eng, "extend")` is for adapters not yet on the protocol; drop it at the merge
+    if type(eng).prepare_extension is Engine.prepare_extension and not hasattr(eng, "extend"):
         raise GransegError(f"engine '{eng.name}' cannot continue runs; fix: start a new run with the longer "
                            "--duration (engines that can: liggghts, reference)")
     t_dagger = check_duration(t_dagger)
@@ -246,7 +251,10 @@ def extend(rd, t_dagger, progress=True, command=None):
     eng.check_available()
     rd.begin_segment(command, t_dagger, resumed_from=status)
     with _recorded(rd, "extend_wall_s"):
-        eng.extend(rd, t_dagger, progress=progress)
+        if hasattr(eng, "extend"):   # LEAD: drop this branch at the merge
+            eng.extend(rd, t_dagger, progress=progress)
+        else:
+            eng.continue_run(rd, t_dagger, progress=progress)
     return rd
 
 

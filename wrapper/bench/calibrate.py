@@ -3,7 +3,7 @@
 Each engine's own single-impact machinery is used (no second copy of any deck or contact tuning):
 
 * liggghts  `granseg.engines.liggghts.run_impacts` (real LIGGGHTS runs of hooke/stiffness contacts calibrated by
-            `granseg.contact.hooke_parameters`), incidences given as absolute psi_1;
+            `granseg.engines.hooke.hooke_parameters`), incidences given as absolute psi_1;
 * yade      `granseg.engines.yade.run_impacts` (one real YADE process; flat walls as the window's Box panels,
             rods as the window's cylinders);
 * reference `reference_dem.simulate` with one or two spheres: sphere-sphere in a periodic Box, sphere-wall and
@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..contact import pair_table, psi1_crossover, walton_psi2
+from ..walton import pair_table, psi1_crossover, walton_psi2
 from ..errors import GransegError
 
 __all__ = ["DEFAULT_FRACTIONS", "ENGINES", "impact_sweep", "evaluate", "calibrate", "write_csv", "plot_case",

@@ -99,9 +99,10 @@ def track_rank_point(case, scene, state, params, np_ranks, out, warmup_steps=50,
     """
     from pathlib import Path
     from ..engines import liggghts_track as lt
-    from ..engines.liggghts import processors_grid, run_liggghts
+    from ..engines.liggghts_io import processors_grid, run_liggghts
+    from ..geometry.chain import chain_loop
     out = Path(out)
-    loop = lt.chain_loop(case, scene)
+    loop = chain_loop(case, scene)
     knobs = {"duration_s": loop.tau, "vtk": False, "output_interval": loop.tau, "chain_dump_interval": loop.tau,
              "dump_dir": str(out / "dump")}
     if np_ranks > 1:

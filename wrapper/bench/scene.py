@@ -49,7 +49,7 @@ def rms_z(cmp):
 def track_window_variants(case, duration, contacts, n_frames, n_periods=4, seed=12345, seed2=777):
     """The window runs compared with a track run: list of (label, engine, knobs, seed, work-folder name).
 
-    contacts: the track's contact knobs (granseg.contact.DEFAULT_KNOBS keys); n_frames: LIGGGHTS window frames
+    contacts: the track's contact knobs (granseg.engines.hooke.CONTACT_SETTINGS); n_frames: LIGGGHTS window frames
     over `duration` [t-dagger]. The reference runs use the knobs and folder names of bench_scene's window-length
     and side-wall benchmarks, so their t-dagger 250 runs are reused."""
     from .metrics import output_knobs
@@ -86,7 +86,8 @@ def window_vs_track(track_path, work_dir, n_periods=4, t_from=None, n_slices=12,
     """
     from ..analysis.compare import compare_profiles
     from ..analysis.run import open_run, run_profiles
-    from ..contact import DEFAULT_KNOBS as CONTACT_KNOBS
+    from ..engines.hooke import CONTACT_SCHEMA
+    CONTACT_KNOBS = CONTACT_SCHEMA.defaults()
     from ..errors import GransegError
     from ..runner import run
     from .metrics import run_contact_stats
@@ -162,7 +163,8 @@ def _with_window_fractions(case, nu_A, nu_B):
 
 def plot_window_vs_track(result, path):
     """Fig 6-style overlay of the track and the two first window runs of a window_vs_track result (PNG)."""
-    from ..contact import DEFAULT_KNOBS as CONTACT_KNOBS
+    from ..engines.hooke import CONTACT_SCHEMA
+    CONTACT_KNOBS = CONTACT_SCHEMA.defaults()
     from ..figures import plot_compare
     changed = {k: v for k, v in result["contacts"].items() if v != CONTACT_KNOBS[k]}
     legend = (("track", {"engine": "liggghts", **changed}), ("window liggghts, track contacts", changed),

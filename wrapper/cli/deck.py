@@ -1,19 +1,22 @@
 """`granseg deck CASE --engine liggghts --scene window|track --out DIR`: render an engine's input without running it;
 `granseg extend RUN_DIR --duration TDAGGER`: continue a run from its last restart file to a longer duration.
 
-`deck` dispatches by engine through the adapter protocol (`engine.write_input`), so every engine that implements
-it (LIGGGHTS, YADE, ...) gets the command for free. DIR becomes a run directory whose record says it was only
+`deck` runs the runner's checks (`granseg.runner.preflight`) and the adapter's `prepare` (the first step of
+`Engine.calculate`), so every engine with a `prepare_<scene>` method (LIGGGHTS, YADE, ...) gets the command for
+free. DIR becomes a run directory whose record says it was only
 rendered; `input/` holds the deck, data file, meshes and initial.npz. `extend` works for engines whose adapter
-has `extend(run, t_dagger)`: LIGGGHTS window runs (from restart/window_<step>.restart) and track runs (from
+has `prepare_extension`: LIGGGHTS window runs (from restart/window_<step>.restart) and track runs (from
 dump/track_<step>.restart, resuming the chain at that pitch cycle; the deck goes to input/continue_<step>/), and
 reference DEM runs (from the last frame, which holds the whole state). Killed, failed and interrupted runs continue
 from their last complete state; each extension is a segment of the run's history.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 from ..cases import load_case
-from ..engines import engine_names, get_engine
-from ..errors import GransegError
+from ..engines import engine_names
+from ..outdir import check_claim
 from ._common import add_case_argument, parse_knobs
 
 
@@ -40,25 +43,26 @@ def register(sub):
 
 def render_deck(case, engine, scene_kind, out, t_dagger=None, knobs=None, seed=12345, n_periods=None,
                 overwrite=False):
-    """Render `engine`'s input for `case` into the run directory `out` without running; returns (RunDir, deck)."""
+    """Render `engine`'s input for `case` into the run directory `out` without running; returns (RunDir, deck path
+    or None). The run's own checks (granseg.runner.preflight) come first, except the core count: a deck may be
+    meant for a larger machine."""
+    from ..engines.base import Job
     from ..initial import make_initial_state
     from ..rundir import RunDir
-    from ..runner import build_scene
-    eng = get_engine(engine) if isinstance(engine, str) else engine
-    eng.check_scene(scene_kind)
-    knobs = eng.resolve_knobs(knobs)
-    from ..engines.settings import check_duration, check_seed
-    t_dagger = case.t_dagger if t_dagger is None else check_duration(t_dagger)
-    seed = check_seed(seed)
-    scene = build_scene(case, scene_kind, n_periods=n_periods)
-    state = make_initial_state(case, scene, seed=seed)
-    duration_s = t_dagger * case.time_scale
-    rd = RunDir.create(out, case=case, engine=eng.name, scene=scene, knobs=knobs, seed=seed,
-                       engine_version="", duration_s=duration_s, t_dagger=t_dagger, overwrite=overwrite)
+    from ..runner import preflight
+    pre = preflight(case, engine, scene_kind, t_dagger, knobs, seed, n_periods, progress=False, oversubscribe=True)
+    eng = pre.engine
+    check_claim(out, overwrite=overwrite, busy_file="record.json")
+    state = make_initial_state(case, pre.scene, seed=seed)
+    rd = RunDir.create(out, case=case, engine=eng.name, scene=pre.scene, knobs=pre.knobs, seed=seed,
+                       engine_version="", duration_s=pre.duration_s, t_dagger=pre.t_dagger, overwrite=overwrite,
+                       knobs_set=pre.knobs_set)
     state.save(rd.input_dir / "initial.npz")
-    deck = eng.write_input(rd, case, scene, state, duration_s, knobs)
+    inp = eng.prepare(rd, Job(case, pre.scene, state, pre.duration_s, pre.knobs))
+    eng.save_input(rd, inp)
     rd.update(message="rendered by `granseg deck`; not run")
-    return rd, deck
+    deck = getattr(inp, "deck", None)
+    return rd, Path(deck) if deck else None
 
 
 def _deck(args):

@@ -1,272 +1,49 @@
-"""LIGGGHTS adapter: renders Jinja decks (templates/liggghts), runs `liggghts`, parses its dumps into the run dir.
+"""LIGGGHTS adapter: the periodic window deck (this module), the full-track deck (granseg.engines.liggghts_track) and
+single-impact decks for calibrating the contact parameters against Walton's model, on the engine protocol of
+granseg.engines.base (prepare_window / prepare_track -> execute -> collect; prepare_extension; impacts).
 
-Scenes: "window" (periodic observation window, this module) and "track" (full race track; deck rendered by
-`granseg.engines.liggghts_track.render_track_deck`). Also single-impact decks for calibrating the contact
-parameters against Walton's model (`run_impacts`).
-
-Command: $GRANSEG_LIGGGHTS_COMMAND (e.g. "srun liggghts") or `liggghts`; knob `np` > 1 prefixes
-`mpirun --allow-run-as-root --bind-to none -np N` (plus `--oversubscribe` beyond the core count) unless the command
-already starts with an MPI launcher. Everything runs under `stdbuf -oL` with `-screen FILE` (LIGGGHTS errors can
-be lost when stdout is a pipe, and `-screen none` crashes on STL input; engine_facts.md).
+Deck rendering, data files, dump parsing and the LIGGGHTS process call are granseg.engines.liggghts_io, shared
+with the track deck; the spring-dashpot contact parameters are granseg.engines.hooke.
 """
 from __future__ import annotations
 
 import math
-import os
-import re
-import shlex
-import functools
-import shutil
-import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..contact import TYPE_KEYS, N_TYPES, hooke_parameters, psi1_crossover, type_index
-from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
-from .base import Engine
-from .process import probe_output, run_process
-from .settings import Schema, Setting
-
-DONE_MARKER = "GRANSEG_DECK_COMPLETE"   # printed by the last line of every deck (templates/liggghts/_done.j2)
-MPI_LAUNCHERS = ("mpirun", "mpiexec", "srun", "aprun", "orterun")
-
-
-# ---------------------------------------------------------------- templates
-def _jinja_env():
-    import jinja2
-    from granseg.templates import template_dir
-    return jinja2.Environment(loader=jinja2.FileSystemLoader(str(template_dir() / "liggghts")),
-                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
-
-
-def render_template(name, **ctx):
-    """Render templates/liggghts/<name> with the context `ctx` (StrictUndefined: a missing value is an error)."""
-    return _jinja_env().get_template(name).render(template=name, **ctx)
-
-
-def contact_context(params):
-    """Template context of the `_contacts.j2` partial from `contact.HookeParams`."""
-    k = params.knobs
-    if k["contact_time"]:
-        rule = f"a prescribed contact time tc = {float(k['contact_time']):.6g} s"
-    else:
-        rule = (f"the largest overlap {k['overlap_fraction']:.4g} x (smaller sphere radius) at a normal impact speed "
-                f"of {params.v_ref:.6g} m/s")
-    lines = []
-    for p in params.pairs:
-        i, j = p.i, p.j
-        lines.append(
-            f"{i + 1}-{j + 1} {p.a}-{p.b}: e={p.impact.e:g} mu_f={p.impact.mu_f:g} beta0={p.impact.beta0:g} "
-            f"coefficientFriction={params.mu[i, j]:.5g} "
-            f"meff={params.meff[i, j]:.6g} kg kn={params.kn[i, j]:.6g} N/m kt={params.kt[i, j]:.6g} N/m "
-            f"gamman={params.gamman[i, j]:.6g} 1/s gammat={params.gammat[i, j]:.6g} 1/s "
-            f"zeta_n={params.zeta_n[i, j]:.5f} zeta_t={params.zeta_t[i, j]:.5f} tc={params.tc[i, j]:.6g} s "
-            f"max_overlap={params.max_overlap[i, j]:.4g} m")
-    return dict(types=list(TYPE_KEYS), n=params.n_types, kn_rule=rule, pair_lines=lines, notes=params.notes,
-                tc_min=params.tc_min, dt=params.dt, steps_per_contact=k["steps_per_contact"],
-                kn=params.matrix_string("kn"), kt=params.matrix_string("kt"), gamman=params.matrix_string("gamman"),
-                gammat=params.matrix_string("gammat"), mu=params.matrix_string("mu"))
-
-
-def _header(case, title, lines=()):
-    return dict(title=title, case_name=case.name, case_digest=case.digest(), header_lines=list(lines))
-
-
-# ---------------------------------------------------------------- running the binary
-def base_command():
-    """The LIGGGHTS command as a list: $GRANSEG_LIGGGHTS_COMMAND or `liggghts`."""
-    raw = os.environ.get("GRANSEG_LIGGGHTS_COMMAND", "").strip() or "liggghts"
-    return shlex.split(raw)
-
-
-def check_binary(cmd=None):
-    """Raise EngineNotFound naming the apt package if the LIGGGHTS command (and, behind an MPI launcher, the binary
-    given last) is not on PATH."""
-    cmd = cmd or base_command()
-    words = [cmd[0]] + ([cmd[-1]] if Path(cmd[0]).name in MPI_LAUNCHERS and len(cmd) > 1 else [])
-    for c in words:
-        if shutil.which(c) is None:
-            via = " (from $GRANSEG_LIGGGHTS_COMMAND)" if os.environ.get("GRANSEG_LIGGGHTS_COMMAND") else ""
-            raise EngineNotFound(f"engine 'liggghts': command '{c}'{via} not found on PATH. Fix: "
-                                 "`apt-get install liggghts` (Debian/Ubuntu package 'liggghts', LIGGGHTS-PUBLIC 3.8)"
-                                 + (" and openmpi-bin for mpirun" if Path(c).name in MPI_LAUNCHERS else "")
-                                 + ", or set GRANSEG_LIGGGHTS_COMMAND to the full command")
-
-
-def mpi_command(np_ranks, cmd=None):
-    """Command list for `np_ranks` MPI ranks (root-safe, unbound; oversubscribe beyond the core count)."""
-    cmd = list(cmd or base_command())
-    if np_ranks is None or int(np_ranks) <= 1 or Path(cmd[0]).name in MPI_LAUNCHERS:
-        return cmd
-    n = int(np_ranks)
-    # --bind-to none: on a shared machine, ranks pinned to busy cores stall each other's busy-polling
-    pre = ["mpirun", "--allow-run-as-root", "--bind-to", "none", "-np", str(n)]
-    if n > (os.cpu_count() or 1):
-        pre.append("--oversubscribe")
-    return pre + cmd
-
-
-def processors_grid(n, lengths, prefer=(2, 0, 1)):
-    """Processor grid (px, py, pz) for n ranks over a box of edge lengths (Lx, Ly, Lz) [m].
-
-    Minimises the total sub-domain surface (communication) per rank; ties go to cutting the axes in `prefer`
-    order (z first: no moving mesh crosses z cuts, and the window is longest in z).
-    """
-    n = int(n)
-    best = None
-    for px in range(1, n + 1):
-        if n % px:
-            continue
-        for py in range(1, n // px + 1):
-            if (n // px) % py:
-                continue
-            pz = n // px // py
-            g = (px, py, pz)
-            sub = [lengths[i] / g[i] for i in range(3)]
-            area = sub[0] * sub[1] + sub[1] * sub[2] + sub[0] * sub[2]
-            # tie-break: prefer many cuts along the first preferred axis
-            key = (round(area / max(lengths) ** 2, 9), tuple(-g[a] for a in prefer))
-            if best is None or key < best[0]:
-                best = (key, g)
-    return best[1]
-
-
-def _tail(path, n=25):
-    try:
-        lines = Path(path).read_text(errors="replace").splitlines()
-    except OSError:
-        return "(no output)"
-    return "\n".join(lines[-n:])
-
-
-_ERROR_RE = re.compile(r"^(ERROR(?: on proc \d+)?:.*)$", re.M)
-
-
-def diagnose_output(screen_text, deck_text=""):
-    """Explain a failed LIGGGHTS run from its screen/log text: (message, offending_line or None, is_instability)."""
-    m = _ERROR_RE.search(screen_text)
-    if not m:
-        return None, None, False
-    err = m.group(1).strip()
-    before = screen_text[:m.start()].splitlines()
-    deck_lines = {ln.strip() for ln in deck_text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")}
-    offending = None
-    for ln in reversed(before):
-        if ln.strip() in deck_lines:
-            offending = ln.strip()
-            break
-    unstable = any(s in err for s in ("Lost atoms", "Out of range atoms", "Dangerous", "exceeds", "NaN"))
-    return err, offending, unstable
-
-
-def run_liggghts(deck, workdir, screen, log, np_ranks=None, timeout=None, on_line=None, done_marker=DONE_MARKER):
-    """Run LIGGGHTS on `deck` in `workdir`; return the elapsed wall time [s].
-
-    on_line(line) is called for each new screen line while it runs (progress); done_marker: text the deck prints
-    last (its absence means a silent abort). Raises EngineError with the error
-    line, the offending deck line and the log tail; InstabilityError for lost atoms; EngineError for a silent abort
-    (the deck's last line prints DONE_MARKER; LIGGGHTS 3.8 writes no "Total wall time") or a killed process.
-    """
-    base = base_command()
-    check_binary(base)
-    cmd = mpi_command(np_ranks, base)
-    if shutil.which("stdbuf"):
-        cmd = ["stdbuf", "-oL", "-eL"] + cmd
-    # -echo screen: the last command echoed before an ERROR is the offending deck line
-    cmd += ["-in", str(Path(deck).resolve()), "-echo", "screen", "-screen", str(Path(screen).resolve()),
-            "-log", str(Path(log).resolve())]
-    Path(screen).write_text("")
-    # the engine's own stdout (mostly duplicates of the screen file, plus MPI launcher messages) goes to .stdout
-    fin = run_process(cmd, workdir, Path(screen).with_suffix(".stdout"), on_line=on_line, follow=screen,
-                      timeout=timeout)
-    if fin.timed_out:
-        raise EngineError(f"LIGGGHTS exceeded the time limit of {timeout:.0f} s and was stopped; "
-                          f"log tail:\n{_tail(screen)}")
-    rc = fin.returncode
-    elapsed = fin.elapsed_s
-    text = Path(screen).read_text(errors="replace")
-    extra = Path(screen).with_suffix(".stdout").read_text(errors="replace")
-    deck_text = Path(deck).read_text()
-    err, offending, unstable = diagnose_output(text + "\n" + extra, deck_text)
-    if err:
-        where = f"\noffending deck line: {offending}" if offending else ""
-        if unstable:
-            raise InstabilityError(f"LIGGGHTS reported '{err}'{where}", "steps_per_contact",
-                                   "raise it (smaller dt) or lower overlap_fraction; see " + str(screen))
-        raise EngineError(f"LIGGGHTS failed: {err}{where}\nlog tail ({screen}):\n{_tail(screen)}")
-    if rc < 0:
-        raise EngineError(f"LIGGGHTS was killed by signal {-rc} (out of memory, a time limit or the user); "
-                          f"finished frames stay readable. Log tail ({screen}):\n{_tail(screen)}")
-    if rc != 0 or done_marker not in text:
-        raise EngineError(f"LIGGGHTS stopped without finishing (exit status {rc}, no '{done_marker}' line; "
-                          "silent aborts happen e.g. with a random seed that is not a prime > 10000, or "
-                          f"-screen none with STL input). Log tail ({screen}):\n{_tail(screen)}\n{extra[-2000:]}")
-    return elapsed
-
-
-_LOOP_RE = re.compile(r"^Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", re.M)
-
-
-@functools.lru_cache(maxsize=8)
-def _probe(argv):
-    """Output of a probe command (cached: the version is asked several times per run)."""
-    return probe_output(list(argv), timeout=20)
-
-
-def loop_times(screen_text):
-    """The `Loop time` lines of a LIGGGHTS screen: list of (seconds, procs, steps, atoms)."""
-    return [(float(a), int(b), int(c), int(d)) for a, b, c, d in _LOOP_RE.findall(screen_text)]
-
-
-def liggghts_version():
-    """Version string from `liggghts -h` (first line naming LIGGGHTS), or ''. Runs in a temporary directory with
-    `-log none`: LIGGGHTS writes log.liggghts into its working directory otherwise."""
-    out = _probe(tuple(base_command()) + ("-log", "none", "-h"))
-    for ln in out.splitlines():
-        if "LIGGGHTS" in ln:
-            return ln.strip()
-    return ""
-
-
-# ---------------------------------------------------------------- dumps
-def _parse_dump_block(lines, where):
-    """One snapshot from the lines of a `dump custom` file: (timestep, dict column -> array (N,)), sorted by id."""
-    if len(lines) < 9 or not lines[0].startswith("ITEM: TIMESTEP"):
-        raise EngineError(f"{where} is not a LIGGGHTS dump snapshot (truncated?)")
-    step = int(lines[1])
-    n = int(lines[3])
-    cols = lines[8].split()[2:]
-    rows = lines[9:9 + n]
-    if len(rows) != n:
-        raise EngineError(f"{where}: expected {n} atoms, found {len(rows)} rows (truncated dump)")
-    data = np.loadtxt(rows, ndmin=2) if n else np.zeros((0, len(cols)))
-    out = {c: data[:, k] for k, c in enumerate(cols)}
-    if "id" in out:
-        order = np.argsort(out["id"])
-        out = {c: v[order] for c, v in out.items()}
-    return step, out
-
-
-def read_dump(path):
-    """Parse a one-snapshot `dump custom` file: (timestep, dict column -> array (N,)), rows sorted by id."""
-    return _parse_dump_block(Path(path).read_text().splitlines(), path)
-
-
-def read_dump_series(path):
-    """Parse a multi-snapshot `dump custom` file: list of (timestep, columns dict)."""
-    lines = Path(path).read_text().splitlines()
-    starts = [i for i, ln in enumerate(lines) if ln.startswith("ITEM: TIMESTEP")]
-    return [_parse_dump_block(lines[a:b], path) for a, b in zip(starts, starts[1:] + [len(lines)])]
+from ..cases import SPECIES_KEYS
+from ..errors import EngineError, GransegError
+from ..geometry import mesh as gmesh
+from ..walton import ROD_KEYS, pair_table, psi1_crossover, walton_psi2
+from . import liggghts_track as lt
+from .base import Engine, EngineInput, ImpactOutcome, RunStats
+from .hooke import CONTACT_SETTINGS, hooke_parameters, type_index
+from .liggghts_io import (DONE_MARKER, SHARED_SETTINGS, base_command, check_binary, contact_context, deck_header,
+                          liggghts_version, loop_times, processors_grid, read_dump, read_dump_series, render_template,
+                          run_liggghts, step_of, write_data_file)
+from .settings import Setting
 
 
 # ---------------------------------------------------------------- single impacts (calibration)
-def impact_layout(case, params, pairs, psi1_values, speed, wall_key=None, relative=False):
-    """Atoms of one impact deck: every (pair, psi1) collision placed along z, spaced so none interact.
+def impact_collisions(case, pairs, psi1_values, relative=False):
+    """The (a, b, psi1) collisions of `pairs` (body keys) at every incidence of `psi1_values`, in that order; with
+    `relative` the values are fractions of each pair's Walton crossover psi_c (sticking below 1)."""
+    out = []
+    for a, b in pairs:
+        ip = case.impact(a, b)
+        scale = psi1_crossover(ip.e, ip.mu_f, ip.beta0) if relative else 1.0
+        out += [(a, b, scale * f) for f in psi1_values]
+    return out
 
-    pairs: list of (a, b) body keys; for a wall deck every b must equal wall_key. Collision normal n = +y (from
-    body 2 to body 1); relative contact velocity before impact g = (psi1 * speed, -speed, 0) [m/s].
-    relative: psi1_values are fractions of each pair's Walton crossover psi_c (sticking below 1).
+
+def impact_layout(case, params, collisions, speed):
+    """Atoms of one impact deck: every collision (a, b, psi1) of `collisions` (`impact_collisions`) placed along z,
+    spaced so none interact; in one deck every b that is a wall is the same wall.
+
+    Collision normal n = +y (from body 2 to body 1); relative contact velocity before impact
+    g = (psi1 * speed, -speed, 0) [m/s].
     The bodies are `gap` = speed tc / 2 apart along n at t = 0 and body 1 starts psi1 x gap behind along -x, so
     that after its tangential drift it first touches on the line of centres x1 = x2 (n = +y exactly); otherwise a
     grazing impact on a sphere or rod hits off-centre with a tilted normal. When no impact uses type 1, a resting
@@ -282,39 +59,36 @@ def impact_layout(case, params, pairs, psi1_values, speed, wall_key=None, relati
     atoms, impacts = [], []
     tc_max = 0.0
     z = 0.0
-    for a, b in pairs:
+    for a, b, psi1 in collisions:
         i, j = type_index(a) - 1, type_index(b) - 1
         tc = params.tc[i, j]
         if tc <= 0:
             raise GransegError(f"no contact parameters for the pair {a}-{b}")
         tc_max = max(tc_max, tc)
         gap = 0.5 * speed * tc        # contact starts half a contact time after t = 0
-        ip = case.impact(a, b)
-        scale = psi1_crossover(ip.e, ip.mu_f, ip.beta0) if relative else 1.0
-        for psi1 in (scale * f for f in psi1_values):
-            g = np.array([psi1 * speed, -speed, 0.0])
-            # body 1 drifts psi1 * gap along +x relative to body 2 before it touches (time gap / speed)
-            x1 = -psi1 * gap
-            s1 = sp[a]
-            if b in sp:
-                s2 = sp[b]
-                m1, m2 = s1.mass, s2.mass
-                y2 = 0.0
-                y1 = s1.radius + s2.radius + gap
-                # centre of mass at rest: v1 - v2 = g
-                v1, v2 = g * m2 / (m1 + m2), -g * m1 / (m1 + m2)
-                id1, id2 = len(atoms) + 1, len(atoms) + 2
-                atoms.append(dict(id=id1, type=i + 1, x=(x1, y1, z), radius=s1.radius, density=s1.density,
-                                  v=tuple(v1)))
-                atoms.append(dict(id=id2, type=j + 1, x=(0.0, y2, z), radius=s2.radius, density=s2.density,
-                                  v=tuple(v2)))
-            else:
-                surface = r_rod if b in ("bumps", "chain") else 0.0
-                id1, id2 = len(atoms) + 1, None
-                atoms.append(dict(id=id1, type=i + 1, x=(x1, surface + s1.radius + gap, z), radius=s1.radius,
-                                  density=s1.density, v=tuple(g)))
-            impacts.append(dict(a=a, b=b, psi1=float(psi1), id1=id1, id2=id2, gap=float(gap)))
-            z += spacing
+        g = np.array([psi1 * speed, -speed, 0.0])
+        # body 1 drifts psi1 * gap along +x relative to body 2 before it touches (time gap / speed)
+        x1 = -psi1 * gap
+        s1 = sp[a]
+        if b in sp:
+            s2 = sp[b]
+            m1, m2 = s1.mass, s2.mass
+            y2 = 0.0
+            y1 = s1.radius + s2.radius + gap
+            # centre of mass at rest: v1 - v2 = g
+            v1, v2 = g * m2 / (m1 + m2), -g * m1 / (m1 + m2)
+            id1, id2 = len(atoms) + 1, len(atoms) + 2
+            atoms.append(dict(id=id1, type=i + 1, x=(x1, y1, z), radius=s1.radius, density=s1.density,
+                              v=tuple(v1)))
+            atoms.append(dict(id=id2, type=j + 1, x=(0.0, y2, z), radius=s2.radius, density=s2.density,
+                              v=tuple(v2)))
+        else:
+            surface = r_rod if b in ROD_KEYS else 0.0
+            id1, id2 = len(atoms) + 1, None
+            atoms.append(dict(id=id1, type=i + 1, x=(x1, surface + s1.radius + gap, z), radius=s1.radius,
+                              density=s1.density, v=tuple(g)))
+        impacts.append(dict(a=a, b=b, psi1=float(psi1), id1=id1, id2=id2, gap=float(gap)))
+        z += spacing
     if not any(a["type"] == 1 for a in atoms):
         # LIGGGHTS needs an atom of type 1 in granular runs: a resting sphere A half a spacing beyond the last
         # impact along z and above the wall (flat plane y = 0 or rod x^2 + y^2 = r_rod^2, both infinite along z), so
@@ -342,17 +116,24 @@ def render_impact_deck(case, params, pairs, psi1_values, speed, out_dir, wall_ke
     moment of first touch).
     mesh_rods: a rod wall is an STL hemi-cylinder with n_arc facets per half circle (as in the window decks; a
     head-on impact then hits the edge between the two apex facets) instead of LIGGGHTS' exact `zcylinder`."""
+    collisions = impact_collisions(case, pairs, psi1_values, relative)
+    label = f"psi1 values {list(psi1_values)}"
+    return _render_impacts(case, params, collisions, speed, out_dir, wall_key, mesh_rods, n_arc, dump_every, label)
+
+
+def _render_impacts(case, params, collisions, speed, out_dir, wall_key, mesh_rods, n_arc, dump_every, label):
+    """`render_impact_deck` for explicit collisions (a, b, psi1); `label` describes them in the deck header."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    atoms, impacts, box, spacing, steps = impact_layout(case, params, pairs, psi1_values, speed, wall_key, relative)
+    atoms, impacts, box, spacing, steps = impact_layout(case, params, collisions, speed)
+    pairs = list(dict.fromkeys((a, b) for a, b, _ in collisions))
     wall = None
     if wall_key:
         t = type_index(wall_key)
-        if wall_key in ("bumps", "chain"):
+        if wall_key in ROD_KEYS:
             wall = dict(type=t, key=wall_key, shape=f"rod of diameter d = {case.cell.d:g} m, axis along z at x=y=0",
                         args=f"zcylinder {0.5 * case.cell.d:.10g} 0 0", mesh_file="")
             if mesh_rods:
-                from ..geometry import mesh as gmesh
                 zlen = box[5] - box[4]
                 V, F = gmesh.rods_mesh(np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]]),
                                        case.cell.d, zlen, n_arc=n_arc)
@@ -364,8 +145,8 @@ def render_impact_deck(case, params, pairs, psi1_values, speed, out_dir, wall_ke
             wall = dict(type=t, key=wall_key, shape="flat plane y = 0", args="yplane 0", mesh_file="")
     dump = "impact_dump.txt"
     text = render_template(
-        "impact.j2", **_header(case, f"single impacts {', '.join(f'{a}-{b}' for a, b in pairs)}",
-                               [f"normal impact speed {speed:.6g} m/s, psi1 values {list(psi1_values)}",
+        "impact.j2", **deck_header(case, f"single impacts {', '.join(f'{a}-{b}' for a, b in pairs)}",
+                               [f"normal impact speed {speed:.6g} m/s, {label}",
                                 f"{steps} steps of dt = {params.dt:.6g} s (2.5 longest contact times)"]),
         contact=contact_context(params), impacts=impacts, atoms=atoms, box=[f"{v:.10g}" for v in box],
         spacing=spacing, skin=0.2 * min(s.radius for s in case.species), wall=wall, steps=steps, dump_file=dump,
@@ -381,7 +162,6 @@ def measure_impacts(case, impacts, dump_path):
     Relative contact velocity g = v1 - v2 - (r1 w1 + r2 w2) x n with n = +y (walls: v2 = 0, no r2 term).
     Returns a list of dicts: a, b, psi1, e, psi2, beta (= -psi2/psi1) and the Walton targets.
     """
-    from ..contact import walton_psi2
     snaps = read_dump_series(dump_path)
     (_, first), (_, last) = snaps[0], snaps[-1]
     n = np.array([0.0, 1.0, 0.0])
@@ -424,36 +204,34 @@ def run_impacts(case, psi1_values=(0.1, 0.25, 0.4), knobs=None, workdir="impacts
     """
     params = hooke_parameters(case, knobs)
     speed = params.v_ref if speed is None else float(speed)
-    from ..contact import pair_table
     all_pairs = [(p.a, p.b) for p in pair_table(case)] if pairs is None else list(pairs)
     groups = {}
     for a, b in all_pairs:
-        groups.setdefault(b if b not in ("A", "B") else None, []).append((a, b))
+        groups.setdefault(_impact_wall(b), []).append((a, b))
     results = []
     for wall_key, grp in groups.items():
         d = Path(workdir) / (wall_key or "spheres")
         deck, impacts, dump = render_impact_deck(case, params, grp, psi1_values, speed, d, wall_key, relative,
                                                  mesh_rods=mesh_rods)
-        run_liggghts(deck, d, d / "screen.txt", d / "log.lammps", timeout=300)
-        results += measure_impacts(case, impacts, dump)
+        results += _run_impact_deck(case, deck, impacts, dump)
     return results, params
 
 
-# ---------------------------------------------------------------- periodic window
-#: settings both LIGGGHTS scenes read (the track deck, liggghts_track.py, imports these declarations)
-SHARED_SETTINGS = [
-    Setting("output_interval", "float", None, "time between frames; default output_dtdagger x Y / U", "s", gt=0,
-            optional=True),
-    Setting("output_dtdagger", "float", 0.5, "time between frames in units of Y / U", gt=0),
-    Setting("vtk", "bool", True, "write VTK (.vtu/.vtk) dumps of grains and meshes"),
-    Setting("vtk_every_frames", "int", 10, "one VTK dump every this many frames", ge=1),
-    Setting("residual_accel", "vector3", (0.0, 0.0, 0.0),
-            "constant residual acceleration 'ax ay az' on the grains (KC-135 ~ 0.1), off by default", "m/s^2"),
-    Setting("skin", "float", 0.5, "neighbour skin in units of the larger radius", gt=0),
-    Setting("mesh_n_arc", "int", 8, "facets per rod half circle in the STL meshes", ge=2),
-]
-#: settings of the window deck (this module); the contact settings (granseg.contact) and, when available, the
-#: track-only settings (liggghts_track.TRACK_SETTINGS) come on top
+def _impact_wall(b):
+    """The wall of an impact deck for body b: None for a sphere species (one deck holds every sphere pair)."""
+    return None if b in SPECIES_KEYS else b
+
+
+def _run_impact_deck(case, deck, impacts, dump):
+    """Run an impact deck in its folder and measure its impacts (`measure_impacts`)."""
+    d = Path(deck).parent
+    run_liggghts(deck, d, d / "screen.txt", d / "log.lammps", timeout=300)
+    return measure_impacts(case, impacts, dump)
+
+
+# ---------------------------------------------------------------- settings
+#: settings of the window deck (this module); with the shared ones (liggghts_io.SHARED_SETTINGS), the track's
+#: (liggghts_track.TRACK_SETTINGS) and the contact settings (hooke.CONTACT_SETTINGS) they are the adapter's schema
 WINDOW_SETTINGS = [
     Setting("np", "int", 1, "MPI ranks (--np); at most the machine's cores unless --oversubscribe", ge=1),
     *SHARED_SETTINGS,
@@ -469,41 +247,65 @@ WINDOW_SETTINGS = [
             "moving (move/mesh) or static (cost baseline for benchmarks; the bed is not driven)",
             choices=("moving", "static")),
 ]
-WINDOW_KNOBS = {s.name: s.default for s in WINDOW_SETTINGS}
+#: every LIGGGHTS setting, each declared once
+SETTINGS = [*WINDOW_SETTINGS, *lt.TRACK_ONLY_SETTINGS, *CONTACT_SETTINGS]
 #: measured speed on one rank (README, Test II window at dt = tc/50): particle-steps per wall second
 RATE_PARTICLE_STEPS = 8.0e6
-_WINDOW_SCHEMA = Schema("liggghts", WINDOW_SETTINGS)
 
 
-def resolve_window_knobs(knobs=None):
-    """WINDOW_KNOBS overlaid with `knobs` (other keys ignored), each checked against WINDOW_SETTINGS."""
-    k = dict(WINDOW_KNOBS)
-    k.update(_WINDOW_SCHEMA.subset(knobs))
+# ---------------------------------------------------------------- the input record
+@dataclass
+class LiggghtsInput(EngineInput):
+    """What `prepare_window` / `prepare_track` (or an extension) rendered, recorded in the run record under
+    "liggghts". Paths are as written (absolute; read through run.local, so a copied run reads its own).
+
+    deck: the deck; workdir: LIGGGHTS' working directory (the deck's paths are relative to it); dt [s];
+    start_step, end_step: steps of this segment (end_step = steps from t = 0 when it ends); t_start, t_end [s];
+    dump_every: steps between frames; dump_dir, dump_glob: the grain dumps; vtk_dir; restart_dir, restart_glob:
+    the restart files an extension continues from; n_grains: grains (atoms 1..n_grains; the track's frozen chain
+    spheres follow); np: MPI ranks; timeout [s] or None; done_marker: the deck's last screen line; processors:
+    the rank grid; box: the simulation box (window) [m]; contact: HookeParams.to_dict(); track: the track deck's
+    numbers (liggghts_track.TrackDeckInfo.to_dict()), None for the window."""
+    deck: str = ""
+    workdir: str = ""
+    dt: float = 0.0
+    start_step: int = 0
+    end_step: int = 0
+    t_start: float = 0.0
+    t_end: float = 0.0
+    dump_every: int = 1
+    dump_dir: str = ""
+    dump_glob: str = "dump_*.txt"
+    vtk_dir: str = ""
+    restart_dir: str = ""
+    restart_glob: str = "window_*.restart"
+    n_grains: int = 0
+    np: int = 1
+    timeout: float | None = None
+    done_marker: str = DONE_MARKER
+    processors: list | None = None
+    box: list | None = None
+    contact: dict | None = None
+    track: dict | None = None
+
+
+def check_window_knobs(k):
+    """Cross-check of the window settings in the resolved settings `k` (each one alone is checked by the schema)."""
     if k["residual_jitter"] > 0 and not np.linalg.norm(k["residual_jitter_dir"]) > 0:
         raise GransegError("setting 'residual_jitter_dir' must be a non-zero vector when residual_jitter > 0; "
                            "fix: e.g. --set residual_jitter_dir='0 1 0'")
-    return k
 
 
-def write_data_file(path, box, state, case):
-    """LAMMPS/LIGGGHTS data file (atom_style sphere) from a State: Atoms `id type diameter density x y z`,
-    Velocities `id vx vy vz wx wy wz`. Grain i becomes atom i + 1 of type species + 1. box: 6 bounds [m]."""
-    x = np.asarray(state.x, float)
-    n = len(x)
+# ---------------------------------------------------------------- periodic window
+def _write_window_data(path, box, state, case):
+    """The window's data file (liggghts_io.write_data_file) from a State: grain i is atom i + 1 of type
+    species + 1. box: 6 bounds [m]."""
+    n = len(state.x)
     sp = np.asarray(state.species, int)
-    dens = np.array([s.density for s in case.species])[sp]
-    ids = np.arange(1, n + 1)
-    with open(path, "w") as f:
-        f.write(f"granseg {case.name}: {n} grains (SI units), written from input/initial.npz\n\n")
-        f.write(f"{n} atoms\n{N_TYPES} atom types\n\n")
-        for lo, hi, ax in zip(box[0::2], box[1::2], "xyz"):
-            f.write(f"{lo:.12g} {hi:.12g} {ax}lo {ax}hi\n")
-        f.write("\nAtoms\n\n")
-        np.savetxt(f, np.column_stack([ids, sp + 1, 2 * np.asarray(state.radius, float), dens, x]),
-                   fmt=["%d", "%d", "%.12g", "%.12g", "%.15g", "%.15g", "%.15g"])
-        f.write("\nVelocities\n\n")
-        np.savetxt(f, np.column_stack([ids, np.asarray(state.v, float), np.asarray(state.omega, float)]),
-                   fmt=["%d"] + ["%.12g"] * 6)
+    grains = {"id": np.arange(1, n + 1), "type": sp + 1, "diameter": 2 * np.asarray(state.radius, float),
+              "density": np.array([s.density for s in case.species])[sp], "x": np.asarray(state.x, float),
+              "v": np.asarray(state.v, float), "omega": np.asarray(state.omega, float)}
+    write_data_file(path, f"granseg {case.name}: {n} grains (SI units), written from input/initial.npz", box, [grains])
 
 
 def _check_window_state(case, scene, state):
@@ -523,15 +325,15 @@ def _check_window_state(case, scene, state):
 
 
 def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, dump_dir, vtk_dir, restart_dir,
-                       restart_file=None, start_step=0):
+                       restart_file=None, start_step=0, n_grains=None):
     """Render the periodic-window deck and its inputs (data file, STL meshes) into out_dir.
 
     case: Case; scene: WindowScene; state: initial State in window coordinates (ignored when restart_file is given);
-    params: contact.HookeParams; knobs: resolved window knobs; duration_s: simulated time to reach [s] (absolute,
-    from t = 0); dump_dir, vtk_dir, restart_dir: output folders; restart_file/start_step: continue from a restart.
-    Returns (deck path, info dict with every derived number).
+    params: hooke.HookeParams; knobs: every setting, resolved (LiggghtsEngine.resolve_knobs); duration_s: simulated
+    time to reach [s] (absolute, from t = 0); dump_dir, vtk_dir, restart_dir: output folders; restart_file/start_step:
+    continue from a restart (then n_grains, the run's grain count, is required).
+    Returns (deck path, LiggghtsInput with every derived number).
     """
-    from ..geometry import mesh as gmesh
     out_dir, dump_dir, vtk_dir, restart_dir = (Path(p).resolve() for p in (out_dir, dump_dir, vtk_dir, restart_dir))
     for p in (out_dir, dump_dir, vtk_dir, restart_dir):
         p.mkdir(parents=True, exist_ok=True)
@@ -557,11 +359,11 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
     data_file = out_dir / "window.data"
     if restart_file is None:
         _check_window_state(case, scene, state)
-        write_data_file(data_file, box, state, case)
+        _write_window_data(data_file, box, state, case)
         n_grains = len(state.x)
         data_note = f"{data_file.name} (written from the run's initial state)"
     else:
-        n_grains = int(knobs.get("_n_grains", 0))
+        n_grains = int(n_grains)
         data_note = f"restart file {Path(restart_file).name} (t = {t_start:.6g} s)"
     meshes = gmesh.window_meshes(scene, n_arc=knobs["mesh_n_arc"], t=t_start)
     chain_stl, stat_stl = out_dir / "window_chain.stl", out_dir / "window_stationary.stl"
@@ -574,7 +376,7 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
     n_steps = end_step - start_step
     thermo_every = max(1, min(n_steps // 200 or 1, 2000))
     ctx = dict(
-        **_header(case, "periodic window", [scene.notes] if getattr(scene, "notes", "") else []),
+        **deck_header(case, "periodic window", [scene.notes] if getattr(scene, "notes", "") else []),
         contact=contact_context(params), Lx=Lx, Y=Y, Z=Z, U=scene.U, n_grains=n_grains, data_note=data_note,
         t_end=end_step * dt, t_start=t_start, n_steps=n_steps, start_step=start_step, end_step=end_step,
         dump_every=dump_every, restart_every=dump_every * knobs["restart_every_frames"],
@@ -591,11 +393,13 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
         vtk_dir=str(vtk_dir), restart_dir=str(restart_dir))
     deck = out_dir / ("window.in" if restart_file is None else f"window_continue_{start_step}.in")
     deck.write_text(render_template("window.j2", **ctx))
-    info = dict(deck=str(deck), scene="window", dt=dt, start_step=start_step, end_step=end_step,
-                dump_every=dump_every, dump_dir=str(dump_dir), vtk_dir=str(vtk_dir), restart_dir=str(restart_dir),
-                n_grains=n_grains, processors=list(procs), np=knobs["np"], box=list(box),
-                t_start=t_start, t_end=end_step * dt)
-    return deck, info
+    inp = LiggghtsInput(deck=str(deck), workdir=str(out_dir), dt=dt, start_step=start_step, end_step=end_step,
+                        t_start=t_start, t_end=end_step * dt, dump_every=dump_every, dump_dir=str(dump_dir),
+                        dump_glob="dump_*.txt", vtk_dir=str(vtk_dir), restart_dir=str(restart_dir),
+                        restart_glob="window_*.restart", n_grains=n_grains, np=knobs["np"], timeout=knobs["timeout"],
+                        processors=list(procs), box=list(box), contact=params.to_dict())
+    return deck, inp
+
 
 
 # ---------------------------------------------------------------- the adapter
@@ -647,38 +451,31 @@ class _Progress:
 class LiggghtsEngine(Engine):
     """LIGGGHTS-PUBLIC 3.8 adapter (window and track scenes)."""
     name = "liggghts"
-    scenes = ("window", "track")
     command_env = "GRANSEG_LIGGGHTS_COMMAND"
     default_command = "liggghts"
     install_hint = "`apt-get install liggghts` (Debian/Ubuntu package; LIGGGHTS-PUBLIC 3.8)"
-
-    @property
-    def settings(self):
-        from ..contact import CONTACT_SETTINGS
-        lt = _track_module()
-        return [*WINDOW_SETTINGS, *(lt.TRACK_SETTINGS if lt else []), *CONTACT_SETTINGS]
+    settings = SETTINGS
+    Input = LiggghtsInput
 
     def check_available(self):
         check_binary(base_command())
 
     def check_knobs(self, k):
-        """Cross-checks of the window and track layers (each setting itself is checked by the schema)."""
-        resolve_window_knobs(k)
-        lt = _track_module()
-        if lt:
-            lt.resolve_track_knobs(k)
+        """Cross-checks of settings that involve several of them (each one alone is checked by the schema)."""
+        check_window_knobs(k)
 
     def estimate(self, case, scene, n_spheres, duration_s, knobs):
         """Frames, output bytes, memory and wall time of a run before it starts. Sizes measured on a Test II
         window (708 spheres) per frame: dump 99 B/sphere + frame file 92 B/sphere; per VTK dump 225 B/sphere + 34 kB
         of meshes; per restart 330 B/sphere. Time from the measured rate (RATE_PARTICLE_STEPS on one rank, 1.92x on
-        two) at the contact model's dt (granseg.contact.hooke_parameters, which also checks the contact settings
-        against the case now). Memory: about 2 kB/sphere plus 0.3 GB for granseg itself (not measured per sphere)."""
-        dt = hooke_parameters(case, _contact_knobs(knobs)).dt
+        two) at the contact model's dt (granseg.engines.hooke.hooke_parameters, which also checks the contact
+        settings against the case now). Memory: about 2 kB/sphere plus 0.3 GB for granseg itself (not measured per
+        sphere)."""
+        dt = hooke_parameters(case, knobs).dt
         interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
         n_frames = int(math.floor(duration_s / interval * (1 + 1e-12))) + 2
         n_vtk = n_frames // knobs["vtk_every_frames"] + 1 if knobs["vtk"] else 0
-        n_restart = n_frames // knobs.get("restart_every_frames", 20) + 1
+        n_restart = n_frames // knobs["restart_every_frames"] + 1
         out = n_frames * (191.0 * n_spheres + 2000) + n_vtk * (225.0 * n_spheres + 34e3) + n_restart * 330.0 * n_spheres
         ranks = max(1, int(knobs.get("np") or 1))
         speedup = 1.0 if ranks == 1 else 0.96 * ranks
@@ -690,105 +487,86 @@ class LiggghtsEngine(Engine):
     def version(self):
         return liggghts_version()
 
-    def can_extend(self, run):
-        """True if `extend` finds a complete restart file to continue `run` from (the CLI's advice after an
-        interrupt must be true)."""
-        info = run.record.get("liggghts") or {}
-        track = info.get("scene") == "track"
-        dump_dir = Path(info.get("dump_dir") or run.path / "dump")
-        folder, pattern = (dump_dir, "track_*.restart") if track else (run.path / "restart", "window_*.restart")
-        restarts = sorted(folder.glob(pattern), key=_step_of)
-        try:
-            return bool(restarts) and bool(_last_complete_restart(run, restarts, dump_dir,
-                                                                  "grains_*.dump" if track else "dump_*.txt"))
-        except GransegError:
-            return False
+    # ---- prepare: one method per scene
+    def prepare_window(self, run, job):
+        """Render the window deck for `job` into run.input_dir (dumps to dump/, restart files to restart/)."""
+        params = hooke_parameters(job.case, job.knobs)
+        _, inp = render_window_deck(job.case, job.scene, job.state, params, job.knobs, run.input_dir, job.duration_s,
+                                    run.path / "dump", run.vtk_dir, run.path / "restart")
+        return inp
 
-    # ---- protocol
-    def write_input(self, run, case, scene, state, duration_s, knobs):
-        """Render the deck for `scene` into run.input_dir and record the derived numbers in the run record."""
-        params = hooke_parameters(case, _contact_knobs(knobs))
-        wk = resolve_window_knobs(knobs)
-        dump_dir = run.path / "dump"
-        if scene.kind == "track":
-            if _track_module() is None:
-                raise GransegError("the LIGGGHTS track deck (wrapper/engines/liggghts_track.py) is not available in "
-                                   "this build; use --scene window")
-            tk = dict(knobs or {})
-            tk.update(duration_s=duration_s, dump_dir=str(dump_dir))
-            info = self._render_track(run, case, scene, state, params, tk, wk, run.input_dir)
-            deck = Path(info["deck"])
-        else:
-            deck, info = render_window_deck(case, scene, state, params, wk, run.input_dir, duration_s, dump_dir,
-                                            run.vtk_dir, run.path / "restart")
-        info["contact"] = params.to_dict()
-        info["timeout"] = wk["timeout"]
-        run.update(liggghts=info)
-        return deck
+    def prepare_track(self, run, job):
+        """Render the full-track deck for `job` into run.input_dir (dumps and restart files to dump/)."""
+        params = hooke_parameters(job.case, job.knobs)
+        return self._track_input(run, job.case, job.scene, job.state, params, job.knobs, job.duration_s,
+                                 run.input_dir)
 
-    @staticmethod
-    def _render_track(run, case, scene, state, params, tk, wk, out_dir):
+    def _track_input(self, run, case, scene, state, params, knobs, duration_s, out_dir, restart_from=None):
         """Render the track deck (liggghts_track.render_track_deck) into out_dir, LIGGGHTS' working directory, and
-        return the adapter's record of it (steps, times [s], folders)."""
-        from .liggghts_track import render_track_deck, track_deck_info
-        tk = dict(tk, vtk_dir=str(run.vtk_dir))
-        if wk["np"] > 1 and not tk.get("processors"):
-            tk["processors"] = list(processors_grid(wk["np"], (2 * case.cell.L, case.cell.L, case.cell.Z),
+        return its LiggghtsInput (steps, times [s], folders)."""
+        dump_dir = run.path / "dump"
+        tk = dict(knobs, duration_s=duration_s, dump_dir=str(dump_dir), vtk_dir=str(run.vtk_dir),
+                  restart_from=restart_from)
+        if knobs["np"] > 1 and not tk.get("processors"):
+            tk["processors"] = list(processors_grid(knobs["np"], (2 * case.cell.L, case.cell.L, case.cell.Z),
                                                     prefer=(0, 1, 2)))
-        deck = render_track_deck(case, scene, state, params, tk, out_dir)
-        ti = track_deck_info(out_dir)
+        deck = lt.render_track_deck(case, scene, state, params, tk, out_dir)
+        ti = lt.track_deck_info(out_dir)
         spp, c0, nc = ti["steps_per_pitch"], ti["start_cycle"], ti["n_cycles"]
-        return dict(deck=str(deck), workdir=str(Path(out_dir).resolve()), scene="track", dt=ti["dt"],
-                    start_step=spp * c0, end_step=spp * (c0 + nc), t_start=ti["dt"] * spp * c0,
-                    t_end=ti["dt"] * spp * (c0 + nc), dump_every=ti["dump_every"], dump_dir=tk["dump_dir"],
-                    vtk_dir=str(run.vtk_dir), n_grains=ti["n_grains"], np=wk["np"], track=ti,
-                    done_marker="granseg: track run complete")
+        return LiggghtsInput(deck=str(deck), workdir=str(Path(out_dir).resolve()), dt=ti["dt"], start_step=spp * c0,
+                             end_step=spp * (c0 + nc), t_start=ti["dt"] * spp * c0, t_end=ti["dt"] * spp * (c0 + nc),
+                             dump_every=ti["dump_every"], dump_dir=str(dump_dir), dump_glob="grains_*.dump",
+                             vtk_dir=str(run.vtk_dir), restart_dir=str(dump_dir), restart_glob="track_*.restart",
+                             n_grains=ti["n_grains"], np=knobs["np"], timeout=knobs["timeout"],
+                             done_marker="granseg: track run complete", processors=tk.get("processors"),
+                             contact=params.to_dict(), track=ti)
 
-    def execute(self, run, progress=True):
-        """Run the deck recorded by write_input; engine screen output goes to run.log_path (log.txt)."""
-        info = run.record.get("liggghts")
-        if not info:
-            raise EngineError(f"{run.path}: no LIGGGHTS deck recorded; run write_input first")
+    # ---- execute and collect
+    def execute(self, run, inp, progress=True):
+        """Run the deck of `inp`; the engine's screen output goes to run.log_path (log.txt). On a failure, a kill
+        or an interrupt the dumps written so far are converted first, so finished frames stay readable."""
         case = run.case
-        bar = _Progress(progress, info["dt"], case.time_scale, info["t_start"], info["t_end"], case.U)
+        bar = _Progress(progress, inp.dt, case.time_scale, inp.t_start, inp.t_end, case.U)
+        self._elapsed_s = None
         try:
             # the deck's paths are relative to its folder (input/, or input/continue_<step>/ for a track extension)
-            elapsed = run_liggghts(run.local(info["deck"]), run.local(info.get("workdir") or run.input_dir),
-                                   run.log_path,
-                                   run.path / "liggghts.log",
-                                   np_ranks=info.get("np"), timeout=info.get("timeout"), on_line=bar,
-                                   done_marker=info.get("done_marker", DONE_MARKER))
+            self._elapsed_s = run_liggghts(run.local(inp.deck), run.local(inp.workdir), run.log_path,
+                                           run.path / "liggghts.log", np_ranks=inp.np, timeout=inp.timeout,
+                                           on_line=bar, done_marker=inp.done_marker)
         except BaseException:
-            # failed, killed or interrupted: convert the dumps written so far, so finished frames stay readable
             bar.close()
             try:
-                self.read_results(run)
+                self._convert_dumps(run, inp)
             except Exception:   # noqa: BLE001 -- the original error is the one to report
                 pass
             raise
         finally:
             bar.close()
-        steps = info["end_step"] - info["start_step"]
-        loops = loop_times(Path(run.log_path).read_text(errors="replace"))
-        loop_s = sum(lp[0] for lp in loops)
-        stats = run.record.get("stats", {})
-        # throughput of the time-stepping loop alone (start-up, STL reading and meshing excluded)
-        stats.update(liggghts_wall_s=stats.get("liggghts_wall_s", 0.0) + elapsed, dt=info["dt"],
-                     steps=stats.get("steps", 0) + steps, loop_time_s=loop_s, ranks=info.get("np") or 1,
-                     particle_steps_per_s=info["n_grains"] * steps / loop_s if loop_s > 0 else None)
-        run.update(stats=stats)
 
-    def read_results(self, run):
+    def collect(self, run, inp):
+        """Convert the new dumps into frames and return the run's statistics: steps from t = 0, LIGGGHTS' wall
+        time summed over segments [s], and the loop throughput of this segment (start-up, STL reading and
+        meshing excluded)."""
+        self._convert_dumps(run, inp)
+        before = run.record.get("stats") or {}
+        elapsed = getattr(self, "_elapsed_s", None) or 0.0
+        wall = before.get("liggghts_wall_s", 0.0) + elapsed
+        steps = inp.end_step - inp.start_step
+        loop_s = sum(lp[0] for lp in loop_times(Path(run.log_path).read_text(errors="replace")))
+        extra = dict(liggghts_wall_s=wall, dt=inp.dt, loop_time_s=loop_s, ranks=inp.np or 1,
+                     particle_steps_per_s=inp.n_grains * steps / loop_s if loop_s > 0 else None,
+                     n_grains=inp.n_grains)
+        return RunStats(steps=inp.end_step, engine_wall_s=wall, n_frames=run.n_frames, n_spheres=inp.n_grains,
+                        extra=extra)
+
+    def _convert_dumps(self, run, inp):
         """Convert the dump files not yet converted into frames (time order), and name VTK files per frame."""
-        info = run.record["liggghts"]
-        dump_dir = run.local(info["dump_dir"])
-        vtk_dir = run.local(info["vtk_dir"])
-        pattern = "grains_*.dump" if info["scene"] == "track" else "dump_*.txt"
-        files = sorted(dump_dir.glob(pattern), key=_step_of)
-        dt = info["dt"]
+        dump_dir = run.local(inp.dump_dir)
+        vtk_dir = run.local(inp.vtk_dir)
+        files = sorted(dump_dir.glob(inp.dump_glob), key=step_of)
+        dt = inp.dt
         # the frames themselves say which dumps are converted (a kill during conversion leaves no other trace)
         done_steps = {int(round(t / dt)) for t in run.times}
-        n_grains = info["n_grains"]
         for f in files:
             try:
                 step, cols = read_dump(f)
@@ -807,11 +585,9 @@ class LiggghtsEngine(Engine):
                     else:
                         vtu.rename(target)
                 continue
-            keep = cols["type"] <= 2          # grains only (the track's chain spheres have their own type)
+            # grains only: the track's frozen chain spheres have their own type and ids after the grains'
+            keep = (cols["type"] <= 2) & (cols["id"] <= inp.n_grains)
             ids = cols["id"][keep].astype(np.int64)
-            if info["scene"] == "track":
-                keep &= cols["id"] <= n_grains
-                ids = cols["id"][keep].astype(np.int64)
             x = np.column_stack([cols["x"], cols["y"], cols["z"]])[keep]
             v = np.column_stack([cols["vx"], cols["vy"], cols["vz"]])[keep]
             w = np.column_stack([cols["omegax"], cols["omegay"], cols["omegaz"]])[keep]
@@ -826,97 +602,102 @@ class LiggghtsEngine(Engine):
                     break
         if not files:
             raise EngineError(f"LIGGGHTS wrote no dump files in {dump_dir}; see {run.log_path}")
-        stats = run.record.get("stats", {})
-        stats.update(n_frames=run.n_frames, n_grains=n_grains)
-        run.update(stats=stats)
 
     # ---- continuation
-    def extend(self, run, t_dagger, progress=True):
-        """Continue a window or track run from its last complete restart file to a longer duration t_dagger
-        (t U / Y, from t = 0); granseg.runner.extend owns the record (segment, status).
+    def _restarts(self, run, inp):
+        """The run's restart files, by step."""
+        return sorted(run.local(inp.restart_dir).glob(inp.restart_glob), key=step_of)
 
-        Window: writes input/window_continue_<step>.in. Track: renders the track deck into
-        input/continue_<step>/ with `restart_from` = dump/track_<step>.restart, so the chain resumes at the pitch
-        cycle step / steps_per_pitch where the run stopped (its phase on the loop is kept). Either way the deck is
-        run and the new frames are appended. Every path comes from the run directory being extended (a copied run
-        never writes into the original). Grain-wall tangential history restarts (meshes are re-read); grain-grain
-        history is kept by the restart file.
-        """
-        info = dict(run.record.get("liggghts") or {})
-        if info.get("scene") == "track":
-            return self._extend_track(run, t_dagger, info, progress)
-        if info.get("scene") != "window":
-            raise GransegError(f"{run.path}: not a LIGGGHTS window or track run (no 'liggghts' deck record); "
-                               "fix: continue runs written by `granseg run --engine liggghts`")
-        restarts = sorted((run.path / "restart").glob("window_*.restart"), key=_step_of)
+    def can_extend(self, run):
+        """True if `prepare_extension` finds a complete restart file to continue `run` from (the CLI's advice after
+        an interrupt must be true)."""
+        try:
+            inp = self.input_of(run)
+            restarts = self._restarts(run, inp)
+            return bool(restarts) and bool(_last_complete_restart(run, restarts, run.local(inp.dump_dir),
+                                                                  inp.dump_glob))
+        except GransegError:
+            return False
+
+    def prepare_extension(self, run, inp, t_dagger):
+        """The deck continuing a window or track run from its last complete restart file to the longer total
+        duration t_dagger (t U / Y, from t = 0); granseg.runner.extend owns the record (segment, status).
+
+        Window: writes input/window_continue_<step>.in. Track: renders the track deck into input/continue_<step>/
+        with `restart_from` = dump/track_<step>.restart, so the chain resumes at the pitch cycle step /
+        steps_per_pitch where the run stopped (its phase on the loop is kept). Every path comes from the run
+        directory being extended (a copied run never writes into the original). Grain-wall tangential history
+        restarts (meshes are re-read); grain-grain history is kept by the restart file. The scene and settings are
+        the run's own (run.scene, the recorded settings), the contact parameters are recomputed and must give the
+        recorded dt."""
+        restarts = self._restarts(run, inp)
         if not restarts:
-            raise GransegError(f"{run.path}/restart holds no restart file; the run cannot be continued -- fix: "
-                               "start a new run with the longer --duration")
-        last = _last_complete_restart(run, restarts, run.local(info["dump_dir"]), "dump_*.txt")
-        start_step = _step_of(last)
+            raise GransegError(f"{run.local(inp.restart_dir)} holds no restart file; the run cannot be continued -- "
+                               "fix: start a new run with the longer --duration")
+        last = _last_complete_restart(run, restarts, run.local(inp.dump_dir), inp.dump_glob)
         case = run.case
-        from ..geometry import window_scene
-        scene = window_scene(case, n_periods=run.scene.get("n_periods"))
-        knobs = dict(run.record.get("knobs") or {})
-        params = hooke_parameters(case, _contact_knobs(knobs))
-        if abs(params.dt - info["dt"]) > 1e-12 * info["dt"]:
-            raise GransegError(f"{run.path}: the contact parameters changed since the run started (dt "
-                               f"{info['dt']:g} -> {params.dt:g} s); continue with the same granseg version and knobs")
-        wk = resolve_window_knobs(knobs)
-        wk["_n_grains"] = info["n_grains"]
+        scene = _scene_of(run)
+        # the settings the run was made with (recorded resolved; checked again against the schema)
+        knobs = self.resolve_knobs(run.record.get("knobs"))
+        params = hooke_parameters(case, knobs)
         duration_s = float(t_dagger) * case.time_scale
-        deck, new = render_window_deck(case, scene, None, params, wk, run.input_dir, duration_s,
-                                       run.local(info["dump_dir"]), run.local(info["vtk_dir"]),
-                                       run.local(info["restart_dir"]), restart_file=last, start_step=start_step)
-        new["n_grains"] = info["n_grains"]
-        new["contact"] = info.get("contact")
-        new["timeout"] = wk["timeout"]
-        return self._run_extension(run, new, t_dagger, duration_s, progress)
-
-    def _run_extension(self, run, new, t_dagger, duration_s, progress):
-        """Record the continuation deck `new`, run it and append its frames."""
-        run.update(liggghts=new, t_dagger=float(t_dagger), duration_s=duration_s)
-        self.execute(run, progress=progress)
-        self.read_results(run)
-        return run
-
-    def _extend_track(self, run, t_dagger, info, progress):
-        """Track branch of `extend`: continue from the last dump/track_<step>.restart (always at a pitch end)."""
-        lt = _track_module()
-        if lt is None:
-            raise GransegError("the LIGGGHTS track deck (wrapper/engines/liggghts_track.py) is not available in this "
-                               "build, so a track run cannot be continued")
-        from ..geometry import track_scene
-        from ..initial import State
-        dump_dir = run.local(info["dump_dir"])
-        restarts = sorted(dump_dir.glob("track_*.restart"), key=_step_of)
-        if not restarts:
-            raise GransegError(f"{dump_dir} holds no track_<step>.restart file; the run cannot be continued -- fix: "
-                               "start a new run with the longer --duration (and knob restart_every_pitches > 0)")
-        last = _last_complete_restart(run, restarts, dump_dir, "grains_*.dump")
-        case = run.case
-        scene = track_scene(case)
-        knobs = dict(run.record.get("knobs") or {})
-        params = hooke_parameters(case, _contact_knobs(knobs))
-        _, dt = lt.pitch_steps(lt.chain_loop(case, scene).tau, params.dt)
-        if abs(dt - info["dt"]) > 1e-12 * info["dt"]:
+        # one continuation per scene, as prepare_<kind> (the scene support was checked when the run was prepared)
+        new = getattr(self, f"_extend_{scene.kind}")(run, inp, case, scene, params, knobs, duration_s, last)
+        if abs(new.dt - inp.dt) > 1e-12 * inp.dt:
             raise GransegError(f"{run.path}: the contact parameters changed since the run started (dt "
-                               f"{info['dt']:g} -> {dt:g} s); continue with the same granseg version and knobs")
+                               f"{inp.dt:g} -> {new.dt:g} s); continue with the same granseg version and knobs")
+        # the run's target duration is the extension's (the segment, begun by runner.extend, records it too)
+        run.update(t_dagger=float(t_dagger), duration_s=duration_s)
+        return new.replace(contact=inp.contact)
+
+    def _extend_window(self, run, inp, case, scene, params, knobs, duration_s, last):
+        _, new = render_window_deck(case, scene, None, params, knobs, run.input_dir, duration_s,
+                                    run.local(inp.dump_dir), run.local(inp.vtk_dir), run.local(inp.restart_dir),
+                                    restart_file=last, start_step=step_of(last), n_grains=inp.n_grains)
+        return new
+
+    def _extend_track(self, run, inp, case, scene, params, knobs, duration_s, last):
         # the initial state fixes the grain ids (atom i + 1 = grain i); positions come from the restart file
+        from ..initial import State
         state = State.load(run.input_dir / "initial.npz")
-        duration_s = float(t_dagger) * case.time_scale
-        step = _step_of(last)
-        tk = dict(knobs, duration_s=duration_s, dump_dir=str(dump_dir), restart_from=str(last))
-        new = self._render_track(run, case, scene, state, params, tk, resolve_window_knobs(knobs),
-                                 run.input_dir / f"continue_{step}")
-        new["contact"] = info.get("contact")
-        new["timeout"] = resolve_window_knobs(knobs)["timeout"]
-        return self._run_extension(run, new, t_dagger, duration_s, progress)
+        return self._track_input(run, case, scene, state, params, knobs, duration_s,
+                                 run.input_dir / f"continue_{step_of(last)}", restart_from=str(last))
+
+    # ---- single impacts
+    def impacts(self, case, specs, workdir, knobs=None):
+        """Single impacts (granseg.engines.base.ImpactSpec: absolute psi1, speed None = the contact model's
+        reference speed) in real LIGGGHTS runs: one deck per wall and speed (every sphere pair in one), in
+        workdir/<wall or spheres>[_<k>]. Returns one ImpactOutcome per spec, in order; extra holds the measured
+        incidence psi1, beta and Walton's targets (`measure_impacts`)."""
+        params = hooke_parameters(case, knobs)
+        groups = {}
+        for n, s in enumerate(specs):
+            speed = params.v_ref if s.speed is None else float(s.speed)
+            groups.setdefault((_impact_wall(s.b), speed), []).append(n)
+        out = [None] * len(specs)
+        several_speeds = len({v for _, v in groups}) > 1
+        for k, ((wall, speed), idx) in enumerate(groups.items()):
+            name = (wall or "spheres") + (f"_speed{k}" if several_speeds else "")
+            collisions = [(specs[n].a, specs[n].b, float(specs[n].psi1)) for n in idx]
+            label = f"{len(collisions)} collisions at given psi1"
+            deck, imps, dump = _render_impacts(case, params, collisions, speed, Path(workdir) / name, wall, False, 8,
+                                               None, label)
+            for n, r in zip(idx, _run_impact_deck(case, deck, imps, dump)):
+                out[n] = ImpactOutcome(spec=specs[n], e=float(r["e"]), psi2=float(r["psi2"]),
+                                       extra={k_: r[k_] for k_ in ("psi1", "beta", "psi2_walton")})
+        return out
 
 
-def _step_of(path):
-    """Time step in a LIGGGHTS output file name (dump_<step>.txt, window_<step>.restart, ...)."""
-    return int(re.findall(r"\d+", path.name)[-1])
+def _scene_of(run):
+    """The run's scene object. LEAD: after the scenes merge `run.scene` is the Scene object -- replace the body with
+    `return run.scene`; until then it is rebuilt once here from the recorded scene dict."""
+    scene = run.scene
+    if not isinstance(scene, dict):
+        return scene
+    from ..geometry import track_scene, window_scene
+    if scene.get("kind") == "track":
+        return track_scene(run.case)
+    return window_scene(run.case, n_periods=scene.get("n_periods"))
 
 
 def _last_complete_restart(run, restarts, dump_dir, dump_pattern):
@@ -928,26 +709,10 @@ def _last_complete_restart(run, restarts, dump_dir, dump_pattern):
     ended = segs[-1].get("resumed_from") if segs and segs[-1].get("finished") is None else run.status
     if ended == "complete":
         return restarts[-1]
-    newest_dump = max((_step_of(p) for p in dump_dir.glob(dump_pattern)), default=-1)
-    done = [p for p in restarts if _step_of(p) < newest_dump]
+    newest_dump = max((step_of(p) for p in dump_dir.glob(dump_pattern)), default=-1)
+    done = [p for p in restarts if step_of(p) < newest_dump]
     if not done:
         raise GransegError(f"{run.path}: the run stopped before any restart file was known to be complete (newest "
-                           f"dump at step {newest_dump}, restart files at steps {[_step_of(p) for p in restarts]}) "
+                           f"dump at step {newest_dump}, restart files at steps {[step_of(p) for p in restarts]}) "
                            "-- fix: start a new run with the longer --duration")
     return done[-1]
-
-
-def _track_module():
-    """granseg.engines.liggghts_track (the full-track deck), or None if it cannot be imported: the window scene must
-    not depend on it."""
-    try:
-        from . import liggghts_track
-    except Exception:   # noqa: BLE001 -- a broken track module must not stop window runs
-        return None
-    return liggghts_track
-
-
-def _contact_knobs(knobs):
-    """The contact settings among `knobs` (None values dropped), converted and checked."""
-    from ..contact import _SCHEMA
-    return _SCHEMA.subset(knobs)

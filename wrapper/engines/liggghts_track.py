@@ -1,4 +1,4 @@
-"""LIGGGHTS deck of the full race track with the chain moving around the closed loop (issue 4).
+"""LIGGGHTS deck of the full race track with the chain moving around the closed loop.
 
 No LIGGGHTS mover follows a closed path, so the chain is split into four sections -- lower straight (moving +x),
 right arc (about the sprocket axis (L, 0)), upper straight (moving -x) and left arc (about (0, 0)) -- each under a
@@ -24,16 +24,15 @@ Chain designs (knob ``chain``):
 * ``"static"``: the whole chain as one static STL mesh. It does not drive the bed; it is the cost baseline of the
   benchmark (benchmarks/bench_track_chain.py).
 
-Atom/wall types follow `granseg.contact.TYPE_KEYS` (1 A, 2 B, 3 bumps, 4 chain, 5 camera side z = +Z/2, 6 far side
+Atom/wall types follow `granseg.engines.hooke.TYPE_KEYS` (1 A, 2 B, 3 bumps, 4 chain, 5 camera side z = +Z/2, 6 far side
 z = -Z/2). The flat side walls are primitive planes. The outer boundary is one static mesh (`track_meshes`
 "stationary": rods with the spacing schedule, curves included, and the base strips between them, type bumps). The
 chain's base loop at radius Rc is added (far-side material, ASSUMPTION) only if a grain fits between two chain rods
 (`base_reachable`); with d = 3.2 mm rods and s_chain = 0 it cannot, and leaving it out matters: a static mesh under
 the frozen chain spheres makes LIGGGHTS' mesh neighbour list cost ~15x the grains' own work.
 
-Track coordinates (docs/contracts.md): sprocket axes at (0, 0) and (L, 0), chain rod axes on the stadium of radius
-Rc around them, counter-clockwise seen from +z; arc length s = 0 at (0, -Rc), the lower straight is s in [0, L).
-Chain rod k sits at s_k(t) = (k + 1/2) p + U t (mod n p).
+The loop itself (ChainLoop: rod positions, sections, slots) is pure geometry in granseg.geometry.chain; the
+deck IO shared with the window (templates, data file, dumps, process call) is granseg.engines.liggghts_io.
 """
 from __future__ import annotations
 
@@ -45,19 +44,23 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import CaseError, GransegError
-from ..geometry.track import loop_frame, track_scene
-from .liggghts import SHARED_SETTINGS, read_dump  # one `dump custom` parser for both scenes
+from ..errors import GransegError
+from ..geometry import mesh as gmesh
+from ..geometry.chain import ChainLoop, base_reachable, chain_loop, sphere_column_ridge
+from ..geometry.track import loop_frame, spine_distance
+from .hooke import hooke_parameters, type_index
+from .liggghts_io import (SHARED_SETTINGS, contact_context, deck_header, read_dump, render_template,
+                          write_data_file)
 from .settings import Schema, Setting
 
 __all__ = [
-    "CHAIN_DESIGNS", "DEFAULT_KNOBS", "TRACK_SETTINGS", "ChainLoop", "chain_loop", "pitch_steps", "resolve_track_knobs",
-    "render_track_deck", "sphere_column_ridge", "TrackDeckInfo",
+    "CHAIN_DESIGNS", "TRACK_SETTINGS", "pitch_steps", "resolve_track_knobs", "render_track_deck", "TrackDeckInfo",
+    "track_deck_info", "chain_snapshots",
 ]
 
 CHAIN_DESIGNS = ("spheres", "sections", "static")
 
-#: settings only the track deck reads; with the shared ones (liggghts.SHARED_SETTINGS) they make TRACK_SETTINGS
+#: settings only the track deck reads; with the shared ones (liggghts_io.SHARED_SETTINGS) they make TRACK_SETTINGS
 TRACK_ONLY_SETTINGS = [
     Setting("chain", "choice", "spheres",
             "chain design: spheres | sections | static (cost baseline, does not move)", choices=CHAIN_DESIGNS),
@@ -75,128 +78,12 @@ TRACK_ONLY_SETTINGS = [
             "deck)", optional=True),
 ]
 TRACK_SETTINGS = [*SHARED_SETTINGS, *TRACK_ONLY_SETTINGS]
-DEFAULT_KNOBS = {s.name: s.default for s in TRACK_SETTINGS}
 _TRACK_SCHEMA = Schema("liggghts", TRACK_SETTINGS)
 
-# LIGGGHTS types (1-based), as in granseg.contact.TYPE_KEYS
-T_A, T_B, T_BUMPS, T_CHAIN, T_CAMERA, T_FAR = 1, 2, 3, 4, 5, 6
-N_TYPES = 6
+# LIGGGHTS types (1-based, granseg.engines.hooke.TYPE_KEYS)
+T_A, T_B, T_BUMPS, T_CHAIN, T_CAMERA, T_FAR = (type_index(k) for k in ("A", "B", "bumps", "chain", "camera_side",
+                                                                       "far_side"))
 CHAIN_DENSITY = 1.0e12   # kg/m^3: a frozen chain sphere outweighs a grain by ~1e12, so meff = m_grain (wall-like)
-
-
-# ---------------------------------------------------------------- the chain loop
-@dataclass(frozen=True)
-class ChainLoop:
-    """The closed chain path and its rods.
-
-    L: straight length = distance between sprocket axes [m]; Rc: chain-axis radius [m]; pitch: p = d + s_chain [m];
-    n_rods: number of rods, n p = 2 L + 2 pi Rc exactly; U: chain speed [m/s].
-    """
-    L: float
-    Rc: float
-    pitch: float
-    n_rods: int
-    U: float
-
-    @property
-    def perimeter(self):
-        """Loop length n p [m]."""
-        return self.n_rods * self.pitch
-
-    @property
-    def tau(self):
-        """Pitch time p / U [s]."""
-        return self.pitch / self.U
-
-    @property
-    def bounds(self):
-        """Arc lengths (5,) [m] of the section boundaries: lower straight, right arc, upper straight, left arc."""
-        L, a = self.L, math.pi * self.Rc
-        return np.array([0.0, L, L + a, 2 * L + a, 2 * L + 2 * a])
-
-    def s0(self):
-        """Rod arc lengths at t = 0, (n,) [m]: (k + 1/2) p."""
-        return (np.arange(self.n_rods) + 0.5) * self.pitch
-
-    def s_at(self, t):
-        """Rod arc lengths at time t [s], (n,) [m], in [0, perimeter)."""
-        return np.mod(self.s0() + self.U * t, self.perimeter)
-
-    def section_of(self, s):
-        """Section index 0..3 of arc lengths s (any shape) [m]."""
-        s = np.mod(np.asarray(s, float), self.perimeter)
-        return np.clip(np.searchsorted(self.bounds, s, side="right") - 1, 0, 3)
-
-    def xy(self, s):
-        """Points on the path at arc lengths s, shape s.shape + (2,) [m] (exact stadium, geometry.loop_frame)."""
-        return loop_frame(s, self.L, self.Rc)[0]
-
-    def outward(self, s):
-        """Unit outward normals (towards the grains) at arc lengths s, shape s.shape + (2,)."""
-        return loop_frame(s, self.L, self.Rc)[2]
-
-    def positions(self, t):
-        """Exact rod axis positions at time t [s], (n, 2) [m]."""
-        return self.xy(self.s_at(t))
-
-    def slot_sections(self):
-        """Section index driving each rod slot i in 0..n-1 during a pitch, (n,) int."""
-        return self.section_of((np.arange(self.n_rods) + 1.0) * self.pitch)
-
-    def slot_ranges(self):
-        """Cyclic slot range of each section: (4, 2) int rows (lo_j, len_j); section j drives the slots
-        lo_j, lo_j + 1, ..., lo_j + len_j - 1 (mod n). Slot i holds the rod at s = (i + 1/2) p at a pitch start and
-        goes to the section holding s + p/2, where the rod is half-way through the pitch."""
-        sec = self.slot_sections()
-        out = np.zeros((4, 2), dtype=int)
-        for j in range(4):
-            idx = np.flatnonzero(sec == j)
-            if idx.size == 0:
-                raise GransegError(f"chain section {j} holds no rod; fix: a longer straight or larger radius")
-            starts = [i for i in idx if sec[(i - 1) % self.n_rods] != j]
-            if len(starts) != 1:
-                raise GransegError("chain sections are not contiguous along the loop (internal error)")
-            out[j] = (starts[0], idx.size)
-        return out
-
-    def driven_positions(self, t):
-        """Rod positions produced by the section movers at time t [s] (rigid motion of each rod with the section it
-        was assigned at the last renewal), (n, 2) [m]: the design's path, exact except for junction rods. At a whole
-        number of pitches t = c tau (c >= 1) it returns the state just before that renewal, which is what a dump
-        written at the last step of a pitch run shows; the renewal then snaps every rod to `positions(t)`."""
-        c = max(0, math.ceil(t / self.tau - 1e-9) - 1)
-        dt = t - c * self.tau
-        s_start = np.mod(self.s0() + c * self.pitch, self.perimeter)
-        sec = self.section_of(s_start + 0.5 * self.pitch)
-        p0 = self.xy(s_start)
-        out = p0.copy()
-        d = self.U * dt
-        L, R = self.L, self.Rc
-        out[sec == 0, 0] += d
-        out[sec == 2, 0] -= d
-        for j, cx in ((1, L), (3, 0.0)):
-            m = sec == j
-            ang = d / R
-            dx, dy = p0[m, 0] - cx, p0[m, 1]
-            out[m, 0] = cx + dx * math.cos(ang) - dy * math.sin(ang)
-            out[m, 1] = dx * math.sin(ang) + dy * math.cos(ang)
-        return out
-
-
-def chain_loop(case, scene=None):
-    """The ChainLoop of a track scene (`granseg.geometry.track_scene(case)` if scene is None): its Rc already makes
-    the loop a whole number of pitches, which is checked here because every renewal relies on it."""
-    scene = track_scene(case) if scene is None else scene
-    L, Rc, p, n = float(scene.L), float(scene.Rc), float(scene.chain_pitch), int(scene.n_chain)
-    if abs(n * p - (2 * L + 2 * math.pi * Rc)) > 1e-9 * n * p:
-        raise GransegError(f"track scene: the loop 2L + 2 pi Rc = {2 * L + 2 * math.pi * Rc:.9g} m is not a whole "
-                           f"number of chain pitches ({n} x {p} m); fix: build the scene with "
-                           "granseg.geometry.track_scene, which adjusts Rc")
-    s0 = np.asarray(scene.chain_s0, float)
-    if s0.shape != (n,) or np.max(np.abs(s0 - (np.arange(n) + 0.5) * p)) > 1e-9 * p:
-        raise GransegError("track scene: chain rods are not at s_k = (k + 1/2) p, which the chain renewal assumes; "
-                           "fix: build the scene with granseg.geometry.track_scene")
-    return ChainLoop(L=L, Rc=Rc, pitch=p, n_rods=n, U=float(scene.U))
 
 
 def pitch_steps(tau, dt_max, multiple=20):
@@ -220,30 +107,11 @@ def _every(interval, dt, steps_per_pitch):
     return max(1, int(round(interval / dt)))
 
 
-def sphere_column_ridge(d, spacing, r):
-    """Ridges of a rod modelled as a column of spheres of diameter d [m] spaced `spacing` [m] on its axis, as felt
-    by a grain of radius r [m]: the grain centre touching the column moves on spheres of radius d/2 + r, so over the
-    saddle between two spheres it dips by h = (d/2 + r) - sqrt((d/2 + r)^2 - (spacing/2)^2) [m] below the cylinder
-    of radius d/2 + r, and the contact normal tilts out of the rod's cross-section plane by up to
-    asin((spacing/2) / (d/2 + r)) [rad]. Returns (h, tilt)."""
-    a = 0.5 * d + r
-    half = 0.5 * spacing
-    return a - math.sqrt(max(0.0, a * a - half * half)), math.asin(min(1.0, half / a))
-
-
-def base_reachable(d, s, r):
-    """True if a grain of radius r [m] can touch the base plane behind a row of rods of diameter d [m] with edge
-    gap s [m]: resting on two neighbouring rods its centre is sqrt((d/2 + r)^2 - ((d + s)/2)^2) above the axes."""
-    h2 = (0.5 * d + r) ** 2 - (0.5 * (d + s)) ** 2
-    return h2 < r * r
-
-
 def resolve_track_knobs(knobs=None):
-    """DEFAULT_KNOBS overlaid with the track settings in `knobs` (other keys are left for other layers), each
-    checked against TRACK_SETTINGS."""
-    k = dict(DEFAULT_KNOBS)
-    k.update(_TRACK_SCHEMA.subset(knobs))
-    return k
+    """Every track setting: its declared default (TRACK_SETTINGS) or its value among `knobs` (other keys are left
+    for other layers), checked. The adapter passes settings it resolved already; tests and benchmarks may pass a
+    few."""
+    return _TRACK_SCHEMA.resolve(_TRACK_SCHEMA.subset(knobs))
 
 
 # ---------------------------------------------------------------- rendering
@@ -302,7 +170,6 @@ def _check_state(case, scene, state):
         raise GransegError("initial state has grains crossing the side walls z = +-Z/2; fix: regenerate it "
                            "for this track scene")
     # grain centres must lie between the chain loop and the stationary loop (distance from the sprocket spine)
-    from ..geometry.track import spine_distance
     rho, _ = spine_distance(x[:, :2], scene.L)
     if np.any(rho < scene.Rc) or np.any(rho > scene.Rc + scene.Y):
         raise GransegError("initial state has grains outside the track channel (between the chain loop at Rc and "
@@ -311,7 +178,7 @@ def _check_state(case, scene, state):
     return x, rad, sp
 
 
-def _outer_boundary(scene, gmesh, n_arc, max_edge=4e-3):
+def _outer_boundary(scene, n_arc, max_edge=4e-3):
     """Outer stationary boundary (V, F): the rods' half tubes (`mesh.rods_mesh`) plus the base loop of radius
     Rc + Y through their axes (tiles no longer than max_edge [m] along the loop), normals towards the grains."""
     sxy, stg, snm, _ = scene.stationary_frames()
@@ -335,35 +202,12 @@ def _processors(p):
     return " ".join(str(int(v)) for v in (p.split() if isinstance(p, str) else p))
 
 
-def _write_data(path, box, grains, chain_atoms):
-    """LAMMPS data file for atom_style sphere: Atoms `id type diameter density x y z`, Velocities
-    `id vx vy vz wx wy wz`. grains/chain_atoms: dicts of arrays (id, type, diameter, density, x (n,3), v, omega)."""
-    n = sum(len(g["id"]) for g in (grains, chain_atoms))
-    with open(path, "w") as f:
-        f.write("granseg track: grains and frozen chain spheres (SI units)\n\n")
-        f.write(f"{n} atoms\n{N_TYPES} atom types\n\n")
-        for lo, hi, ax in zip(box[0::2], box[1::2], "xyz"):
-            f.write(f"{lo:.10g} {hi:.10g} {ax}lo {ax}hi\n")
-        f.write("\nAtoms\n\n")
-        for g in (grains, chain_atoms):
-            if len(g["id"]) == 0:
-                continue
-            arr = np.column_stack([g["id"], g["type"], g["diameter"], g["density"], g["x"]])
-            np.savetxt(f, arr, fmt=["%d", "%d", "%.10g", "%.10g", "%.12g", "%.12g", "%.12g"])
-        f.write("\nVelocities\n\n")
-        for g in (grains, chain_atoms):
-            if len(g["id"]) == 0:
-                continue
-            arr = np.column_stack([g["id"], g["v"], g["omega"]])
-            np.savetxt(f, arr, fmt=["%d"] + ["%.10g"] * 6)
-
-
 def render_track_deck(case, scene, state, params, knobs, out_dir):
     """Render the full-track LIGGGHTS deck and its inputs into `out_dir`; return the deck path.
 
     case: granseg.cases.Case; scene: granseg.geometry.TrackScene; state: granseg.initial.State in track coordinates
-    (x, v, omega (N, 3) [m, m/s, rad/s], species (N,), radius (N,) [m]); params: granseg.contact.HookeParams (None:
-    computed from the case and the contact knobs); knobs: track knobs (DEFAULT_KNOBS) plus ``duration_s`` (simulated
+    (x, v, omega (N, 3) [m, m/s, rad/s], species (N,), radius (N,) [m]); params: granseg.engines.hooke.HookeParams (None:
+    computed from the case and the contact knobs); knobs: track settings (TRACK_SETTINGS) plus ``duration_s`` (simulated
     time [s] from t = 0, rounded up to whole pitch times; default t_dagger Y / U). With knob ``restart_from`` (a
     dump/track_<step>.restart file of an earlier run with the same settings) the deck continues that run from its
     pitch cycle to ``duration_s`` (pass the run's initial state again: it fixes the atom ids); restart files are
@@ -373,10 +217,6 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     to ``knobs['vtk_dir']`` (default: ``vtk`` beside ``input``, else inside out_dir).
     Grain i of the state is LIGGGHTS atom i + 1. The derived numbers are returned by `track_deck_info(out_dir)`.
     """
-    from .. import contact as C
-    from ..geometry import mesh as gmesh
-    from .liggghts import contact_context, render_template   # shared Jinja set-up and _contacts.j2 context
-
     knobs = dict(knobs or {})
     k = resolve_track_knobs(knobs)
     if getattr(scene, "kind", None) != "track":
@@ -384,7 +224,7 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
                            "fix: pass granseg.geometry.track_scene(case)")
     loop = chain_loop(case, scene)
     if params is None:
-        params = C.hooke_parameters(case, knobs)
+        params = hooke_parameters(case, knobs)
     steps_per_pitch, dt = pitch_steps(loop.tau, params.dt)
     duration = knobs.get("duration_s")
     duration = case.t_dagger * case.time_scale if duration is None else float(duration)
@@ -462,7 +302,8 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     box = (-Ro - margin, scene.L + Ro + margin, -Ro - margin, Ro + margin, -0.5 * Z - margin, 0.5 * Z + margin)
     data_file = out_dir / "track.data"
     if not restart_from:       # a continuation reads every atom from the restart file (MBs saved per extension)
-        _write_data(data_file, box, grains, chain_atoms)
+        write_data_file(data_file, "granseg track: grains and frozen chain spheres (SI units)", box,
+                        (grains, chain_atoms), digits=(10, 12))
 
     # ---- meshes (granseg.geometry.mesh; normals face the grains)
     n_arc = k["mesh_n_arc"]
@@ -482,7 +323,7 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     # stationary rods with the spacing schedule (separate half tubes) and the outer base loop through their axes:
     # the one-band "stationary" piece has 19 um base strips between the curve rods, which LIGGGHTS rejects as
     # degenerate triangles (smallest angle < 0.057 deg) even with curvature_tolerant
-    add_static("stationary", T_BUMPS, _outer_boundary(scene, gmesh, n_arc))
+    add_static("stationary", T_BUMPS, _outer_boundary(scene, n_arc))
     if base_reachable(d, loop.pitch - d, min(sp_.radius for sp_ in case.species)):
         # only when a grain fits between chain rods: a static base mesh under the frozen chain spheres costs ~15x
         # the grains' own work (LIGGGHTS' mesh neighbour list also visits the spheres lying on it)
@@ -511,9 +352,7 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     gmag = float(np.linalg.norm(g))
 
     ctx = dict(
-        title=f"full race track, chain '{k['chain']}'", case_name=case.name,
-        case_digest=case.digest(),
-        header_lines=[scene.notes] if getattr(scene, "notes", "") else [],
+        **deck_header(case, f"full race track, chain '{k['chain']}'", [scene.notes] if getattr(scene, "notes", "") else []),
         contact=contact_context(params), chain=k["chain"], cl=loop, R_nominal=float(scene.R_inner),
         bounds=[float(b) for b in loop.bounds], steps_per_pitch=steps_per_pitch, dt=dt, n_cycles=n_cycles,
         start_cycle=start_cycle, n_grains=n_grains, n_chain_atoms=nc, spheres_per_rod=m, sphere_dz=dz, ridge=ridge,
@@ -585,7 +424,6 @@ def mesh_deviation(scene, triangles, t, n_arc=8):
     centroid to the nearest centroid of the exact rod triangulation (`mesh.rods_mesh` at the exact rod positions,
     same n_arc). Returns (m,) [m]; rigidly carried rods give ~0, junction rods up to ~(p/2)^2 / (2 Rc)."""
     from scipy.spatial import cKDTree
-    from ..geometry import mesh as gmesh
     xy, tg, nm, _ = scene.chain_rods(t)
     V, F = gmesh.rods_mesh(xy, tg, nm, scene.d, scene.Z, n_arc=n_arc)
     exact = V[F].mean(axis=1)

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from .. import contact as _contact
+from . import hooke as _contact
 from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
 from .base import Engine
 from .process import probe_output, run_process
@@ -198,10 +198,10 @@ def yade_contact_table(case, knobs=None, rod_offsets=None):
     rod_offsets: {(a, b): (de, dbeta)} shifts of the replica's targets for rod pairs, from `calibrate_rod_pairs`
     (YADE's faceted rods give two contacts at once, which the replica does not know about).
 
-    Stiffness follows the same hard-sphere-like criterion as the LIGGGHTS backend (granseg.contact: largest overlap
+    Stiffness follows the same hard-sphere-like criterion as the LIGGGHTS backend (granseg.engines.hooke: largest overlap
     `overlap_fraction` of the smaller radius at `impact_speed_factor` * U, or a prescribed `contact_time`), with the
     real effective mass of each pair; dt = shortest real contact time / `steps_per_contact`.
-    knobs: contact knobs (granseg.contact.DEFAULT_KNOBS); others are ignored here.
+    knobs: contact knobs (granseg.engines.hooke.CONTACT_SETTINGS); others are ignored here.
     Returns (pairs: list of YadePair, dt [s], notes: list of str).
     """
     k = _contact.resolve_knobs(knobs)
@@ -477,7 +477,7 @@ def cached_rod_offsets(case, knobs, workdir, version=""):
     import hashlib
     k = YadeEngine().resolve_knobs(knobs)
     key_d = {"case": case.digest(), "version": version, "rod_strips": k["rod_strips"],
-             "contact": {n: k[n] for n in _contact.DEFAULT_KNOBS}, "psi_cal": PSI_CAL_FRACTION, "format": 1}
+             "contact": {n: k[n] for n in _contact.CONTACT_SCHEMA.names}, "psi_cal": PSI_CAL_FRACTION, "format": 1}
     key = hashlib.sha256(json.dumps(key_d, sort_keys=True, default=str).encode()).hexdigest()[:20]
     folder = Path(os.environ.get("GRANSEG_CACHE") or Path.home() / ".cache" / "granseg")
     path = folder / f"yade_rods_{key}.json"

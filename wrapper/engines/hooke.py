@@ -1,9 +1,8 @@
-"""Contact laws: Walton's three-parameter impact model and its spring-dashpot (LIGGGHTS hooke/stiffness) image.
+"""Spring-dashpot image of Walton's model (granseg.walton), used by LIGGGHTS (hooke/stiffness) and YADE.
 
-Walton's model (walton_model.md; Walton 1988, Foerster et al. 1994) is the calibration target of every engine:
-each pair of bodies has a normal restitution e, a Coulomb friction mu_f and a sticking tangential restitution
-beta0 (Table 1 of the paper). `hooke_parameters` turns these, with each pair's effective mass, into the per-type-pair
-matrices of LIGGGHTS' `pair_style gran model hooke/stiffness tangential history`:
+`hooke_parameters` turns each pair's Walton coefficients (e, mu_f, beta0, granseg.walton.pair_table), with its
+effective mass, into the per-type-pair matrices of LIGGGHTS' `pair_style gran model hooke/stiffness tangential
+history`:
 
     Fn = kn dn - meff gamman vn          Ft = -kt xi - meff gammat vt,  |kt xi| <= mu_f |Fn|
 
@@ -17,7 +16,10 @@ matrices of LIGGGHTS' `pair_style gran model hooke/stiffness tangential history`
   tests/test_liggghts_impacts.py);
 * dt = min(tc) / steps_per_contact.
 
-Atom/wall types shared by every LIGGGHTS deck (`TYPE_KEYS`, 1-based in LIGGGHTS):
+The contact settings (CONTACT_SETTINGS: stiffness criterion, reference speed, steps per contact) are declared
+here, for LIGGGHTS and YADE alike.
+
+Atom/wall types of every LIGGGHTS deck (`TYPE_KEYS` = granseg.cases.BODY_KEYS, 1-based in LIGGGHTS):
 1 = species A, 2 = species B, 3 = stationary rods ("bumps"), 4 = chain rods ("chain"), 5 = camera-side wall,
 6 = far-side wall. Wall-wall matrix entries are 0 (never used, but LIGGGHTS needs the full symmetric matrix).
 """
@@ -30,22 +32,24 @@ import numpy as np
 from numba import njit
 from scipy.optimize import brentq
 
-from .engines.settings import Schema, Setting
-from .errors import CaseError, GransegError
+from ..cases import BODY_KEYS, WALL_KEYS
+from ..errors import CaseError, GransegError
+from ..walton import ROD_KEYS, pair_table, psi1_crossover
+from .settings import Schema, Setting
 
 __all__ = [
-    "TYPE_KEYS", "N_TYPES", "WALL_KEYS", "PairEntry", "pair_table", "walton_psi2", "walton_beta", "psi1_crossover",
-    "damping_ratio", "gamman_from_e", "contact_time", "max_overlap_factor", "kn_for_overlap", "kn_for_contact_time",
-    "sticking_beta", "zeta_t_for_beta", "simulate_hooke_impact", "calibrate_pair", "HookeParams",
-    "hooke_parameters", "resolve_knobs", "DEFAULT_KNOBS", "type_index",
+    "TYPE_KEYS", "N_TYPES", "CONTACT_SETTINGS", "CONTACT_SCHEMA", "damping_ratio", "gamman_from_e", "contact_time",
+    "max_overlap_factor", "kn_for_overlap", "kn_for_contact_time", "sticking_beta", "zeta_t_for_beta",
+    "simulate_hooke_impact", "calibrate_pair", "HookeParams", "hooke_parameters", "resolve_knobs", "type_index",
+    # the body keys and Walton pairs the mappings start from, for the adapters that import only this module
+    "WALL_KEYS", "ROD_KEYS", "pair_table", "psi1_crossover",
 ]
 
-TYPE_KEYS = ("A", "B", "bumps", "chain", "camera_side", "far_side")
-WALL_KEYS = TYPE_KEYS[2:]
+#: body key of each engine type, in type order (LIGGGHTS type = index + 1; YADE material index)
+TYPE_KEYS = BODY_KEYS
 N_TYPES = len(TYPE_KEYS)
-ROD_KEYS = ("bumps", "chain")
 
-# Contact settings (LIGGGHTS and YADE); DEFAULT_KNOBS is derived from them.
+#: contact settings (LIGGGHTS and YADE); their defaults live here only
 CONTACT_SETTINGS = [
     Setting("overlap_fraction", "float", 0.005,
             "largest overlap / smaller sphere radius of the pair at the reference impact speed (sets the stiffness)",
@@ -59,8 +63,7 @@ CONTACT_SETTINGS = [
     Setting("zeta_t_max", "float", 3.0,
             "cap on the tangential damping ratio (beta0 -> 0 needs zeta_t -> infinity)", gt=0),
 ]
-DEFAULT_KNOBS = {s.name: s.default for s in CONTACT_SETTINGS}
-_SCHEMA = Schema("contact", CONTACT_SETTINGS)
+CONTACT_SCHEMA = Schema("contact", CONTACT_SETTINGS)
 
 
 def type_index(key):
@@ -69,29 +72,6 @@ def type_index(key):
         return TYPE_KEYS.index(key) + 1
     except ValueError:
         raise GransegError(f"unknown body '{key}' for a LIGGGHTS type; use one of {list(TYPE_KEYS)}") from None
-
-
-# ---------------------------------------------------------------- Walton's model (the target)
-def psi1_crossover(e, mu_f, beta0):
-    """psi_1 at which Walton's sticking and sliding branches meet: (7/2) mu_f (1 + e) / (1 + beta0) [-]."""
-    return 3.5 * mu_f * (1.0 + e) / (1.0 + beta0)
-
-
-def walton_psi2(psi1, e, mu_f, beta0):
-    """Walton's normalised tangential rebound psi_2(psi_1) for solid spheres (walton_model.md).
-
-    psi1: array (n,) or scalar, |g_t| / |n.g| before impact (>= 0). Returns psi_2, same shape: -beta0 psi1 while
-    sticking, psi1 - (7/2) mu_f (1 + e) while sliding (the larger of the two, i.e. beta = min(beta0, ...)).
-    """
-    psi1 = np.asarray(psi1, dtype=float)
-    return np.maximum(-beta0 * psi1, psi1 - 3.5 * mu_f * (1.0 + e))
-
-
-def walton_beta(psi1, e, mu_f, beta0):
-    """Effective tangential restitution beta(psi_1) = -psi_2 / psi_1 = min(beta0, -1 + (7/2) mu_f (1+e) / psi_1)."""
-    psi1 = np.asarray(psi1, dtype=float)
-    with np.errstate(divide="ignore"):
-        return np.minimum(beta0, -1.0 + 3.5 * mu_f * (1.0 + e) / psi1)
 
 
 # ---------------------------------------------------------------- spring-dashpot algebra
@@ -313,46 +293,6 @@ def calibrate_pair(e, mu_f, beta0, kn, meff, dt, v_ref, zeta_t_max=3.0):
     return gn, 4.0 / 7.0 * zt * w0, zt, capped, mu_eng
 
 
-# ---------------------------------------------------------------- pairs of a case
-@dataclass(frozen=True)
-class PairEntry:
-    """One body pair an engine needs: a sphere species against a species or a wall.
-
-    i, j: 0-based indices into TYPE_KEYS (i <= j); a, b: their keys; impact: Walton coefficients (Table 1);
-    meff: effective mass [kg] (m1 m2/(m1+m2) for spheres, the sphere mass against a wall or rod);
-    r_min: smaller sphere radius of the pair [m]; wall: True if b is a wall; rod: True if b is a bump/chain rod.
-    """
-    i: int
-    j: int
-    a: str
-    b: str
-    impact: object
-    meff: float
-    r_min: float
-    wall: bool
-    rod: bool
-
-
-def pair_table(case):
-    """Every sphere-sphere and sphere-wall pair of a case: list of PairEntry in TYPE_KEYS order (AA, AB, A-walls,
-    BB, B-walls). Engines that take per-pair restitutions (YADE ViscElMat, the reference DEM) can use it directly."""
-    out = []
-    sp = {s.name: s for s in case.species}
-    for i, a in enumerate(("A", "B")):
-        for j in range(i, N_TYPES):
-            b = TYPE_KEYS[j]
-            ma = sp[a].mass
-            if b in sp:
-                mb = sp[b].mass
-                meff = ma * mb / (ma + mb)
-                r_min = min(sp[a].radius, sp[b].radius)
-            else:
-                meff, r_min = ma, sp[a].radius
-            out.append(PairEntry(i=i, j=j, a=a, b=b, impact=case.impact(a, b), meff=meff, r_min=r_min,
-                                 wall=b in WALL_KEYS, rod=b in ROD_KEYS))
-    return out
-
-
 # ---------------------------------------------------------------- LIGGGHTS parameters
 @dataclass
 class HookeParams:
@@ -407,17 +347,15 @@ class HookeParams:
 
 
 def resolve_knobs(knobs=None):
-    """Defaults overlaid with the user's contact settings, each checked (CONTACT_SETTINGS); other keys are left for
-    other layers."""
-    k = dict(DEFAULT_KNOBS)
-    k.update(_SCHEMA.subset(knobs))
-    return k
+    """Every contact setting: its declared default or the user's value among `knobs`, checked (CONTACT_SETTINGS);
+    other keys are left for other layers."""
+    return CONTACT_SCHEMA.resolve(CONTACT_SCHEMA.subset(knobs))
 
 
 def hooke_parameters(case, knobs=None):
     """hooke/stiffness matrices for a case (see module docstring), with dt.
 
-    case: a `granseg.cases.Case`; knobs: dict overriding DEFAULT_KNOBS. Returns HookeParams.
+    case: a `granseg.cases.Case`; knobs: dict of contact settings (others ignored). Returns HookeParams.
     """
     k = resolve_knobs(knobs)
     v_ref = float(k["impact_speed"]) if k["impact_speed"] else float(k["impact_speed_factor"]) * case.U
