@@ -253,7 +253,7 @@ def test_lines_are_followed_to_the_end(tmp_path):
 
 @pytest.mark.liggghts
 def test_liggghts_version_leaves_the_working_directory_alone(tmp_path, monkeypatch):
-    from granseg.engines import liggghts
+    from granseg.engines import liggghts_io as liggghts
     monkeypatch.chdir(tmp_path)
     liggghts._probe.cache_clear()
     assert "LIGGGHTS" in liggghts.liggghts_version()

@@ -58,10 +58,13 @@ def render_deck(case, engine, scene_kind, out, t_dagger=None, knobs=None, seed=1
                        engine_version="", duration_s=pre.duration_s, t_dagger=pre.t_dagger, overwrite=overwrite,
                        knobs_set=pre.knobs_set)
     state.save(rd.input_dir / "initial.npz")
-    inp = eng.prepare(rd, Job(case, pre.scene, state, pre.duration_s, pre.knobs))
-    eng.save_input(rd, inp)
+    if hasattr(eng, "write_input"):   # LEAD: drop this branch at the merge (engcore's adapters have prepare)
+        deck = eng.write_input(rd, case, pre.scene, state, pre.duration_s, pre.knobs)
+    else:
+        inp = eng.prepare(rd, Job(case, pre.scene, state, pre.duration_s, pre.knobs))
+        eng.save_input(rd, inp)
+        deck = getattr(inp, "deck", None)
     rd.update(message="rendered by `granseg deck`; not run")
-    deck = getattr(inp, "deck", None)
     return rd, Path(deck) if deck else None
 
 
