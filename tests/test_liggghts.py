@@ -259,3 +259,24 @@ def test_residual_acceleration_accelerates_the_bed(case, tmp_path, knobs, dv):
              progress=False, knobs=dict(knobs, window_chain="static", vtk=False))
     f = rd.frame(-1)
     assert f.v[:, 0].mean() == pytest.approx(dv(f.t), rel=0.01)
+
+
+def test_track_deck_does_not_import_the_adapter():
+    """The track deck and the shared IO stand on their own (no liggghts <-> liggghts_track import cycle): imported
+    in a fresh interpreter, neither pulls in the adapter module."""
+    import subprocess
+    import sys
+    code = ("import sys; import granseg.engines.liggghts_track, granseg.engines.liggghts_io; "
+            "print('granseg.engines.liggghts' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_input_record_round_trip(case, tmp_path):
+    """The typed input a deck records is read back equal through the adapter (the only reader of the record)."""
+    from granseg.cli.deck import render_deck
+    from granseg.engines.liggghts import LiggghtsInput
+    rd, deck = render_deck(case, "liggghts", "window", tmp_path / "d", t_dagger=0.2)
+    inp = get_engine("liggghts").input_of(rd)
+    assert isinstance(inp, LiggghtsInput) and inp == LiggghtsInput.from_dict(inp.to_dict())
+    assert rd.local(inp.deck) == deck and inp.track is None and inp.end_step > inp.start_step == 0

@@ -152,3 +152,27 @@ def test_grazing_impact_touches_on_the_line_of_centres(b, tmp_path):
     filler = first["type"] == 1
     assert filler.sum() == 1
     assert np.allclose(first["y"][filler], last["y"][filler]) and np.all(last["vy"][filler] == 0)
+
+
+def test_engine_impacts_match_run_impacts(tmp_path):
+    """`LiggghtsEngine.impacts` (the one impact signature: ImpactSpec in, ImpactOutcome out, absolute psi1) gives
+    exactly what run_impacts measures for the same collisions, in the order of the specs, for a sphere pair and a
+    wall at once; a spec at another speed goes to its own deck."""
+    from granseg.engines import get_engine
+    from granseg.engines.base import ImpactSpec
+    from granseg.walton import psi1_crossover
+    case = load_case("test-II")
+    ip = case.impact("A", "camera_side")
+    psi = 0.25 * psi1_crossover(ip.e, ip.mu_f, ip.beta0)
+    specs = [ImpactSpec("A", "camera_side", psi), ImpactSpec("A", "A", psi), ImpactSpec("A", "A", psi, speed=0.5)]
+    out = get_engine("liggghts").impacts(case, specs, tmp_path / "engine")
+    assert [o.spec for o in out] == specs
+    ref, params = run_impacts(case, psi1_values=(psi,), workdir=tmp_path / "ref", pairs=[("A", "camera_side"),
+                                                                                         ("A", "A")], relative=False)
+    by_pair = {(r["a"], r["b"]): r for r in ref}
+    for o in out[:2]:
+        r = by_pair[(o.spec.a, o.spec.b)]
+        assert (o.e, o.psi2, o.extra["psi1"]) == (r["e"], r["psi2"], r["psi1"])
+    assert params.v_ref != 0.5 and out[2].e == pytest.approx(out[1].e, abs=0.02)   # restitution barely depends on speed
+    assert sorted(p.name for p in (tmp_path / "engine").iterdir()) == ["camera_side_speed0", "spheres_speed1",
+                                                                       "spheres_speed2"]
