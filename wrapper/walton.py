@@ -48,7 +48,8 @@ def walton_beta(psi1, e, mu_f, beta0):
 class PairEntry:
     """One body pair an engine needs: a sphere species against a species or a wall.
 
-    i, j: 0-based indices into granseg.cases.BODY_KEYS (i <= j); a, b: their keys; impact: Walton coefficients (Table 1);
+    i, j: 0-based indices into granseg.cases.BODY_KEYS (i <= j); a, b: their keys; impact: Walton coefficients
+    (Table 1);
     meff: effective mass [kg] (m1 m2/(m1+m2) for spheres, the sphere mass against a wall or rod);
     r_min: smaller sphere radius of the pair [m]; wall: True if b is a wall; rod: True if b is a bump/chain rod.
     """

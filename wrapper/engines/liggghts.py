@@ -16,6 +16,7 @@ import numpy as np
 from ..cases import SPECIES_KEYS
 from ..errors import EngineError, GransegError
 from ..geometry import mesh as gmesh
+from ..geometry.chain import chain_loop
 from ..walton import ROD_KEYS, pair_table, psi1_crossover, walton_psi2
 from . import liggghts_track as lt
 from .base import Engine, EngineInput, ImpactOutcome, RunStats
@@ -643,20 +644,26 @@ class LiggghtsEngine(Engine):
         duration_s = float(t_dagger) * case.time_scale
         # one continuation per scene, as prepare_<kind> (the scene support was checked when the run was prepared)
         new = getattr(self, f"_extend_{scene.kind}")(run, inp, case, scene, params, knobs, duration_s, last)
-        if abs(new.dt - inp.dt) > 1e-12 * inp.dt:
-            raise GransegError(f"{run.path}: the contact parameters changed since the run started (dt "
-                               f"{inp.dt:g} -> {new.dt:g} s); continue with the same granseg version and knobs")
         # the run's target duration is the extension's (the segment, begun by runner.extend, records it too)
         run.update(t_dagger=float(t_dagger), duration_s=duration_s)
         return new.replace(contact=inp.contact)
 
+    @staticmethod
+    def _check_dt(run, inp, dt):
+        """Refuse to continue with another time step than the run's (checked before anything is written)."""
+        if abs(dt - inp.dt) > 1e-12 * inp.dt:
+            raise GransegError(f"{run.path}: the contact parameters changed since the run started (dt "
+                               f"{inp.dt:g} -> {dt:g} s); continue with the same granseg version and knobs")
+
     def _extend_window(self, run, inp, case, scene, params, knobs, duration_s, last):
+        self._check_dt(run, inp, params.dt)
         _, new = render_window_deck(case, scene, None, params, knobs, run.input_dir, duration_s,
                                     run.local(inp.dump_dir), run.local(inp.vtk_dir), run.local(inp.restart_dir),
                                     restart_file=last, start_step=step_of(last), n_grains=inp.n_grains)
         return new
 
     def _extend_track(self, run, inp, case, scene, params, knobs, duration_s, last):
+        self._check_dt(run, inp, lt.pitch_steps(chain_loop(case, scene).tau, params.dt)[1])
         # the initial state fixes the grain ids (atom i + 1 = grain i); positions come from the restart file
         from ..initial import State
         state = State.load(run.input_dir / "initial.npz")

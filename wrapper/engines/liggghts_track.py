@@ -24,8 +24,8 @@ Chain designs (knob ``chain``):
 * ``"static"``: the whole chain as one static STL mesh. It does not drive the bed; it is the cost baseline of the
   benchmark (benchmarks/bench_track_chain.py).
 
-Atom/wall types follow `granseg.engines.hooke.TYPE_KEYS` (1 A, 2 B, 3 bumps, 4 chain, 5 camera side z = +Z/2, 6 far side
-z = -Z/2). The flat side walls are primitive planes. The outer boundary is one static mesh (`track_meshes`
+Atom/wall types follow `granseg.engines.hooke.TYPE_KEYS` (1 A, 2 B, 3 bumps, 4 chain, 5 camera side z = +Z/2,
+6 far side z = -Z/2). The flat side walls are primitive planes. The outer boundary is one static mesh (`track_meshes`
 "stationary": rods with the spacing schedule, curves included, and the base strips between them, type bumps). The
 chain's base loop at radius Rc is added (far-side material, ASSUMPTION) only if a grain fits between two chain rods
 (`base_reachable`); with d = 3.2 mm rods and s_chain = 0 it cannot, and leaving it out matters: a static mesh under
@@ -206,9 +206,9 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     """Render the full-track LIGGGHTS deck and its inputs into `out_dir`; return the deck path.
 
     case: granseg.cases.Case; scene: granseg.geometry.TrackScene; state: granseg.initial.State in track coordinates
-    (x, v, omega (N, 3) [m, m/s, rad/s], species (N,), radius (N,) [m]); params: granseg.engines.hooke.HookeParams (None:
-    computed from the case and the contact knobs); knobs: track settings (TRACK_SETTINGS) plus ``duration_s`` (simulated
-    time [s] from t = 0, rounded up to whole pitch times; default t_dagger Y / U). With knob ``restart_from`` (a
+    (x, v, omega (N, 3) [m, m/s, rad/s], species (N,), radius (N,) [m]); params: granseg.engines.hooke.HookeParams
+    (None: computed from the case and the contact knobs); knobs: track settings (TRACK_SETTINGS) plus ``duration_s``
+    (simulated time [s] from t = 0, rounded up to whole pitch times; default t_dagger Y / U). With knob ``restart_from`` (a
     dump/track_<step>.restart file of an earlier run with the same settings) the deck continues that run from its
     pitch cycle to ``duration_s`` (pass the run's initial state again: it fixes the atom ids); restart files are
     written every ``restart_every_pitches`` pitches and at the end. Writes track.in, track.data, meshes/*.stl, with
@@ -352,7 +352,8 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
     gmag = float(np.linalg.norm(g))
 
     ctx = dict(
-        **deck_header(case, f"full race track, chain '{k['chain']}'", [scene.notes] if getattr(scene, "notes", "") else []),
+        **deck_header(case, f"full race track, chain '{k['chain']}'",
+                      [scene.notes] if getattr(scene, "notes", "") else []),
         contact=contact_context(params), chain=k["chain"], cl=loop, R_nominal=float(scene.R_inner),
         bounds=[float(b) for b in loop.bounds], steps_per_pitch=steps_per_pitch, dt=dt, n_cycles=n_cycles,
         start_cycle=start_cycle, n_grains=n_grains, n_chain_atoms=nc, spheres_per_rod=m, sphere_dz=dz, ridge=ridge,
