@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from granseg.cases import load_case
-from granseg.contact import TYPE_KEYS
+from granseg.engines.hooke import TYPE_KEYS
 from granseg.engines.liggghts import run_impacts
 
 pytestmark = pytest.mark.liggghts
@@ -68,7 +68,7 @@ def test_replay_matches_liggghts_impact_by_impact(impacts):
     incidence; for curved contacts (spheres, rods) the contact normal turns by about v_t tc / (r1 + r2), which the
     1-D replay ignores, so those are compared nearly head-on only."""
     import math
-    from granseg.contact import simulate_hooke_impact
+    from granseg.engines.hooke import simulate_hooke_impact
     case, res, params = impacts
     for r in res:
         if r["b"] not in ("camera_side", "far_side") and r["psi1"] > 0.05:
@@ -127,8 +127,9 @@ def test_grazing_impact_touches_on_the_line_of_centres(b, tmp_path):
     first touches with the contact normal along +y and the incidence is the requested one. (Started on the line
     of centres it touched ~0.04 rad off-normal on a sphere or rod, psi1 ~ 6.) Pairs with B alone also exercise the
     resting type-1 filler sphere the deck then needs, which must touch nothing (on the plane LIGGGHTS segfaulted)."""
-    from granseg.contact import hooke_parameters
-    from granseg.engines.liggghts import read_dump_series, render_impact_deck, run_liggghts
+    from granseg.engines.hooke import hooke_parameters
+    from granseg.engines.liggghts import render_impact_deck
+    from granseg.engines.liggghts_io import read_dump_series, run_liggghts
     case = load_case("test-II")
     params = hooke_parameters(case)
     psi1 = 10.0
@@ -151,3 +152,27 @@ def test_grazing_impact_touches_on_the_line_of_centres(b, tmp_path):
     filler = first["type"] == 1
     assert filler.sum() == 1
     assert np.allclose(first["y"][filler], last["y"][filler]) and np.all(last["vy"][filler] == 0)
+
+
+def test_engine_impacts_match_run_impacts(tmp_path):
+    """`LiggghtsEngine.impacts` (the one impact signature: ImpactSpec in, ImpactOutcome out, absolute psi1) gives
+    exactly what run_impacts measures for the same collisions, in the order of the specs, for a sphere pair and a
+    wall at once; a spec at another speed goes to its own deck."""
+    from granseg.engines import get_engine
+    from granseg.engines.base import ImpactSpec
+    from granseg.walton import psi1_crossover
+    case = load_case("test-II")
+    ip = case.impact("A", "camera_side")
+    psi = 0.25 * psi1_crossover(ip.e, ip.mu_f, ip.beta0)
+    specs = [ImpactSpec("A", "camera_side", psi), ImpactSpec("A", "A", psi), ImpactSpec("A", "A", psi, speed=0.5)]
+    out = get_engine("liggghts").impacts(case, specs, tmp_path / "engine")
+    assert [o.spec for o in out] == specs
+    ref, params = run_impacts(case, psi1_values=(psi,), workdir=tmp_path / "ref", pairs=[("A", "camera_side"),
+                                                                                         ("A", "A")], relative=False)
+    by_pair = {(r["a"], r["b"]): r for r in ref}
+    for o in out[:2]:
+        r = by_pair[(o.spec.a, o.spec.b)]
+        assert (o.e, o.psi2, o.extra["psi1"]) == (r["e"], r["psi2"], r["psi1"])
+    assert params.v_ref != 0.5 and out[2].e == pytest.approx(out[1].e, abs=0.02)   # restitution barely depends on speed
+    assert sorted(p.name for p in (tmp_path / "engine").iterdir()) == ["camera_side_speed0", "spheres_speed1",
+                                                                       "spheres_speed2"]

@@ -138,10 +138,10 @@ class Preflight:
 
 
 def preflight(case, engine, scene_kind="window", t_dagger=None, knobs=None, seed=12345, n_periods=None, state=None,
-              progress=True, oversubscribe=False, scene=None):
+              progress=True, oversubscribe=False, scene=None, check_binary=True):
     """Every check of a run that needs no output folder: scene, settings, duration, seed, --periods, cores, engine
-    binary, sphere count and output volume (see `run`). Raises GransegError; returns a Preflight. Commands that
-    start several runs (cross-check, demo) call it for each before the first one starts."""
+    binary (unless check_binary=False), sphere count and output volume (see `run`). Raises GransegError; returns
+    a Preflight. Commands that start several runs (cross-check, demo) call it for each before the first one starts."""
     from .engines.settings import check_duration, check_seed
     eng = get_engine(engine) if isinstance(engine, str) else engine
     eng.check_scene(scene_kind)
@@ -153,7 +153,8 @@ def preflight(case, engine, scene_kind="window", t_dagger=None, knobs=None, seed
         raise GransegError(f"--periods = {n_periods!r} must be a whole number >= 1 (window length in common rod "
                            "periods); fix: use e.g. --periods 1, or leave it out")
     eng.check_cores(knobs, oversubscribe)
-    eng.check_available()
+    if check_binary:
+        eng.check_available()
     if scene is None:
         scene = build_scene(case, scene_kind, n_periods=n_periods)
     duration_s = t_dagger * case.time_scale

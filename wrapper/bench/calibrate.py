@@ -3,7 +3,7 @@
 Each engine's own single-impact machinery is used, through the one engine protocol `engine.impacts(case, specs,
 workdir, knobs)` (granseg.engines.base; no second copy of any deck or contact tuning):
 
-* liggghts  real LIGGGHTS runs of hooke/stiffness contacts calibrated by `granseg.contact.hooke_parameters`;
+* liggghts  real LIGGGHTS runs of hooke/stiffness contacts calibrated by `granseg.engines.hooke.hooke_parameters`;
 * yade      one real YADE process; flat walls as the window's Box panels, rods as the window's faceted rods;
 * reference `reference_dem.simulate` with one or two spheres: sphere-sphere in a periodic Box, sphere-wall and
             sphere-rod inside the real Test window (`Window`), so detection at the overlap tolerance, the stepping
@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..contact import pair_table, psi1_crossover, walton_psi2
+from ..walton import pair_table, psi1_crossover, walton_psi2
 from ..engines import get_engine
 from ..engines.base import ImpactSpec
 from ..errors import GransegError

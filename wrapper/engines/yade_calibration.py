@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..contact import CONTACT_SETTINGS, ROD_KEYS, psi1_crossover
+from ..walton import ROD_KEYS, psi1_crossover
+from .hooke import CONTACT_SETTINGS
 from ..errors import EngineError
 
 #: facet strips per rod half-circle: the default of the YADE setting 'rod_strips' (its one home)
