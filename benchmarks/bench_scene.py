@@ -1,4 +1,4 @@
-"""Scene economy (issue 9): window length (number of common rod periods) against noise and bias of the profiles,
+"""Scene economy: window length (number of common rod periods) against noise and bias of the profiles,
 with the reference DEM (cheap enough for long runs).
 
 For n_periods in --periods: one window run of t-dagger --duration (profiles averaged from --from), cost (wall s),
@@ -36,8 +36,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
@@ -63,38 +61,13 @@ def main():
         return window_vs_track(args)
     if args.t_from is None:
         args.t_from = 20.0
-    from granseg.analysis.compare import compare_profiles
-    from granseg.analysis.run import run_profiles
     from granseg.bench.calibrate import write_csv
-    from granseg.bench.metrics import output_knobs, run_contact_stats
+    from granseg.bench.scene import window_length
     from granseg.cases import load_case
-    from granseg.runner import run
     case = load_case(args.case)
     periods = [int(p) for p in args.periods.split(",")]
-    profs, rows = {}, []
-    for n in periods:
-        print(f"reference window, {n} periods, t+ = {args.duration}", flush=True)
-        t0 = time.perf_counter()
-        rd = run(case, "reference", "window", args.duration, Path(args.work) / f"p{n}", n_periods=n,
-                 knobs=output_knobs("reference", case, args.duration, int(round(args.duration / 0.25))), reuse=True,
-                 progress=False)
-        wall = rd.record.get("stats", {}).get("wall_time_s") or time.perf_counter() - t0
-        tab = run_profiles(rd.path, t_from_dagger=args.t_from, n_slices=args.slices).table
-        profs[n] = tab
-        mix = tab[tab.species == "mixture"]
-        sp = tab[tab.species.isin(["A", "B"])]
-        rows.append(dict(n_periods=n, Lx=float(rd.scene["Lx"]), n_spheres=int(rd.frame(0).x.shape[0]),
-                         wall_s=float(wall), se_u=float(np.nanmean(mix.u_over_U_se)),
-                         se_sqrtT=float(np.nanmean(mix.sqrtT_over_U_se)), se_phi=float(np.nanmean(sp.phi_se)),
-                         **{k: v for k, v in run_contact_stats(rd, 5).items() if k == "max_overlap"}))
-    longest = max(periods)
-    for r in rows:
-        cmp = compare_profiles(profs[r["n_periods"]], profs[longest], quantities=("u_over_U", "sqrtT_over_U", "phi"))
-        cmp = cmp[((cmp.quantity == "phi") & cmp.species.isin(["A", "B"])) |
-                  ((cmp.quantity != "phi") & (cmp.species == "mixture"))]
-        z = cmp.z.values[np.isfinite(cmp.z.values)]
-        r["rmsz_vs_longest"] = float(np.sqrt(np.mean(z ** 2))) if z.size else float("nan")
-        r["se_u_x_sqrt_cost"] = r["se_u"] * np.sqrt(r["wall_s"])
+    rows = window_length(case, periods, args.duration, args.t_from, args.work, n_slices=args.slices,
+                         progress=lambda m: print(m, flush=True))
     RESULTS.mkdir(exist_ok=True)
     write_csv(RESULTS / "scene_window_length.csv", rows)
     (RESULTS / "scene_window_length.json").write_text(json.dumps(
@@ -102,65 +75,19 @@ def main():
              t_from=args.t_from, date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), rows=rows), indent=1))
     for r in rows:
         print(f"{r['n_periods']:3d} periods N={r['n_spheres']:5d} wall={r['wall_s']:.3g} s se(u/U)={r['se_u']:.3g} "
-              f"se(phi)={r['se_phi']:.3g} rms z vs {longest} periods={r['rmsz_vs_longest']:.3g} "
+              f"se(phi)={r['se_phi']:.3g} rms z vs {max(periods)} periods={r['rmsz_vs_longest']:.3g} "
               f"se_u*sqrt(cost)={r['se_u_x_sqrt_cost']:.3g}")
 
 
 def side_walls(args):
-    """Side walls on/off (issue 9, "model no more than a scene needs"): DEM runs and theory, see the module doc."""
-    from granseg.analysis.compare import compare_profiles, rms_vs_theory
-    from granseg.analysis.run import run_profiles
+    """Side walls on/off, DEM runs and theory (granseg.bench.scene.side_walls)."""
     from granseg.bench.calibrate import write_csv
-    from granseg.bench.metrics import output_knobs
-    from granseg.bench.scene import QUANTITIES, rms_z
+    from granseg.bench.scene import side_walls as measure
     from granseg.cases import load_case
-    from granseg.runner import run
-    from granseg.theory import TheoryOptions, solve_window
     case = load_case(args.case)
     n = int(args.periods.split(",")[0])
-    variants = [("walls", True, args.seed), ("walls_seed2", True, args.seed2), ("no_walls", False, args.seed),
-                ("no_walls_seed2", False, args.seed2)]
-    profs, meta, runs = {}, {}, []
-    for tag, walls, seed in variants:
-        print(f"reference window {n} periods, side walls {'on' if walls else 'off'}, seed {seed}, "
-              f"t+ = {args.duration}", flush=True)
-        knobs = output_knobs("reference", case, args.duration, int(round(args.duration / 0.25)))
-        if not walls:
-            knobs["side_walls"] = False
-        # the with-walls seed-12345 run is the window-length benchmark's p4 run (same knobs): reuse it
-        name = f"p{n}" if (walls and seed == 12345) else f"p{n}_{tag}_s{seed}"
-        if case.name != "test-II":
-            name = f"{case.name}_{name}"
-        t0 = time.perf_counter()
-        rd = run(case, "reference", "window", args.duration, Path(args.work) / name, n_periods=n, knobs=knobs,
-                 seed=seed, reuse=True, progress=False)
-        wall = rd.record.get("stats", {}).get("wall_time_s") or time.perf_counter() - t0
-        res = run_profiles(rd.path, t_from_dagger=args.t_from, n_slices=args.slices)
-        profs[tag], meta[tag] = res.table, res.meta
-        runs.append(dict(run=tag, side_walls=walls, seed=seed, n_spheres=int(rd.frame(0).x.shape[0]),
-                         wall_s=float(wall), nubar_A=float(res.meta["nubar_A"]), nubar_B=float(res.meta["nubar_B"])))
-    rows = []
-    # the wall effect on two seeds, and the seed-to-seed noise with and without walls
-    for a, b in (("no_walls", "walls"), ("no_walls_seed2", "walls_seed2"), ("walls_seed2", "walls"),
-                 ("no_walls_seed2", "no_walls")):
-        z, per, zmax = rms_z(compare_profiles(profs[a], profs[b], quantities=QUANTITIES))
-        rows.append(dict(comparison=f"DEM {a} vs {b}", rms_z=z, max_abs_z=zmax, **per))
-    # theory with and without its side-wall terms, at each run's own mean fractions
-    theory = {}
-    for tag in ("walls", "no_walls"):
-        nu = (meta[tag]["nubar_A"], meta[tag]["nubar_B"])
-        for opt in ("sliding", "none"):
-            theory[tag, opt] = solve_window(case, nu=nu, options=TheoryOptions(side_walls=opt)).profiles
-    cols = ("u_over_U", "sqrtT_over_U", "nu", "phi_A", "phi_B")
-    for tag in ("walls", "no_walls"):
-        a, b = theory[tag, "sliding"], theory[tag, "none"]
-        rows.append(dict(comparison=f"theory sliding vs none (nu of {tag})",
-                         **{f"maxdiff_{c}": float(np.max(np.abs(a[c].values - b[c].values))) for c in cols}))
-        for opt in ("sliding", "none"):
-            r = rms_vs_theory(profs[tag], theory[tag, opt])
-            rows.append(dict(comparison=f"DEM {tag} vs theory side_walls={opt}",
-                             **{f"rmsdiff_{q}": float(d) for q, d in zip(r.quantity, r.rms_diff)},
-                             **{f"rmsz_{q}": float(d) for q, d in zip(r.quantity, r.rms_z)}))
+    runs, rows = measure(case, n, args.duration, args.t_from, args.work, n_slices=args.slices, seed=args.seed,
+                         seed2=args.seed2, progress=lambda m: print(m, flush=True))
     RESULTS.mkdir(exist_ok=True)
     write_csv(RESULTS / f"scene_side_walls{args.tag}.csv", rows)
     (RESULTS / f"scene_side_walls{args.tag}.json").write_text(json.dumps(

@@ -9,6 +9,7 @@ reference of the comparison), and each failure is kept with its message and log 
 """
 from __future__ import annotations
 
+import dataclasses
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,40 +58,44 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
     averaging window (default: second half). Writes out_dir/<engine>/ run directories, crosscheck_detail.csv,
     crosscheck_summary.csv and crosscheck.png. All engines are checked for availability before anything runs.
     """
-    from .analysis.compare import compare_profiles, summarize_comparison
-    from .analysis.run import run_profiles
-    from .engines import get_engine
-    from .figures import plot_compare
-    from .initial import make_initial_state
-    from .runner import build_scene, run
+    from contextlib import contextmanager
+
+    from .analysis.compare import summarize_comparison
+    from .workflow import RunSpec, run_workflow
 
     engines = list(engines)
     if len(engines) < 2:
         raise GransegError("--engines needs at least two engines to compare; give e.g. --engines reference,liggghts")
-    adapters = {e: get_engine(e) for e in engines}
-    for a in adapters.values():
-        a.check_scene("window")
-        a.check_available()
     knobs = knobs or {}
+    # the same initial state in every engine: the runner makes it from (case, scene, seed), identical for all
+    specs = {e: RunSpec(case, e, "window", t_dagger, None, knobs.get(e), seed, n_periods, reuse, progress)
+             for e in engines}
+    for sp in specs.values():     # every engine's settings, sizes and binary before anything is written
+        sp.preflight()
     from .outdir import claim
     out_dir = claim(out_dir, "crosscheck")   # new, or a cross-check folder granseg wrote (finished runs reused)
-    scene = build_scene(case, "window", n_periods=n_periods)
-    state = make_initial_state(case, scene, seed=seed)
-    runs, profiles, failures = {}, {}, {}
-    for e in engines:
-        # any exception of one engine (user error or bug) is kept and the others go on; Ctrl-C still stops all
-        step = "run"
+    specs = {e: dataclasses.replace(sp, out=out_dir / e) for e, sp in specs.items()}
+    failures = {}
+
+    @contextmanager
+    def per_engine(stage, e):
+        """Any exception of one engine's run or profiles (user error or bug) is kept and the others go on;
+        Ctrl-C still stops all."""
+        if stage not in ("run", "profiles"):
+            yield
+            return
         try:
-            runs[e] = run(case, adapters[e], "window", t_dagger=t_dagger, out=out_dir / e, knobs=knobs.get(e),
-                          seed=seed, state=state, n_periods=n_periods, reuse=reuse, progress=progress)
-            step = "profiles"
-            profiles[e] = run_profiles(runs[e].path, t_from_dagger=t_from_dagger, n_slices=n_slices,
-                                       n_blocks=n_blocks)
+            yield
         except Exception as exc:
             Failure.reraise_interrupt(exc)
-            failures[e] = Failure.of(f"cross-check: {e} {step}", exc, out_dir / e)
+            failures[e] = Failure.of(f"cross-check: {e} {stage}", exc, out_dir / e)
             if progress:
                 print(f"[crosscheck] FAILED: {failures[e].line()}", file=sys.stderr, flush=True)
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    wf = run_workflow(specs, t_from_dagger=t_from_dagger, n_slices=n_slices, n_blocks=n_blocks, compare="first",
+                      figure=out_dir / "crosscheck.png", step=per_engine)
+    runs, profiles = wf.runs, wf.profiles
     done = [e for e in engines if e in profiles]
     details, summaries, verdict = [], [], []
     for e, f in failures.items():
@@ -100,9 +105,7 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
                        f"{', '.join(engines)})")
     elif done[0] != engines[0]:
         verdict.append(f"{engines[0]} failed, so {done[0]} is the reference of the comparison")
-    ref = done[0] if done else None
-    for e in done[1:]:
-        det = compare_profiles(profiles[e].table, profiles[ref].table)
+    for (e, ref), det in wf.vs_run.items():
         det.insert(0, "engine", e)
         det.insert(1, "reference", ref)
         summ = summarize_comparison(det)
@@ -131,7 +134,6 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
                            "(--duration) to settle them")
     detail = pd.concat(details, ignore_index=True) if details else pd.DataFrame()
     summary = pd.concat(summaries, ignore_index=True) if summaries else pd.DataFrame(columns=["agree"])
-    out_dir.mkdir(parents=True, exist_ok=True)
     outputs = {"crosscheck_detail.csv": detail if details else None,
                "crosscheck_summary.csv": summary if summaries else None}
     for name, df in outputs.items():
@@ -139,10 +141,8 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
             (out_dir / name).unlink(missing_ok=True)
         else:
             df.to_csv(out_dir / name, index=False, float_format="%.6g")
-    fig = None
-    if done:
-        fig = Path(plot_compare([(profiles[e].table, profiles[e].meta) for e in done], out_dir / "crosscheck.png"))
-    else:
+    fig = wf.figure
+    if fig is None:
         (out_dir / "crosscheck.png").unlink(missing_ok=True)
     (out_dir / "crosscheck_verdict.txt").write_text("\n".join(verdict) + "\n")
     from .outdir import adopt_watched

@@ -53,17 +53,9 @@ def _say(step, n, text):
 
 
 def engine_speed(rd):
-    """Speed figures of a finished run, computed the same way for every engine from its step count: dict of
-    engine, spheres, t_dagger, wall_s, wall_s_per_tdagger, steps, mean dt [s], particle-steps per wall second."""
-    rec = rd.record
-    st = rec.get("stats", {})
-    n = rd.frame(0).n if rd.n_frames else 0
-    wall = float(st.get("wall_time_s", float("nan")))
-    td = float(rec.get("t_dagger") or float("nan"))
-    steps = next((float(st[k]) for k in ("steps", f"{rec['engine']}_steps") if k in st), float("nan"))
-    return {"engine": rec["engine"], "spheres": n, "t_dagger": td, "wall_s": wall, "wall_s_per_tdagger": wall / td,
-            "steps": steps, "dt_mean_s": float(rec.get("duration_s") or float("nan")) / steps,
-            "particle_steps_per_s": steps * n / wall}
+    """Speed figures of a finished run (granseg.bench.metrics.engine_speed)."""
+    from .bench.metrics import engine_speed
+    return engine_speed(rd)
 
 
 def _engines(engines):
@@ -99,15 +91,12 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
 
     Returns a DemoResult; its `failures` lists the steps that failed (the report shows them and everything else).
     Raises GransegError, before anything is written, for bad input."""
-    from .analysis.compare import rms_vs_theory
-    from .analysis.run import run_profiles, write_result
-    from .cases import load_case
+    from .analysis.run import write_result
+    from .cases import BODY_KEYS, load_case
     from .crosscheck import crosscheck
     from .engines import get_engine
-    from .figures import plot_compare, plot_profiles
+    from .figures import plot_profiles
     from .report import Report
-    from .runner import run
-    from .theory import solve_window
 
     t_ref, t_cross = durations or DURATIONS["quick" if quick else "full"]
     for flag, t in (("--duration (reference run)", t_ref), ("--crosscheck-duration", t_cross)):
@@ -141,35 +130,43 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
             print(f"[demo] FAILED: {f.line()}", file=sys.stderr, flush=True)
 
     ref = prof = prof_fig = th = overlay = rms = cc = None
-    nu = None
-    _say(1, n, f"reference DEM, {case.name} periodic window, t-dagger = {t_ref:g}")
-    t0 = time.perf_counter()
-    with step("reference DEM run", out / "reference-window"):
-        ref = run(case, "reference", "window", t_dagger=t_ref, out=out / "reference-window",
-                  knobs=knobs.get("reference"), reuse=reuse)
-    timings["reference run"] = time.perf_counter() - t0
+    from .workflow import RunSpec, run_workflow
+    stages = {"run": (1, f"reference DEM, {case.name} periodic window, t-dagger = {t_ref:g}", "reference DEM run"),
+              "profiles": (2, "center-averaged profiles (section 3) of the reference run",
+                           "profiles of the reference run"),
+              "theory": (3, "kinetic theory at the window's measured volume fractions, and the Fig 6 overlay",
+                         "kinetic theory"),
+              "comparison": (None, None, "Fig 6 overlay"), "figure": (None, None, "Fig 6 overlay")}
 
-    _say(2, n, "center-averaged profiles (section 3) of the reference run")
-    if ref is not None:
+    def stage(name, label):
+        k, say, what = stages[name]
+        if say:
+            _say(k, n, say)
+        return step(what, out / "reference-window" if name in ("run", "profiles") else None)
+
+    # runs -> profiles -> theory at the measured fractions -> comparison -> Fig 6 overlay (granseg.workflow)
+    wf = run_workflow({"reference": RunSpec(case, "reference", "window", t_ref, out / "reference-window",
+                                            knobs=knobs.get("reference"), reuse=reuse, progress=True)},
+                      t_from_dagger=0.2 * t_ref, n_slices=20, theory=True, figure=fig_dir / "overlay_fig6.png",
+                      step=stage)
+    timings["reference run"] = wf.timings.get(("run", "reference"), 0.0)
+    ref, prof = wf.runs.get("reference"), wf.profiles.get("reference")
+    if prof is not None:
         with step("profiles of the reference run", ref.path):
-            prof = run_profiles(ref.path, t_from_dagger=0.2 * t_ref, n_slices=20)
             write_result(prof, ref.path, "profiles")
-            nu = (prof.meta["nubar_A"], prof.meta["nubar_B"])
-        if prof is not None:
-            with step("profiles figure"):
-                prof_fig = plot_profiles(prof.table, prof.meta, fig_dir / "profiles_reference.png")
-
-    _say(3, n, "kinetic theory at the window's measured volume fractions, and the Fig 6 overlay")
+        with step("profiles figure"):
+            prof_fig = plot_profiles(prof.table, prof.meta, fig_dir / "profiles_reference.png")
     t0 = time.perf_counter()
-    nu_th = nu or (case.species[0].nu_window, case.species[1].nu_window)
-    with step("kinetic theory"):
-        th = solve_window(case, nu=nu_th)
-        th.to_csv(out / "theory.csv")
-    timings["theory"] = time.perf_counter() - t0
-    if th is not None and prof is not None:
+    if wf.theory is not None:
+        with step("kinetic theory"):
+            wf.theory.result.to_csv(out / "theory.csv")
+            th = wf.theory.result
+    timings["theory"] = wf.timings.get(("theory", None), 0.0) + time.perf_counter() - t0
+    nu_th = wf.theory.nu if wf.theory is not None else (case.species[0].nu_window, case.species[1].nu_window)
+    nu = nu_th if wf.theory is not None and wf.theory.source == "measured" else None
+    if th is not None and wf.figure is not None and "reference" in wf.vs_theory:
         with step("Fig 6 overlay"):
-            overlay = plot_compare([(prof.table, prof.meta)], fig_dir / "overlay_fig6.png", theory=th.profiles)
-            rms = rms_vs_theory(prof.table, th.profiles)
+            overlay, rms = wf.figure, wf.vs_theory["reference"]
             rms.to_csv(out / "overlay_rms.csv", index=False, float_format="%.5g")
 
     _say(4, n, f"engines cross-check ({', '.join(engines)}), t-dagger = {t_cross:g} from one initial state")
@@ -207,7 +204,7 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
         rep.table(pd.DataFrame(rows), "Derived numbers (granseg case show)", float_format="{:.5g}")
         imp = [{"pair": f"{a}-{b}", "materials": f"{case.material_of(a)}/{case.material_of(b)}",
                 "e": case.impact(a, b).e, "mu_f": case.impact(a, b).mu_f, "beta0": case.impact(a, b).beta0}
-               for i, a in enumerate("AB") for b in ["A", "B", "bumps", "chain", "camera_side", "far_side"][i:]]
+               for i, a in enumerate("AB") for b in BODY_KEYS[i:]]
         rep.table(pd.DataFrame(imp), "Impact properties used (Table 1)")
     with section("reference profiles"):
         rep.heading("Reference DEM profiles")

@@ -29,6 +29,36 @@ class AnalysisResult:
     def notes(self):
         return self.meta.get("notes", [])
 
+    # typed views of the meta the workflow reads (the JSON on disk stays `meta`)
+    @property
+    def nubar(self):
+        """(nubar_A, nubar_B): mean species volume fractions of the averaged region [-] (profiles only)."""
+        return float(self.meta["nubar_A"]), float(self.meta["nubar_B"])
+
+    @property
+    def t_from_dagger(self):
+        """Start of the averaging window, t U / Y [-]."""
+        return self.meta.get("t_from_dagger")
+
+    @property
+    def t_to_dagger(self):
+        """End of the averaging window (the last frame used), t U / Y [-]."""
+        return self.meta.get("t_to_dagger")
+
+    @property
+    def engine(self):
+        return self.meta.get("engine")
+
+    @property
+    def knobs_set(self):
+        """The settings the user changed (for legends)."""
+        return dict(self.meta.get("knobs_set") or {})
+
+    @property
+    def partial(self):
+        """True when the run had not finished (analysed over the frames it wrote)."""
+        return bool(self.meta.get("partial"))
+
 
 def open_run(path):
     """Open a run directory and check it holds frames. Returns (RunDir, notes) where notes are strings to show the

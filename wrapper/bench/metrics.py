@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["frame_contacts", "run_contact_stats", "kinetic_energy_series", "output_knobs"]
+__all__ = ["frame_contacts", "run_contact_stats", "kinetic_energy_series", "output_knobs", "run_stats",
+           "engine_speed"]
 
 
 def frame_contacts(x, radius, Lx=None):
@@ -99,3 +100,40 @@ def output_knobs(engine, case, t_dagger, n_frames):
     if engine == "yade":
         return {"vtk": False, "n_frames": n}
     return {}
+
+
+#: run-record "stats" keys of runs recorded before granseg.engines.base.RunStats: RunStats field -> old keys
+#: ({engine}: the engine's name), read only by `run_stats`
+_LEGACY_STATS = {"steps": ("{engine}_steps",),
+                 "engine_wall_s": ("loop_time_s", "sim_wall_s", "{engine}_wall_s"),
+                 "n_spheres": ("n_grains", "{engine}_n_spheres")}
+
+
+def run_stats(run):
+    """The engine statistics of a RunDir as granseg.engines.base.RunStats (steps, engine_wall_s [s], n_frames,
+    n_spheres, extra), the schema engines record; runs recorded before it keep their figures under the old keys,
+    read here and nowhere else."""
+    from ..engines.base import RunStats
+    rec = run.record
+    raw = dict(rec.get("stats") or {})
+    st = RunStats.from_dict(raw)
+    for name, keys in _LEGACY_STATS.items():
+        if getattr(st, name) is None:
+            old = next((raw[k] for k in (k.format(engine=rec.get("engine")) for k in keys) if raw.get(k) is not None),
+                       None)
+            setattr(st, name, old)
+    return st
+
+
+def engine_speed(run):
+    """Speed figures of a finished RunDir, computed the same way for every engine from its step count: dict of
+    engine, spheres, t_dagger, wall_s, wall_s_per_tdagger, steps, mean dt [s], particle-steps per wall second."""
+    rec = run.record
+    n = run.frame(0).n if run.n_frames else 0
+    wall = float((rec.get("stats") or {}).get("wall_time_s", float("nan")))
+    td = float(rec.get("t_dagger") or float("nan"))
+    steps = run_stats(run).steps
+    steps = float("nan") if steps is None else float(steps)
+    return {"engine": rec["engine"], "spheres": n, "t_dagger": td, "wall_s": wall, "wall_s_per_tdagger": wall / td,
+            "steps": steps, "dt_mean_s": float(rec.get("duration_s") or float("nan")) / steps,
+            "particle_steps_per_s": steps * n / wall}

@@ -1,4 +1,10 @@
-"""Model no more than a scene needs (issue 9): periodic window against the full track for the developed profiles.
+"""Model no more than a scene needs: the window length, the side walls, and the periodic window against the full
+track, for the developed profiles.
+
+`window_length` runs the reference DEM window on several lengths (number of common rod periods): cost, noise
+(mean standard error of u/U, sqrt(T)/U and phi over the slices) and bias (rms z against the longest window).
+`side_walls` runs the window with and without its flat side walls on two seeds, and the kinetic theory at each
+run's measured fractions with and without its side-wall terms. `benchmarks/bench_scene.py` is their front end.
 
 `window_vs_track` takes a finished LIGGGHTS full-track run and runs, for the same case and duration, the periodic
 window four times: LIGGGHTS with the track's own contact settings (the scene effect alone, same engine and
@@ -8,16 +14,17 @@ window's Fig 6 values: this separates the density difference from the streamwise
 x1 <= x < x2 of section 4; window: the whole window) and compared per slice in units of the combined block
 standard error (`granseg.analysis.compare.compare_profiles`). The track's first half of the span against its
 second half says whether the track itself is developed. `benchmarks/bench_scene.py --track RUN` is the front
-end; docs/benchmarks.md holds the figures.
+end (with --track); docs/benchmarks.md holds the figures.
 """
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["QUANTITIES", "rms_z", "track_window_variants", "window_vs_track", "plot_window_vs_track",
-           "write_window_vs_track", "format_window_vs_track"]
+__all__ = ["QUANTITIES", "rms_z", "window_length", "side_walls", "track_window_variants", "window_vs_track",
+           "plot_window_vs_track", "write_window_vs_track", "format_window_vs_track"]
 
 #: profile quantities compared between scenes
 QUANTITIES = ("u_over_U", "sqrtT_over_U", "nu", "phi")
@@ -44,6 +51,106 @@ def rms_z(cmp):
     per.update({f"rmsdiff_{name(q, sp)}": rms(g["diff"]) for (q, sp), g in cmp.groupby(["quantity", "species"])})
     z = cmp.z.values[np.isfinite(cmp.z.values)]
     return rms(z), per, float(np.max(np.abs(z))) if z.size else float("nan")
+
+
+def _say_runs(progress, says):
+    """A workflow `step` that reports each run (says: label -> line) before it starts."""
+    from contextlib import nullcontext
+
+    def step(stage, label):
+        if progress and stage == "run" and label in says:
+            progress(says[label])
+        return nullcontext()
+    return step
+
+
+def _wall_s(rd, fallback):
+    """Recorded wall time of a run [s], else `fallback`."""
+    return float(rd.record.get("stats", {}).get("wall_time_s") or fallback)
+
+
+def window_length(case, periods, duration, t_from, work_dir, n_slices=12, progress=None):
+    """Reference DEM window runs of n_periods in `periods`, t-dagger `duration`, profiles averaged from t_from
+    [t-dagger]; runs go to work_dir/p<n> (reused when their inputs match). Returns one dict per length: n_periods,
+    Lx [m], n_spheres, wall_s, se_u, se_sqrtT, se_phi (mean standard errors over the slices), max_overlap,
+    rmsz_vs_longest (u/U, sqrt(T)/U and phi of A and B against the longest window) and se_u_x_sqrt_cost."""
+    from ..workflow import RunSpec, run_workflow
+    from .metrics import output_knobs, run_contact_stats
+    knobs = output_knobs("reference", case, duration, int(round(duration / 0.25)))
+    specs = {n: RunSpec(case, "reference", "window", duration, Path(work_dir) / f"p{n}", knobs, n_periods=n)
+             for n in periods}
+    longest = max(periods)
+    t0 = time.perf_counter()
+    wf = run_workflow(specs, t_from_dagger=t_from, n_slices=n_slices, compare=[(n, longest) for n in periods],
+                      quantities=("u_over_U", "sqrtT_over_U", "phi"),
+                      step=_say_runs(progress, {n: f"reference window, {n} periods, t+ = {duration}"
+                                                for n in periods}))
+    rows = []
+    for n in periods:
+        rd, tab = wf.runs[n], wf.profiles[n].table
+        mix = tab[tab.species == "mixture"]
+        sp = tab[tab.species.isin(["A", "B"])]
+        r = dict(n_periods=n, Lx=float(rd.scene["Lx"]), n_spheres=int(rd.frame(0).x.shape[0]),
+                 wall_s=_wall_s(rd, time.perf_counter() - t0), se_u=float(np.nanmean(mix.u_over_U_se)),
+                 se_sqrtT=float(np.nanmean(mix.sqrtT_over_U_se)), se_phi=float(np.nanmean(sp.phi_se)),
+                 max_overlap=run_contact_stats(rd, 5)["max_overlap"])
+        r["rmsz_vs_longest"] = rms_z(wf.vs_run[n, longest])[0]
+        r["se_u_x_sqrt_cost"] = r["se_u"] * np.sqrt(r["wall_s"])
+        rows.append(r)
+    return rows
+
+
+def side_walls(case, n_periods, duration, t_from, work_dir, n_slices=12, seed=12345, seed2=777, progress=None):
+    """Side walls on/off: reference DEM window runs of n_periods with the flat side walls and without them
+    (setting side_walls=false: z periodic with period Z), on two seeds each (the wall effect twice, and the
+    seed-to-seed noise floor with and without walls), profiles averaged from t_from [t-dagger]; and the kinetic
+    theory at each run's measured mean fractions with its side-wall terms (side_walls=sliding) and without them
+    (side_walls=none), compared with both runs. Returns (runs, rows): one dict per run (seed, spheres, wall s,
+    fractions) and one per comparison (rms z per quantity, theory differences, rms against the theory)."""
+    from ..theory import TheoryOptions
+    from ..workflow import RunSpec, run_workflow
+    from .metrics import output_knobs
+    variants = [("walls", True, seed), ("walls_seed2", True, seed2), ("no_walls", False, seed),
+                ("no_walls_seed2", False, seed2)]
+    specs, says = {}, {}
+    for tag, walls, sd in variants:
+        knobs = output_knobs("reference", case, duration, int(round(duration / 0.25)))
+        if not walls:
+            knobs["side_walls"] = False
+        # the with-walls seed-12345 run is the window-length benchmark's p4 run (same knobs): reuse it
+        name = f"p{n_periods}" if (walls and sd == 12345) else f"p{n_periods}_{tag}_s{sd}"
+        if case.name != "test-II":
+            name = f"{case.name}_{name}"
+        specs[tag] = RunSpec(case, "reference", "window", duration, Path(work_dir) / name, knobs, sd, n_periods)
+        says[tag] = (f"reference window {n_periods} periods, side walls {'on' if walls else 'off'}, seed {sd}, "
+                     f"t+ = {duration}")
+    # the wall effect on two seeds, and the seed-to-seed noise with and without walls
+    pairs = [("no_walls", "walls"), ("no_walls_seed2", "walls_seed2"), ("walls_seed2", "walls"),
+             ("no_walls_seed2", "no_walls")]
+    t0 = time.perf_counter()
+    wf = run_workflow(specs, t_from_dagger=t_from, n_slices=n_slices, compare=pairs, quantities=QUANTITIES,
+                      step=_say_runs(progress, says))
+    runs = [dict(run=tag, side_walls=walls, seed=sd, n_spheres=int(wf.runs[tag].frame(0).x.shape[0]),
+                 wall_s=_wall_s(wf.runs[tag], time.perf_counter() - t0), nubar_A=wf.profiles[tag].nubar[0],
+                 nubar_B=wf.profiles[tag].nubar[1]) for tag, walls, sd in variants]
+    rows = []
+    for a, b in pairs:
+        z, per, zmax = rms_z(wf.vs_run[a, b])
+        rows.append(dict(comparison=f"DEM {a} vs {b}", rms_z=z, max_abs_z=zmax, **per))
+    # theory with and without its side-wall terms, at each run's own mean fractions
+    theory = {(tag, opt): run_workflow({tag: wf.profiles[tag]}, theory=TheoryOptions(side_walls=opt), case=case)
+              for tag in ("walls", "no_walls") for opt in ("sliding", "none")}
+    cols = ("u_over_U", "sqrtT_over_U", "nu", "phi_A", "phi_B")
+    for tag in ("walls", "no_walls"):
+        a, b = theory[tag, "sliding"].theory.profiles, theory[tag, "none"].theory.profiles
+        rows.append(dict(comparison=f"theory sliding vs none (nu of {tag})",
+                         **{f"maxdiff_{c}": float(np.max(np.abs(a[c].values - b[c].values))) for c in cols}))
+        for opt in ("sliding", "none"):
+            r = theory[tag, opt].vs_theory[tag]
+            rows.append(dict(comparison=f"DEM {tag} vs theory side_walls={opt}",
+                             **{f"rmsdiff_{q}": float(d) for q, d in zip(r.quantity, r.rms_diff)},
+                             **{f"rmsz_{q}": float(d) for q, d in zip(r.quantity, r.rms_z)}))
+    return runs, rows
 
 
 def track_window_variants(case, duration, contacts, n_frames, n_periods=4, seed=12345, seed2=777):
@@ -84,11 +191,10 @@ def window_vs_track(track_path, work_dir, n_periods=4, t_from=None, n_slices=12,
     profiles {label: profiles table}, metas {label: analysis meta}. Raises GransegError for a run that is not a
     finished track.
     """
-    from ..analysis.compare import compare_profiles
     from ..analysis.run import open_run, run_profiles
     from ..contact import DEFAULT_KNOBS as CONTACT_KNOBS
     from ..errors import GransegError
-    from ..runner import run
+    from ..workflow import RunSpec, run_workflow
     from .metrics import run_contact_stats
     track, _ = open_run(track_path)
     if track.scene.get("kind") != "track" or track.status != "complete":
@@ -100,52 +206,54 @@ def window_vs_track(track_path, work_dir, n_periods=4, t_from=None, n_slices=12,
     knobs = track.record["knobs"]
     contacts = {k: v for k, v in knobs.items() if k in CONTACT_KNOBS and v is not None}
     n_frames = max(2, track.n_frames - 1)          # the windows get the track's frame rate
-    profs, metas, runs = {}, {}, []
-
-    def add(label, rd, res):
-        profs[label], metas[label] = res.table, res.meta
-        wall = float(rd.record.get("stats", {}).get("wall_time_s") or np.nan)
-        stats = run_contact_stats(rd, 5)
-        runs.append(dict(run=label, engine=rd.record["engine"], scene=rd.scene.get("kind"), seed=rd.record["seed"],
-                         n_spheres=int(rd.frame(0).x.shape[0]), np=int(rd.record["knobs"].get("np") or 1),
-                         wall_s=wall, wall_s_per_tdagger=wall / float(rd.record["t_dagger"]),
-                         nubar_A=float(res.meta["nubar_A"]), nubar_B=float(res.meta["nubar_B"]),
-                         max_overlap=stats["max_overlap"], multi_contact_fraction=stats["multi_contact_fraction"]))
+    says = {}
+    say = _say_runs(progress, says)
+    specs = {}
     for label, engine, kn, sd, name in track_window_variants(case, duration, contacts, n_frames, n_periods, seed,
                                                              seed2):
-        if progress:
-            progress(f"{label}: {engine} window {n_periods} periods, seed {sd}, t+ = {duration:g}")
-        rd = run(case, engine, "window", duration, Path(work_dir) / name, n_periods=n_periods, knobs=kn, seed=sd,
-                 reuse=True, progress=False)
-        add(label, rd, run_profiles(rd.path, t_from_dagger=t_from, n_slices=n_slices))
-    add("track", track, run_profiles(track.path, t_from_dagger=t_from, n_slices=n_slices))
+        says[label] = f"{label}: {engine} window {n_periods} periods, seed {sd}, t+ = {duration:g}"
+        specs[label] = RunSpec(case, engine, "window", duration, Path(work_dir) / name, kn, sd, n_periods)
+    avg = dict(t_from_dagger=t_from, n_slices=n_slices)
+    wf = run_workflow({**specs, "track": track}, step=say, **avg)
     # the track's own mean fractions in its observation window differ from the window's (Fig 6) ones: a window at
     # the track's local fractions separates the density difference from the streamwise development
-    local = _with_window_fractions(case, metas["track"]["nubar_A"], metas["track"]["nubar_B"])
+    local = _with_window_fractions(case, *wf.profiles["track"].nubar)
     label = "window reference, track's local nu"
-    name = f"{local.name}_p{n_periods}_t{duration:g}_s{seed}"
-    if progress:
-        progress(f"{label}: reference window {n_periods} periods, nu_A {local.species[0].nu_window:.4f}, "
-                 f"nu_B {local.species[1].nu_window:.4f}, seed {seed}")
-    rd = run(local, "reference", "window", duration, Path(work_dir) / name, n_periods=n_periods,
-             knobs=_reference_knobs(local, duration, n_frames), seed=seed, reuse=True, progress=False)
-    add(label, rd, run_profiles(rd.path, t_from_dagger=t_from, n_slices=n_slices))
+    says[label] = (f"{label}: reference window {n_periods} periods, nu_A {local.species[0].nu_window:.4f}, "
+                   f"nu_B {local.species[1].nu_window:.4f}, seed {seed}")
+    local_wf = run_workflow({label: RunSpec(local, "reference", "window", duration,
+                                            Path(work_dir) / f"{local.name}_p{n_periods}_t{duration:g}_s{seed}",
+                                            _reference_knobs(local, duration, n_frames), seed, n_periods)},
+                            step=say, **avg)
     half = 0.5 * (t_from + duration)
-    first = run_profiles(track.path, t_from_dagger=t_from, t_to_dagger=half, n_slices=n_slices).table
-    second = run_profiles(track.path, t_from_dagger=half, n_slices=n_slices).table
+    halves = {"first": run_profiles(track.path, t_from_dagger=t_from, t_to_dagger=half, n_slices=n_slices),
+              "second": run_profiles(track.path, t_from_dagger=half, n_slices=n_slices)}
+    order = [*specs, "track", label]
+    results = {**wf.profiles, **local_wf.profiles}
+    rds = {**wf.runs, **local_wf.runs}
     pairs = [("track", "window liggghts, track contacts"), ("track", "window reference"),
              ("track", "window reference, track's local nu"),
-             ("window liggghts, track contacts", "window reference"), ("window reference seed2", "window reference")]
+             ("window liggghts, track contacts", "window reference"), ("window reference seed2", "window reference"),
+             ("second", "first")]
+    cmp = run_workflow({**{k: results[k] for k in order}, **halves}, compare=pairs, quantities=QUANTITIES).vs_run
+    runs = []
+    for k in order:
+        rd, res = rds[k], results[k]
+        wall = float(rd.record.get("stats", {}).get("wall_time_s") or np.nan)
+        stats = run_contact_stats(rd, 5)
+        runs.append(dict(run=k, engine=rd.record["engine"], scene=rd.scene.get("kind"), seed=rd.record["seed"],
+                         n_spheres=int(rd.frame(0).x.shape[0]), np=int(rd.record["knobs"].get("np") or 1),
+                         wall_s=wall, wall_s_per_tdagger=wall / float(rd.record["t_dagger"]),
+                         nubar_A=res.nubar[0], nubar_B=res.nubar[1],
+                         max_overlap=stats["max_overlap"], multi_contact_fraction=stats["multi_contact_fraction"]))
     rows = []
     for a, b in pairs:
-        z, per, zmax = rms_z(compare_profiles(profs[a], profs[b], quantities=QUANTITIES))
-        rows.append(dict(comparison=f"{a} vs {b}", rms_z=z, max_abs_z=zmax, **per))
-    z, per, zmax = rms_z(compare_profiles(second, first, quantities=QUANTITIES))
-    rows.append(dict(comparison=f"track t+ {half:g}-{duration:g} vs {t_from:g}-{half:g}", rms_z=z, max_abs_z=zmax,
-                     **per))
+        z, per, zmax = rms_z(cmp[a, b])
+        name = f"{a} vs {b}" if a != "second" else f"track t+ {half:g}-{duration:g} vs {t_from:g}-{half:g}"
+        rows.append(dict(comparison=name, rms_z=z, max_abs_z=zmax, **per))
     return dict(case=case.name, t_dagger=duration, t_from=t_from, t_half=half, n_periods=n_periods,
                 n_slices=n_slices, track_run=str(track.path), contacts=contacts, runs=runs, rows=rows,
-                profiles=profs, metas=metas)
+                profiles={k: results[k].table for k in order}, metas={k: results[k].meta for k in order})
 
 
 def _with_window_fractions(case, nu_A, nu_B):

@@ -2,7 +2,6 @@
 a CSV of RMS differences over the gap per quantity and run."""
 from __future__ import annotations
 
-from pathlib import Path
 
 from ..errors import GransegError
 
@@ -27,51 +26,35 @@ def register(sub):
 
 def _compare(args):
     import pandas as pd
-    from ..analysis.compare import compare_profiles, rms_vs_theory, summarize_comparison
-    from ..analysis.run import open_run, run_profiles
-    from ..figures import plot_compare, run_label
+    from ..analysis.run import open_run
+    from ..outdir import out_file
+    from ..workflow import run_workflow
 
-    results = [run_profiles(r, t_from_dagger=args.t_from, n_slices=args.slices, n_blocks=args.blocks,
-                            t_to_dagger=args.t_to)
-               for r in args.run_dirs]
-    for res in results:
-        for n in res.notes:
-            print(f"note: {res.meta['run']}: {n}")
+    runs = {str(k): open_run(r)[0] for k, r in enumerate(args.run_dirs)}   # every run checked before any output
     theory = None
-    rows = []
     if args.theory:
-        from ..theory import TheoryOptions, solve_window
-        cases = {res.meta["case"] for res in results}
+        from ..theory import TheoryOptions
+        cases = {rd.case.name for rd in runs.values()}
         if len(cases) > 1:
             raise GransegError(f"--theory needs runs of one case, got {sorted(cases)} -- fix: compare runs of the "
                                "same case, or drop --theory")
-        run, _ = open_run(args.run_dirs[0])
-        nu = (sum(r.meta["nubar_A"] for r in results) / len(results),
-              sum(r.meta["nubar_B"] for r in results) / len(results))
-        th = solve_window(run.case, nu=nu, options=TheoryOptions.from_strings(args.theory_option))
-        theory = th.profiles
-        print(f"theory at the runs' mean volume fractions nu_A = {nu[0]:.4f}, nu_B = {nu[1]:.4f}")
-        for res in results:
-            d = rms_vs_theory(res.table, theory)
-            d.insert(0, "reference", "theory")
-            d.insert(0, "run", res.meta["run"])
-            d.insert(1, "label", run_label(res.meta, short=True))
-            rows.append(d)
-    elif len(results) > 1:
-        ref = results[0]
-        for res in results[1:]:
-            d = summarize_comparison(compare_profiles(res.table, ref.table))
-            d.insert(0, "reference", ref.meta["run"])
-            d.insert(0, "run", res.meta["run"])
-            d.insert(1, "label", run_label(res.meta, short=True))
-            rows.append(d)
-    from ..outdir import out_file
+        theory = TheoryOptions.from_strings(args.theory_option)
     out = out_file(args.out)
     tl = "kinetic theory" + (f" ({', '.join(args.theory_option)})" if args.theory_option else "")
-    fig = plot_compare([(r.table, r.meta) for r in results], out, theory=theory, theory_label=tl)
-    print(f"wrote {fig}")
-    if rows:
-        table = pd.concat(rows, ignore_index=True)
+
+    # theory at the runs' mean measured fractions, every run against it; without theory every run against the first
+    wf = run_workflow(runs, t_from_dagger=args.t_from, t_to_dagger=args.t_to, n_slices=args.slices,
+                      n_blocks=args.blocks, theory=theory, compare=None if args.theory else "first", figure=out,
+                      theory_label=tl)
+    for res in wf.profiles.values():
+        for n in res.notes:
+            print(f"note: {res.meta['run']}: {n}")
+    if wf.theory is not None:
+        nu = wf.theory.nu
+        print(f"theory at the runs' mean volume fractions nu_A = {nu[0]:.4f}, nu_B = {nu[1]:.4f}")
+    print(f"wrote {wf.figure}")
+    table = wf.rms_table()
+    if len(table):
         csv = out.with_name(out.stem + "_rms.csv")
         table.to_csv(csv, index=False, float_format="%.6g")
         with pd.option_context("display.width", 160, "display.max_columns", 20):

@@ -30,7 +30,6 @@ def register(sub):
 def _crosscheck(args):
     from ..crosscheck import crosscheck
     from ..engines.settings import check_duration, check_seed
-    from ..runner import preflight
     # parsed here, not by argparse, so a bad value is one line naming the option and the fix
     args.duration = check_duration(args.duration)
     args.seed = check_seed(args.seed)
@@ -47,9 +46,6 @@ def _crosscheck(args):
             raise GransegError(f"--set {eng}.{key}={kv[key]}: engine '{eng}' is not in --engines "
                                f"{','.join(engines)}; fix: use one of {', '.join(f'{e}.{key}' for e in engines)}")
     case = load_case(args.case)
-    # every engine's settings, sizes and binary before the first run starts
-    for e in engines:
-        preflight(case, e, "window", args.duration, knobs.get(e), args.seed, progress=False)
     res = crosscheck(case, engines, args.duration, args.out or f"runs/crosscheck-{case.name}", knobs=knobs,
                      seed=args.seed, t_from_dagger=args.t_from, n_slices=args.slices, reuse=not args.no_reuse)
     for e, rd in res.runs.items():

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..cases import load_case
 from ..errors import GransegError
-from ..theory import TheoryOptions, solve_window
+from ..theory import TheoryOptions
 from ._common import add_case_argument
 
 _SUMMARY_ROWS = [
@@ -51,20 +51,20 @@ def register(sub):
 def _run(args):
     opts = TheoryOptions.from_strings(args.option)
     case = load_case(args.case)
-    nu = tuple(args.nu) if args.nu else None
+    if args.nu and args.nu_from:
+        raise GransegError("give either --nu or --nu-from, not both")
+    from ..workflow import run_workflow
+    # the window's theory at the given fractions, the ones measured in --nu-from, or the case's (nu_window)
+    wf = run_workflow({"run": args.nu_from} if args.nu_from else {}, t_from_dagger=args.t_from, theory=opts,
+                      case=case, nu=tuple(args.nu) if args.nu else None)
     if args.nu_from:
-        if nu is not None:
-            raise GransegError("give either --nu or --nu-from, not both")
-        from ..analysis import run_profiles          # only needed here; keeps `granseg theory` light otherwise
-        meta = run_profiles(args.nu_from, t_from_dagger=args.t_from).meta
-        nu = (float(meta["nubar_A"]), float(meta["nubar_B"]))
+        nu = wf.theory.nu
         print(f"volume fractions measured in {args.nu_from}: nu_A = {nu[0]:.4f}, nu_B = {nu[1]:.4f}")
-        from ..rundir import RunDir
-        run_case = RunDir.open(args.nu_from).case
+        run_case = wf.runs["run"].case
         if run_case.digest() != case.digest():
             print(f"note: the run was made with case '{run_case.name}' ({run_case.digest()}), which differs from "
                   f"'{case.name}' ({case.digest()}); the theory uses '{case.name}'")
-    res = solve_window(case, nu=nu, options=opts)
+    res = wf.theory.result
     from ..outdir import out_file
     csv, js = res.to_csv(out_file(args.out))
     s = res.summary
