@@ -1,4 +1,4 @@
-"""Speed-accuracy chart (issue 9): cost vs deviation from a converged hard-sphere reference on the periodic window.
+"""Speed-accuracy chart: cost vs deviation from a converged hard-sphere reference on the periodic window.
 
     .venv/bin/python benchmarks/bench_accuracy.py [--case test-II] [--duration 3] [--from 1] [--engine ...]
 
@@ -32,12 +32,7 @@ def main():
     case = load_case(args.case)
     engines = args.engine.split(",")
     t0 = time.time()
-    points = [p for p in DEFAULT_POINTS if p.engine in engines]
-    if args.point:
-        points = []
-        for item in args.point:
-            eng, _, kv = item.partition(":")
-            points.append(Point(eng, {k: float(v) for k, v in (x.split("=") for x in kv.split(",") if x)}))
+    points = [Point.parse(p) for p in args.point] if args.point else [p for p in DEFAULT_POINTS if p.engine in engines]
     df = accuracy_sweep(case, args.work, points, t_dagger=args.duration, t_from=args.t_from,
                         impacts=not args.no_impacts, progress=lambda m: print(m, flush=True))
     RESULTS.mkdir(exist_ok=True)

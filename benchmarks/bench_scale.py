@@ -1,4 +1,4 @@
-"""Cost against number of spheres (issue 9): the periodic window 2..32 common rod periods per engine, exponent
+"""Cost against number of spheres: the periodic window 2..32 common rod periods per engine, exponent
 of cost ~ N^a fitted (granseg.bench.scale).
 
     .venv/bin/python benchmarks/bench_scale.py [--engine reference,liggghts,yade] [--periods 2,4,8,16,32] [--np N]
@@ -21,24 +21,6 @@ from pathlib import Path
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def plot(rows, fits, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 4.2))
-    for eng in dict.fromkeys(r["engine"] for r in rows):
-        er = [r for r in rows if r["engine"] == eng]
-        ax.loglog([r["n_spheres"] for r in er], [r["wall_per_tdagger"] for r in er], "o-",
-                  label=f"{eng} (wall, a = {fits[eng]['exponent_wall']:.2f}; loop a = {fits[eng]['exponent_loop']:.2f})")
-    ax.set_xlabel("number of spheres N (window 2..32 rod periods)")
-    ax.set_ylabel("wall seconds per unit t-dagger")
-    ax.legend(fontsize=7)
-    ax.set_title("Test II window: cost vs N (2-core shared VM)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", default="test-II")
@@ -56,7 +38,7 @@ def main():
     if args.track_ranks:
         return track_ranks(args)
     from granseg.bench.calibrate import write_csv
-    from granseg.bench.scale import scale_sweep
+    from granseg.bench.scale import plot_scale, scale_sweep
     from granseg.cases import load_case
     case = load_case(args.case)
     t0 = time.time()
@@ -68,7 +50,7 @@ def main():
         dict(benchmark="cost vs N", case=case.name, host=platform.node(), cpus=os.cpu_count(), np=args.np,
              total_wall_s=time.time() - t0, date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
              fits=fits, rows=rows), indent=1))
-    plot(rows, fits, RESULTS / f"scale{args.tag}.png")
+    plot_scale(rows, fits, RESULTS / f"scale{args.tag}.png")
     for r in rows:
         print(f"{r['engine']:9s} {r['n_periods']:3d} periods N={r['n_spheres']:5d} wall/t+={r['wall_per_tdagger']:.4g} s "
               f"loop/t+={r['loop_per_tdagger']:.4g} s")
@@ -77,33 +59,14 @@ def main():
 
 def track_ranks(args):
     """LIGGGHTS full track on 1..n ranks, interleaved repeats; medians per rank count and the speed-up."""
-    import statistics
     from granseg.bench.calibrate import write_csv
-    from granseg.bench.scale import track_rank_point
+    from granseg.bench.scale import track_ranks as measure
     from granseg.cases import load_case
-    from granseg.contact import hooke_parameters
     from granseg.engines.liggghts import liggghts_version
-    from granseg.geometry import track_scene
-    from granseg.initial import make_initial_state
     case = load_case(args.case)
-    scene = track_scene(case)
-    state = make_initial_state(case, scene, seed=args.seed)
-    params = hooke_parameters(case, None)
-    ranks = [int(r) for r in args.track_ranks.split(",")]
-    rows = []
     t0 = time.time()
-    for rep in range(args.repeats):
-        for n in ranks:
-            print(f"LIGGGHTS track, {n} rank(s), repeat {rep + 1}: {args.warmup} + {args.steps} steps", flush=True)
-            r = track_rank_point(case, scene, state, params, n, Path(args.work) / f"track_np{n}_r{rep}",
-                                 warmup_steps=args.warmup, steps=args.steps)
-            r.update(repeat=rep + 1, load_avg_1min=os.getloadavg()[0])
-            rows.append(r)
-            print(f"  {r['ms_per_step']:.3f} ms/step, {r['grain_steps_per_s']:.4g} grain-steps/s, "
-                  f"process {r['process_wall_s']:.1f} s, load {r['load_avg_1min']:.2f}", flush=True)
-    med = {n: statistics.median(r["grain_steps_per_s"] for r in rows if r["np"] == n) for n in ranks}
-    summary = dict(median_grain_steps_per_s={str(n): v for n, v in med.items()},
-                   speedup_vs_1={str(n): med[n] / med[ranks[0]] for n in ranks})
+    rows, summary = measure(case, [int(r) for r in args.track_ranks.split(",")], args.work, args.repeats,
+                            args.warmup, args.steps, args.seed, progress=lambda m: print(m, flush=True))
     RESULTS.mkdir(exist_ok=True)
     write_csv(RESULTS / "scale_track_liggghts.csv", rows)
     (RESULTS / "scale_track_liggghts.json").write_text(json.dumps(

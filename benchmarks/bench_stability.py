@@ -1,4 +1,4 @@
-"""Stability map (issue 9): run every probe of granseg.bench.stability.DEFAULT_PROBES and record, per probe, whether
+"""Stability map: run every probe of granseg.bench.stability.DEFAULT_PROBES and record, per probe, whether
 the run finished, which detection fired (error class and knob), and the frames' energy growth, overlaps and
 multi-contacts; completed runs crossing the limits are flagged as missed detections.
 
@@ -21,7 +21,8 @@ def main():
     ap.add_argument("--work", default="/tmp/granseg_bench_stability")
     args = ap.parse_args()
     from granseg.bench.calibrate import write_csv
-    from granseg.bench.stability import DEFAULT_PROBES, ENERGY_GROWTH_LIMIT, OVERLAP_LIMIT, stability_map
+    from granseg.bench.stability import (DEFAULT_PROBES, ENERGY_GROWTH_LIMIT, OVERLAP_LIMIT, merge_rows,
+                                         stability_map)
     t0 = time.time()
     rows = stability_map(DEFAULT_PROBES, args.work, names=set(args.probe) if args.probe else None,
                          progress=lambda m: print(m, flush=True))
@@ -30,10 +31,7 @@ def main():
         r["date"] = date
     old_json = RESULTS / "stability.json"
     if args.probe and old_json.exists():
-        new = {r["name"]: r for r in rows}
-        old = json.loads(old_json.read_text())
-        kept = [{**r, "date": r.get("date", old.get("date"))} for r in old["rows"]]
-        rows = [new.pop(r["name"], r) for r in kept] + list(new.values())
+        rows = merge_rows(json.loads(old_json.read_text()), rows)
     RESULTS.mkdir(exist_ok=True)
     write_csv(RESULTS / "stability.csv", [{k: (json.dumps(v) if isinstance(v, dict) else v) for k, v in r.items()}
                                           for r in rows])

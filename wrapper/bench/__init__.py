@@ -1,4 +1,4 @@
-"""Speed against accuracy, and where each method fails (issue 9).
+"""Speed against accuracy, and where each method fails.
 
 calibrate  single impacts of every material pair, every engine, head-on to grazing, against Walton's model
 stability  runs that push each engine past its limits and record which failure detection fired

@@ -22,7 +22,6 @@ the Test II window here, YADE about 60; the developed state needs T = 250).
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +47,12 @@ class Point:
     def label(self):
         short = {"overlap_fraction": "ovl", "steps_per_contact": "spc", "overlap_tolerance": "tol"}
         return self.engine + " " + " ".join(f"{short.get(k, k)}={v:g}" for k, v in sorted(self.knobs.items()))
+
+    @classmethod
+    def parse(cls, text):
+        """A point from 'ENGINE:KEY=VALUE,KEY=VALUE' (values are numbers)."""
+        eng, _, kv = text.partition(":")
+        return cls(eng, {k: float(v) for k, v in (x.split("=") for x in kv.split(",") if x)})
 
 
 DEFAULT_POINTS = (

@@ -20,8 +20,8 @@ import numpy as np
 
 from ..errors import GransegError
 
-__all__ = ["DEFAULT_PERIODS", "DEFAULT_TDAGGER", "scale_point", "fit_exponent", "scale_sweep", "parse_loop_times",
-           "track_rank_point"]
+__all__ = ["DEFAULT_PERIODS", "DEFAULT_TDAGGER", "scale_point", "fit_exponent", "scale_sweep", "plot_scale",
+           "parse_loop_times", "track_rank_point", "track_ranks"]
 
 DEFAULT_PERIODS = (2, 4, 8, 16, 32)
 #: simulated t-dagger per engine: enough steps that the loop dominates, short enough for the 16x window
@@ -32,7 +32,7 @@ def scale_point(case, engine, n_periods, t_dagger, out, seed=12345, np_ranks=Non
     """One window run; returns dict(engine, n_periods, Lx, n_spheres, t_dagger, wall_s, loop_s, wall_per_tdagger,
     loop_per_tdagger, particle_steps_per_s, ranks)."""
     from ..runner import run
-    from .metrics import output_knobs
+    from .metrics import output_knobs, run_stats
     knobs = output_knobs(engine, case, t_dagger, 1)
     if np_ranks:
         knobs["np"] = int(np_ranks)
@@ -41,8 +41,9 @@ def scale_point(case, engine, n_periods, t_dagger, out, seed=12345, np_ranks=Non
              progress=False)
     wall = float(rd.record.get("stats", {}).get("wall_time_s") or time.perf_counter() - t0)
     st = rd.record.get("stats", {})
-    loop = st.get("loop_time_s") or st.get("sim_wall_s") or st.get("yade_wall_s")
-    n = int(st.get("n_grains") or st.get("n_spheres") or rd.frame(0).x.shape[0])
+    stats = run_stats(rd)
+    loop = stats.engine_wall_s
+    n = int(stats.n_spheres or rd.frame(0).x.shape[0])
     return dict(engine=engine, n_periods=n_periods, Lx=float(rd.scene["Lx"]), n_spheres=n, t_dagger=t_dagger,
                 wall_s=wall, loop_s=float(loop) if loop else float("nan"), wall_per_tdagger=wall / t_dagger,
                 loop_per_tdagger=float(loop) / t_dagger if loop else float("nan"),
@@ -77,6 +78,26 @@ def scale_sweep(case, engines, out_dir, periods=DEFAULT_PERIODS, t_dagger=None, 
         fits[eng] = dict(exponent_wall=fit_exponent([r["n_spheres"] for r in er], [r["wall_s"] for r in er])[0],
                          exponent_loop=fit_exponent([r["n_spheres"] for r in er], [r["loop_s"] for r in er])[0])
     return rows, fits
+
+
+def plot_scale(rows, fits, path):
+    """Log-log chart of wall seconds per unit t-dagger against N, one line per engine with its fitted exponents
+    (PNG at `path`)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for eng in dict.fromkeys(r["engine"] for r in rows):
+        er = [r for r in rows if r["engine"] == eng]
+        ax.loglog([r["n_spheres"] for r in er], [r["wall_per_tdagger"] for r in er], "o-",
+                  label=f"{eng} (wall, a = {fits[eng]['exponent_wall']:.2f}; loop a = {fits[eng]['exponent_loop']:.2f})")
+    ax.set_xlabel("number of spheres N (window 2..32 rod periods)")
+    ax.set_ylabel("wall seconds per unit t-dagger")
+    ax.legend(fontsize=7)
+    ax.set_title("Test II window: cost vs N (2-core shared VM)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 _LOOP_RE = re.compile(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")
@@ -129,3 +150,35 @@ def track_rank_point(case, scene, state, params, np_ranks, out, warmup_steps=50,
                 dt=float(info["dt"]), warmup_steps=int(warmup_steps), steps=n_steps, loop_s=t_loop,
                 ms_per_step=1e3 * t_loop / n_steps, grain_steps_per_s=n * n_steps / t_loop, process_wall_s=wall,
                 warmup_loop_s=loops[-2][0])
+
+
+def track_ranks(case, ranks, work_dir, repeats=2, warmup_steps=50, steps=500, seed=10007, progress=None):
+    """LIGGGHTS full track (bed of make_initial_state with `seed`, default contacts) on each rank count in
+    `ranks`, interleaved repeats (1, 2, 1, 2, ...) so every count sees the same machine load; returns
+    (rows: track_rank_point dicts with repeat and load_avg_1min, summary: median grain-steps/s per rank count and
+    the speed-up against the first)."""
+    import os
+    import statistics
+    from pathlib import Path
+    from ..contact import hooke_parameters
+    from ..geometry import track_scene
+    from ..initial import make_initial_state
+    scene = track_scene(case)
+    state = make_initial_state(case, scene, seed=seed)
+    params = hooke_parameters(case, None)
+    rows = []
+    for rep in range(repeats):
+        for n in ranks:
+            if progress:
+                progress(f"LIGGGHTS track, {n} rank(s), repeat {rep + 1}: {warmup_steps} + {steps} steps")
+            r = track_rank_point(case, scene, state, params, n, Path(work_dir) / f"track_np{n}_r{rep}",
+                                 warmup_steps=warmup_steps, steps=steps)
+            r.update(repeat=rep + 1, load_avg_1min=os.getloadavg()[0])
+            rows.append(r)
+            if progress:
+                progress(f"  {r['ms_per_step']:.3f} ms/step, {r['grain_steps_per_s']:.4g} grain-steps/s, "
+                         f"process {r['process_wall_s']:.1f} s, load {r['load_avg_1min']:.2f}")
+    med = {n: statistics.median(r["grain_steps_per_s"] for r in rows if r["np"] == n) for n in ranks}
+    summary = dict(median_grain_steps_per_s={str(n): v for n, v in med.items()},
+                   speedup_vs_1={str(n): med[n] / med[ranks[0]] for n in ranks})
+    return rows, summary

@@ -6,7 +6,7 @@ measurements on the frames it wrote (`granseg.bench.metrics`): kinetic-energy gr
 multi-contact fraction. A probe that "completes" while its frames show an energy blow-up or overlaps of several %
 is a *missed detection*: the map flags it (`undetected`), naming the threshold crossed.
 
-Failure modes probed (issue 9): soft-sphere dt too large for the contact time (steps_per_contact -> 1-2: energy
+Failure modes probed: soft-sphere dt too large for the contact time (steps_per_contact -> 1-2: energy
 blow-up), contacts too soft (overlap_fraction large: enduring multi-contacts, overlaps of several %), hard-sphere
 stepping with a coarse overlap tolerance, at high solid fraction and low restitution (overlap growth, inelastic
 collapse), and very dense starts.
@@ -16,7 +16,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import GransegError, InstabilityError
 from .metrics import kinetic_energy_series, run_contact_stats
 
-__all__ = ["Probe", "DEFAULT_PROBES", "case_variant", "run_probe", "stability_map"]
+__all__ = ["Probe", "DEFAULT_PROBES", "case_variant", "run_probe", "stability_map", "merge_rows"]
 
 #: thresholds above which a completed run is flagged as a missed failure
 ENERGY_GROWTH_LIMIT = 10.0     # max KE over the run / initial KE (the sheared bed starts near its steady energy)
@@ -173,3 +173,11 @@ def stability_map(probes=DEFAULT_PROBES, out_dir="stability", seed=12345, progre
             progress(f"probe {p.name} ({p.engine}, {p.knobs or ''} {p.changes or ''}, t+ = {p.t_dagger})")
         rows.append(run_probe(p, out_dir, seed=seed))
     return rows
+
+
+def merge_rows(old, rows):
+    """Rows of a stability map rerun for some probes merged into an earlier map `old` (its JSON record): each
+    rerun probe's row replaces its old row in place, new probes go last; old rows keep their own "date"."""
+    new = {r["name"]: r for r in rows}
+    kept = [{**r, "date": r.get("date", old.get("date"))} for r in old["rows"]]
+    return [new.pop(r["name"], r) for r in kept] + list(new.values())

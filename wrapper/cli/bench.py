@@ -8,7 +8,7 @@ from ..errors import GransegError
 
 
 def register(sub):
-    p = sub.add_parser("bench", help="speed-accuracy chart and stability map of the engines (issue 9)")
+    p = sub.add_parser("bench", help="speed-accuracy chart and stability map of the engines, and the window against the full track")
     bsub = p.add_subparsers(dest="bench_command", metavar="BENCH")
 
     a = bsub.add_parser("accuracy", help="cost vs accuracy on the periodic window, Pareto front (CSV, PNG)")

@@ -2,7 +2,6 @@
 a CSV of RMS differences over the gap per quantity and run."""
 from __future__ import annotations
 
-
 from ..errors import GransegError
 
 
