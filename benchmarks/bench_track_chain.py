@@ -1,17 +1,6 @@
 """Benchmark: the moving chain of the full race track in LIGGGHTS, design by design, on the real case
-(granseg.bench.track_chain).
-
-For each chain design (a static STL chain as the cost baseline, frozen-sphere columns at several spacings, STL
-section meshes re-placed every pitch) it renders the production deck for the full Test II (or Test I) bed
-(`granseg.initial.make_initial_state`, default contact parameters and time step), runs a few pitch times serially
-and records
-
-* cost: CPU seconds and wall seconds per step (LIGGGHTS "Loop time" summed over the pitch runs, plus the whole
-  process), the ratio to the static chain, particle-steps per second, and the per-pitch overhead (set-up and
-  renewal: process wall time outside the step loops) relative to the static chain;
-* geometric error of the chain: dumped rod positions (spheres: the mid-depth sphere of every rod; sections: every
-  triangle) against the exact path at quarter-pitch intervals, before and after renewals; the ridges of the sphere
-  columns (grain-centre dip and normal tilt, `sphere_column_ridge`).
+(granseg.bench.track_chain: a static STL chain as the cost baseline, frozen-sphere columns at several spacings,
+STL section meshes re-placed every pitch; cost per step and per pitch, and the chain's geometric error).
 
 Usage:  python benchmarks/bench_track_chain.py [--case test-II] [--pitches 2] [--designs static,spheres,sections]
                                                [--spacings 0.25,0.5] [--np 1]

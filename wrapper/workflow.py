@@ -106,8 +106,7 @@ def _no_step(stage, label):
 
 
 def run_workflow(runs, *, t_from_dagger=None, t_to_dagger=None, n_slices=20, n_blocks=10, theory=None, case=None,
-                 nu=None, compare=None, quantities=None, figure=None, figure_runs=None, legends=None,
-                 theory_label="kinetic theory", scene_title=None, step=None):
+                 nu=None, compare=None, quantities=None, figure=None, theory_label="kinetic theory", step=None):
     """Runs -> profiles -> theory at the measured fractions -> comparison -> figure.
 
     runs: {label: RunSpec | RunDir | run directory path | AnalysisResult}, in order.
@@ -118,8 +117,8 @@ def run_workflow(runs, *, t_from_dagger=None, t_to_dagger=None, n_slices=20, n_b
       fractions (the case's window fractions when no run has profiles). Every profiled run is compared with it.
     compare: None; "first": every run against the first one with profiles; or a list of (a, b) label pairs.
       quantities: the compare_profiles quantities (default all).
-    figure: path of the Fig 6-style overlay (granseg.figures.plot_compare) of the runs `figure_runs` (default all
-      profiled), with meta overrides legends[label] (e.g. legend names) and the theory as lines.
+    figure: path of the Fig 6-style overlay (granseg.figures.plot_compare) of every profiled run (symbols) and the
+      theory (lines, `theory_label`); drawn when a run has profiles and the theory asked for was solved.
     step: context-manager factory step(stage, label) wrapping each stage (STAGES); a block it ends early (a
       failure it recorded) leaves out what needs that stage. Default: exceptions propagate.
     Returns a WorkflowResult.
@@ -150,7 +149,7 @@ def run_workflow(runs, *, t_from_dagger=None, t_to_dagger=None, n_slices=20, n_b
         with timed("profiles", label):
             out.profiles[label] = run_profiles(out.runs[label].path, t_from_dagger=t_from_dagger, n_slices=n_slices,
                                                n_blocks=n_blocks, t_to_dagger=t_to_dagger)
-    if theory is not None and theory is not False:
+    if theory is not None:
         with timed("theory", None):
             out.theory = _solve(theory, case or _case_of(runs, out), nu, list(out.profiles.values()))
         if out.theory is not None:
@@ -167,18 +166,12 @@ def run_workflow(runs, *, t_from_dagger=None, t_to_dagger=None, n_slices=20, n_b
                 with timed("comparison", a):
                     out.vs_run[a, b] = compare_profiles(out.profiles[a].table, out.profiles[b].table,
                                                         quantities=quantities)
-    if figure is not None:
-        shown = [k for k in (figure_runs or out.profiles) if k in out.profiles]
-        # drawn when there is a run to show and the theory asked for was solved
-        if shown and (out.theory is not None or theory is None or theory is False):
-            from .figures import plot_compare
-            legends = legends or {}
-            kw = {} if scene_title is None else {"scene_title": scene_title}
-            with timed("figure", None):
-                out.figure = Path(plot_compare([(out.profiles[k].table, {**out.profiles[k].meta, **legends.get(k, {})})
-                                                for k in shown], figure,
-                                               theory=out.theory.profiles if out.theory is not None else None,
-                                               theory_label=theory_label, **kw))
+    if figure is not None and out.profiles and (theory is None or out.theory is not None):
+        from .figures import plot_compare
+        with timed("figure", None):
+            out.figure = Path(plot_compare([(r.table, r.meta) for r in out.profiles.values()], figure,
+                                           theory=out.theory.profiles if out.theory is not None else None,
+                                           theory_label=theory_label))
     return out
 
 
