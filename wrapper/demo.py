@@ -52,12 +52,6 @@ def _say(step, n, text):
     print(f"[demo {step}/{n}] {text}", flush=True)
 
 
-def engine_speed(rd):
-    """Speed figures of a finished run (granseg.bench.metrics.engine_speed)."""
-    from .bench.metrics import engine_speed
-    return engine_speed(rd)
-
-
 def _engines(engines):
     """Cross-check engines, checked before anything is written. Default: reference and each installed external
     engine (liggghts, yade); returns (engines, notes on the engines left out)."""
@@ -248,6 +242,7 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
                 rep.table(cc.summary, "Per quantity: rms difference and rms z (difference / combined standard "
                                       "error)")
     with section("engine speeds"):
+        from .bench.metrics import engine_speed
         speeds = [engine_speed(rd) for rd in ([ref] if ref is not None else []) + list(cc.runs.values() if cc else [])]
         if speeds:
             rep.heading("Speed of each engine")
