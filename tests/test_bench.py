@@ -189,6 +189,18 @@ def test_accuracy_sweep_smoke_reference(tmp_path):
         accuracy_sweep(case, tmp_path, pts, t_dagger=0.5, t_from=0.5)
 
 
+def test_sweep_points_parse_and_stability_reruns_merge_in_place():
+    from granseg.bench.accuracy import Point
+    from granseg.bench.stability import merge_rows
+    assert Point.parse("yade:overlap_fraction=0.02,steps_per_contact=50") == \
+        Point("yade", {"overlap_fraction": 0.02, "steps_per_contact": 50.0})
+    assert Point.parse("reference:") == Point("reference", {})
+    old = {"date": "d0", "rows": [{"name": "a", "v": 1}, {"name": "b", "v": 2, "date": "d1"}]}
+    rows = merge_rows(old, [{"name": "c", "v": 4, "date": "d2"}, {"name": "a", "v": 3, "date": "d2"}])
+    assert rows == [{"name": "a", "v": 3, "date": "d2"}, {"name": "b", "v": 2, "date": "d1"},
+                    {"name": "c", "v": 4, "date": "d2"}]
+
+
 def test_fit_exponent_recovers_power_law():
     from granseg.bench.scale import fit_exponent
     n = np.array([100, 200, 400, 800])
