@@ -61,10 +61,11 @@ def reference_throughput(case, t_dagger=10.0, repeats=3, tol=None, skin=None, sc
     """Medians over `repeats` kernel runs of t_dagger per window of scale x the default length (seed 1); with
     full, one t-dagger 250 run of the default window. tol, skin: overlap_tolerance and Verlet skin (default the
     adapter's). Returns the JSON-able record."""
-    from ..engines.reference import DEFAULT_KNOBS
+    from ..engines import get_engine
     from ..geometry import window_scene
-    tol = tol if tol is not None else DEFAULT_KNOBS["overlap_tolerance"]
-    skin = skin if skin is not None else DEFAULT_KNOBS["skin"]
+    defaults = get_engine("reference").default_knobs
+    tol = tol if tol is not None else defaults["overlap_tolerance"]
+    skin = skin if skin is not None else defaults["skin"]
     base_periods = window_scene(case).n_periods
     t_end = t_dagger * case.time_scale
     out = dict(command=" ".join([os.path.basename(sys.executable), *sys.argv]), case=case.name,
