@@ -100,7 +100,9 @@ def _impact_errors(case, point, workdir):
     return (max(abs(r["e_rel_err"]) for r in rows), max(abs(r["beta"] - r["beta0_target"]) for r in rows))
 
 
-def _one_run(case, point, state, t_dagger, out, seed, progress):
+def _one_run(case, point, t_dagger, out, seed, progress):
+    """One window run of the point, reused when finished with the same inputs; the runner makes its initial state
+    from `seed`, so every run of one seed starts from the same state. Returns (RunDir, wall s)."""
     from ..rundir import RunDir
     from ..runner import run
     from .metrics import output_knobs
@@ -108,8 +110,7 @@ def _one_run(case, point, state, t_dagger, out, seed, progress):
     # frames every 0.05 t+, but at most 500 per run (a t+ = 250 run would otherwise write 5000 frames)
     knobs.update(output_knobs(point.engine, case, t_dagger, min(500, int(round(t_dagger / 0.05)))))
     t0 = time.perf_counter()
-    rd = run(case, point.engine, "window", t_dagger, out, knobs=knobs, seed=seed, state=state, reuse=True,
-             progress=progress)
+    rd = run(case, point.engine, "window", t_dagger, out, knobs=knobs, seed=seed, reuse=True, progress=progress)
     wall = rd.record.get("stats", {}).get("wall_time_s") or (time.perf_counter() - t0)
     return RunDir.open(out), float(wall)
 
@@ -123,18 +124,15 @@ def accuracy_sweep(case, out_dir, points=DEFAULT_POINTS, t_dagger=3.0, t_from=1.
     rmsz_*, mean_overlap, max_overlap, multi_contact_fraction, impact_e_err, impact_beta_err, pareto (bool),
     status, message. The reference row itself is included with its cost (rmsz 0 by definition).
     """
-    from ..geometry import window_scene
-    from ..initial import make_initial_state
     from .metrics import run_contact_stats
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if not 0 <= t_from < t_dagger:
         raise GransegError(f"bench accuracy: --from ({t_from}) must be >= 0 and below --duration ({t_dagger})")
     say = progress or (lambda m: None)
-    state = make_initial_state(case, window_scene(case), seed=seed)
     ref_point = Point("reference", dict(REFERENCE_KNOBS))
     say(f"reference run: {ref_point.label}, t+ = {t_dagger}")
-    ref_rd, ref_wall = _one_run(case, ref_point, state, t_dagger, out_dir / "reference", seed, engine_progress)
+    ref_rd, ref_wall = _one_run(case, ref_point, t_dagger, out_dir / "reference", seed, engine_progress)
     ref = _profiles(ref_rd.path, t_from, n_slices)
     rows = []
 
@@ -149,13 +147,12 @@ def accuracy_sweep(case, out_dir, points=DEFAULT_POINTS, t_dagger=3.0, t_from=1.
 
     add(ref_point.label + " (reference)", ref_point, ref_rd, ref_wall, "reference")
     say("noise floor: reference settings, another seed")
-    st2 = make_initial_state(case, window_scene(case), seed=seed + 1)
-    rd2, w2 = _one_run(case, ref_point, st2, t_dagger, out_dir / "noise_floor", seed + 1, engine_progress)
+    rd2, w2 = _one_run(case, ref_point, t_dagger, out_dir / "noise_floor", seed + 1, engine_progress)
     add(ref_point.label + " seed+1 (noise floor)", ref_point, rd2, w2, "noise")
     for k, p in enumerate(points):
         say(f"point {k + 1}/{len(points)}: {p.label}")
         try:
-            rd, wall = _one_run(case, p, state, t_dagger, out_dir / f"p{k:02d}_{p.engine}", seed, engine_progress)
+            rd, wall = _one_run(case, p, t_dagger, out_dir / f"p{k:02d}_{p.engine}", seed, engine_progress)
             row = add(p.label, p, rd, wall, "point")
         except GransegError as exc:
             rows.append(dict(label=p.label, kind="point", engine=p.engine, knobs=dict(p.knobs), status="failed",
@@ -224,13 +221,9 @@ def repeat_point(case, point, out_dir, t_dagger, t_from, n_slices=12, seed=12346
     """Second-seed check of one sweep point: the point and the converged reference (REFERENCE_KNOBS) both run
     from the initial state of `seed` (the sweep's noise-floor run is reused when it matches), deviation as in the
     sweep. Returns dict(label, seed, wall_s, rmsz, rmsz_<quantity>...)."""
-    from pathlib import Path
-    from ..geometry import window_scene
-    from ..initial import make_initial_state
     out_dir = Path(out_dir)
-    state = make_initial_state(case, window_scene(case), seed=seed)
     ref_point = Point("reference", dict(REFERENCE_KNOBS))
-    ref_rd, _ = _one_run(case, ref_point, state, t_dagger, out_dir / "noise_floor", seed, progress)
-    rd, wall = _one_run(case, point, state, t_dagger, out_dir / f"repeat_{point.engine}_s{seed}", seed, progress)
+    ref_rd, _ = _one_run(case, ref_point, t_dagger, out_dir / "noise_floor", seed, progress)
+    rd, wall = _one_run(case, point, t_dagger, out_dir / f"repeat_{point.engine}_s{seed}", seed, progress)
     rmsz, per = _deviation(_profiles(rd.path, t_from, n_slices), _profiles(ref_rd.path, t_from, n_slices))
     return dict(label=point.label, seed=seed, wall_s=wall, wall_s_per_tdagger=wall / t_dagger, rmsz=rmsz, **per)
