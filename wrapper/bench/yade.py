@@ -53,14 +53,14 @@ def yade_impacts(case_names=("test-I", "test-II"), progress=None):
     """Single impacts of every pair of the cases at IMPACT_FRACTIONS x psi_c; e and beta against Walton's targets.
     Returns the JSON-able record (worst errors and one row per impact)."""
     from .. import contact
-    from ..cases import load_case
+    from ..cases import BODY_KEYS, load_case
     from ..engines.yade import YadeEngine, calibrate_rod_pairs, run_impacts
     rows = []
     for name in case_names:
         case = load_case(name)
         specs = []
         for s in ("A", "B"):
-            for t in contact.TYPE_KEYS:
+            for t in BODY_KEYS:
                 imp = case.impact(s, t)
                 for f in IMPACT_FRACTIONS:
                     specs.append(dict(sphere=s, target=t, box=True,
