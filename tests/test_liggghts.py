@@ -39,7 +39,7 @@ def test_deck_contains_the_case_numbers(case, tmp_path):
     assert "create_box" not in text and "read_data" in text          # positions from the data file
     data = (rd.input_dir / "window.data").read_text()
     assert "6 atom types" in data
-    scene_lx = rd.scene["Lx"]
+    scene_lx = rd.scene.Lx
     assert f"0 {scene_lx:.12g} xlo xhi" in data
     assert "boundary p f f" in text and "move/mesh mesh chain linear 0.9 0 0" in text
     assert "processors 1 1 2" in text
@@ -159,8 +159,8 @@ def test_chain_mesh_really_moves(case, window_run):
     rd = window_run
     files = sorted(rd.vtk_dir.glob("liggghts_meshes_*.vtk"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
     assert len(files) == 3
-    lx, dt = rd.scene["Lx"], get_engine("liggghts").input_of(rd).dt
-    x0 = np.array(rd.scene["chain_x0"])
+    lx, dt = rd.scene.Lx, get_engine("liggghts").input_of(rd).dt
+    x0 = np.array(rd.scene.chain_x0)
     for f in (files[0], files[-1]):
         t = int(re.findall(r"\d+", f.name)[-1]) * dt
         p = pv.read(str(f)).points
@@ -185,7 +185,7 @@ def test_window_run_continues_from_restart(case, window_run):
     # continuation starts where the run stopped: positions move by at most v dt over one frame interval
     a, b = rd.frame(n0 - 1), rd.frame(n0)
     dx = np.abs(b.x - a.x)
-    dx[:, 0] = np.minimum(dx[:, 0], rd.scene["Lx"] - dx[:, 0])
+    dx[:, 0] = np.minimum(dx[:, 0], rd.scene.Lx - dx[:, 0])
     assert dx.max() < 2.0 * case.U * (b.t - a.t) + 1e-6
     with pytest.raises(GransegError, match="longer --duration"):
         extend(rd, 0.1, progress=False)

@@ -40,14 +40,14 @@ def test_window_run_shears_from_rest(case, still_state, tmp_path):
     # tol bounds the overlap closed in one step; the event-driven shift after an impact may add a little more
     assert 0 < st["mean_overlap"] < 0.25 * tol and st["max_overlap"] <= 2 * tol
     f0, f = rd.frame(0), rd.frame(-1)
-    Y, Z = rd.scene["Y"], rd.scene["Z"]
+    Y, Z = rd.scene.Y, rd.scene.Z
     # nobody left the gap
     assert np.all((f.x[:, 1] > 0) & (f.x[:, 1] < Y)) and np.all(np.abs(f.x[:, 2]) + f.radius <= 0.5 * Z * (1 + 1e-9))
-    assert np.all((f.x[:, 0] >= 0) & (f.x[:, 0] < rd.scene["Lx"]))
+    assert np.all((f.x[:, 0] >= 0) & (f.x[:, 0] < rd.scene.Lx))
     np.testing.assert_array_equal(np.sort(f.id), np.sort(f0.id))
     # brute force over all pairs (minimum image in x): no contact was missed by the neighbour list
     d = f.x[:, None, :] - f.x[None, :, :]
-    d[..., 0] -= rd.scene["Lx"] * np.round(d[..., 0] / rd.scene["Lx"])
+    d[..., 0] -= rd.scene.Lx * np.round(d[..., 0] / rd.scene.Lx)
     gap = np.sqrt((d ** 2).sum(-1)) - (f.radius[:, None] + f.radius[None, :])
     np.fill_diagonal(gap, np.inf)
     assert gap.min() > -2 * tol * f.radius.min()

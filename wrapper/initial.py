@@ -467,7 +467,7 @@ def clearances(state, scene, t=0.0):
     rod axis - d/2 - r); inf where the scene has none."""
     from scipy.spatial import cKDTree
     from .geometry.scene import WALLS_LOOPS, WALLS_PLANES
-    from .geometry.track import spine_distance
+    from .geometry.loop import spine_distance
     x, r = state.x, state.radius
     pk = scene.packing(t)
     per = pk.periodic.astype(bool)

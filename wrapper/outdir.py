@@ -17,9 +17,11 @@ The rules, applied by `claim` before anything is written:
 """
 from __future__ import annotations
 
+import datetime as _dt
 import json
 import os
 import shutil
+import tempfile
 import threading
 from pathlib import Path
 
@@ -28,6 +30,39 @@ from .errors import OutputDirError
 MANIFEST = "granseg-manifest.json"
 FORMAT = "granseg-manifest/1"
 _lock = threading.RLock()
+
+
+def _default_mode():
+    # mkstemp makes files 0600; granseg's outputs get the user's normal permissions (0666 less the umask)
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+FILE_MODE = _default_mode()
+
+
+def atomic_write_bytes(path, data, note=True):
+    """Write bytes to `path` through a temporary file in the same folder and an atomic rename. note: list the file
+    in the manifest of the output folder it lies in (granseg.outdir)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, FILE_MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    if note:
+        note_written(path)
+
+
+def now_iso():
+    """The current UTC time, ISO 8601 to the second (records and manifests)."""
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
 def _is_granseg_temp(name):
@@ -48,7 +83,6 @@ def read_manifest(path):
 
 
 def _write_manifest(path, d):
-    from .rundir import atomic_write_bytes
     atomic_write_bytes(Path(path) / MANIFEST, json.dumps(d, indent=1, sort_keys=True).encode(), note=False)
 
 
@@ -156,8 +190,7 @@ def claim(path, kind, *, option="--out", overwrite=False, busy_file=None, clear=
     with _lock:
         man = read_manifest(path)
         if man is None:
-            from .rundir import _now
-            man = {"format": FORMAT, "kind": kind, "created": _now(), "entries": {}}
+            man = {"format": FORMAT, "kind": kind, "created": now_iso(), "entries": {}}
             _write_manifest(path, man)
     note_written(path)   # a child output folder is listed in its parent's manifest
     watch(path)

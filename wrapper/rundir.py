@@ -19,14 +19,12 @@ the history of segments (the first run and each extension: command, target durat
 """
 from __future__ import annotations
 
-import datetime as _dt
 import io
 import json
 import os
 import platform
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 import zipfile
@@ -36,6 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RunDirError
+# the file primitives live in the lower layer (outdir); rundir.atomic_write_bytes stays importable from here
+from .outdir import atomic_write_bytes, now_iso as _now  # noqa: F401
 
 FORMAT = "granseg-run/1"
 STATUSES = ("running", "complete", "failed", "interrupted")
@@ -47,35 +47,6 @@ LAYOUT = {"record.json": "file", "log.txt": "file", "log.stdout": "file", "liggg
           "heartbeat": "file", "input": "dir", "frames": "dir", "vtk": "dir", "dump": "dir", "restart": "dir",
           "yade_out": "dir"}
 FRAME_KEYS = ("t", "x", "v", "omega", "species", "radius", "id")
-
-
-def _default_mode():
-    # mkstemp makes files 0600; granseg's outputs get the user's normal permissions (0666 less the umask)
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-_FILE_MODE = _default_mode()
-
-
-def atomic_write_bytes(path, data, note=True):
-    """Write bytes to `path` through a temporary file in the same folder and an atomic rename. note: list the file
-    in the manifest of the output folder it lies in (granseg.outdir)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, _FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    if note:
-        from .outdir import note_written
-        note_written(path)
 
 
 def atomic_write_text(path, text):
@@ -499,10 +470,6 @@ def _git_commit():
             except (OSError, subprocess.TimeoutExpired):
                 pass
     return _GIT
-
-
-def _now():
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
 def _granseg_version():

@@ -18,7 +18,7 @@ touching is compensated), and e, psi_2 are measured along that n and the incomin
 the line of centres while the spheres slide past each other, so oblique sphere-sphere / sphere-rod impacts depart
 from Walton's instantaneous operator as psi_1^2 x (contact time): that departure is measured, not hidden.
 
-Checks (issue 9): e within 1 % (relative) for psi_1 <= GRAZE_MIN psi_c; beta = -psi_2/psi_1 within 0.03 of
+Checks: e within 1 % (relative) for psi_1 <= GRAZE_MIN psi_c; beta = -psi_2/psi_1 within 0.03 of
 beta0 for psi_1 <= STICK_MAX psi_c; in sliding (SLIDE_MIN..GRAZE_MIN psi_c) the tangential impulse psi_1 - psi_2
 within 5 % of Walton's (7/2) mu_f (1 + e) (the friction actually applied -- psi_2 itself tends to psi_1 at grazing
 and would hide a friction error). Reported, not pass/fail: the crossover departure max |psi_2 - psi_2,Walton| /

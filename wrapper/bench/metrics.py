@@ -54,7 +54,7 @@ def run_contact_stats(run, max_frames=20):
     frames_used.
     """
     n = run.n_frames
-    Lx = float(run.scene["Lx"]) if "Lx" in run.scene else None     # the track has no period
+    Lx = run.scene.observation.period     # None where x is not periodic (the track)
     ovs, cf, mf = [], [], []
     for k in range(max(0, n - max_frames), n):
         f = run.frame(k)

@@ -44,7 +44,7 @@ def scale_point(case, engine, n_periods, t_dagger, out, seed=12345, np_ranks=Non
     stats = run_stats(rd)
     loop = stats.engine_wall_s
     n = int(stats.n_spheres or rd.frame(0).x.shape[0])
-    return dict(engine=engine, n_periods=n_periods, Lx=float(rd.scene["Lx"]), n_spheres=n, t_dagger=t_dagger,
+    return dict(engine=engine, n_periods=n_periods, Lx=float(rd.scene.Lx), n_spheres=n, t_dagger=t_dagger,
                 wall_s=wall, loop_s=float(loop) if loop else float("nan"), wall_per_tdagger=wall / t_dagger,
                 loop_per_tdagger=float(loop) / t_dagger if loop else float("nan"),
                 particle_steps_per_s=st.get("particle_steps_per_s"), ranks=int(np_ranks or 1))

@@ -90,7 +90,7 @@ def window_length(case, periods, duration, t_from, work_dir, n_slices=12, progre
         rd, tab = wf.runs[n], wf.profiles[n].table
         mix = tab[tab.species == "mixture"]
         sp = tab[tab.species.isin(["A", "B"])]
-        r = dict(n_periods=n, Lx=float(rd.scene["Lx"]), n_spheres=int(rd.frame(0).x.shape[0]),
+        r = dict(n_periods=n, Lx=float(rd.scene.Lx), n_spheres=int(rd.frame(0).x.shape[0]),
                  wall_s=_wall_s(rd, time.perf_counter() - t0), se_u=float(np.nanmean(mix.u_over_U_se)),
                  se_sqrtT=float(np.nanmean(mix.sqrtT_over_U_se)), se_phi=float(np.nanmean(sp.phi_se)),
                  max_overlap=run_contact_stats(rd, 5)["max_overlap"])
@@ -194,13 +194,18 @@ def window_vs_track(track_path, work_dir, n_periods=4, t_from=None, n_slices=12,
     from ..analysis.run import open_run, run_profiles
     from ..engines.hooke import CONTACT_SCHEMA
     CONTACT_KNOBS = CONTACT_SCHEMA.defaults()
-    from ..errors import GransegError
+    from ..errors import GransegError, RunDirError
     from ..workflow import RunSpec, run_workflow
     from .metrics import run_contact_stats
     track, _ = open_run(track_path)
-    if track.scene.get("kind") != "track" or track.status != "complete":
-        raise GransegError(f"{track_path} is a '{track.scene.get('kind')}' run with status '{track.status}' -- fix: "
-                           "pass a finished full-track run (granseg run CASE --scene track ...)")
+    try:
+        track.scene.loop_geometry()     # only a scene with the race-track loop has one
+    except RunDirError:
+        raise GransegError(f"{track_path} is a '{track.scene.kind}' run -- fix: pass a finished full-track run "
+                           "(granseg run CASE --scene track ...)") from None
+    if track.status != "complete":
+        raise GransegError(f"{track_path} is a run with status '{track.status}' -- fix: pass a finished full-track "
+                           "run (granseg run CASE --scene track ...)")
     case = track.case
     duration = float(track.record["t_dagger"])
     t_from = 0.5 * duration if t_from is None else float(t_from)
@@ -242,7 +247,7 @@ def window_vs_track(track_path, work_dir, n_periods=4, t_from=None, n_slices=12,
         rd, res = rds[k], results[k]
         wall = float(rd.record.get("stats", {}).get("wall_time_s") or np.nan)
         stats = run_contact_stats(rd, 5)
-        runs.append(dict(run=k, engine=rd.record["engine"], scene=rd.scene.get("kind"), seed=rd.record["seed"],
+        runs.append(dict(run=k, engine=rd.record["engine"], scene=rd.scene.kind, seed=rd.record["seed"],
                          n_spheres=int(rd.frame(0).x.shape[0]), np=int(rd.record["knobs"].get("np") or 1),
                          wall_s=wall, wall_s_per_tdagger=wall / float(rd.record["t_dagger"]),
                          nubar_A=res.nubar[0], nubar_B=res.nubar[1],

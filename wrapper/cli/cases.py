@@ -43,8 +43,9 @@ def _show(args):
     print(f"  walls        camera side (z=+Z/2) {w.camera_side}, far side (z=-Z/2) {w.far_side}, "
           f"bumps {w.bumps}, chain {w.chain}   [{case.sources.get('walls', '')}]")
     print("  impacts (Table 1)               e     mu_f  beta0  e_eff(eq 13)")
-    bodies = ["A", "B", "bumps", "chain", "camera_side", "far_side"]
-    for i, a in enumerate(("A", "B")):
+    from ..cases import BODY_KEYS, SPECIES_KEYS
+    bodies = BODY_KEYS
+    for i, a in enumerate(SPECIES_KEYS):
         for b in bodies[i:]:
             im = case.impact(a, b)
             print(f"    {a} - {b:12s} {case.material_of(a):8s}/{case.material_of(b):9s} {im.e:5.2f} {im.mu_f:5.2f} "

@@ -60,7 +60,7 @@ def render_deck(case, engine, scene_kind, out, t_dagger=None, knobs=None, seed=1
                        engine_version="", duration_s=pre.duration_s, t_dagger=pre.t_dagger, overwrite=overwrite,
                        knobs_set=pre.knobs_set)
     state.save(rd.input_dir / "initial.npz")
-    deck = eng.stage(rd, Job(case, pre.scene, state, pre.duration_s, pre.knobs), progress=False).deck(rd)
+    deck = eng.stage(rd, Job(case, pre.scene, state, pre.duration_s, pre.knobs), progress=False).input_file(rd)
     rd.update(message="rendered by `granseg deck`; not run")
     return rd, Path(deck) if deck else None
 

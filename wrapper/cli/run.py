@@ -1,8 +1,6 @@
 """`granseg run CASE --engine E --scene window|track --duration TDAGGER --out RUN_DIR`."""
 from __future__ import annotations
 
-import os
-
 from ..cases import load_case
 from ..engines import engine_names
 from ..errors import GransegError
@@ -43,8 +41,8 @@ def _run(args):
     args.duration = check_duration(args.duration)
     args.seed = check_seed(args.seed)
     knobs = parse_knobs(args.set)
-    # the cheapest engine that can do the scene (docs/benchmarks.md, section 5)
-    engine = args.engine or ("liggghts" if args.scene == "track" else "reference")
+    # the cheapest engine that can do the scene: the registry lists them cheapest first (docs/benchmarks.md)
+    engine = args.engine or next((n for n in engine_names() if args.scene in get_engine(n).scenes), "reference")
     if args.np is not None:
         if args.np < 1:
             raise GransegError(f"--np = {args.np} must be >= 1 (MPI ranks / threads); fix: use --np 1")
@@ -54,8 +52,7 @@ def _run(args):
         if "np" in knobs:
             raise GransegError("--np and --set np= both given; fix: give only one of them")
         knobs["np"] = args.np
-    elif engine == "liggghts" and args.scene == "track" and "np" not in knobs:
-        knobs["np"] = min(2, os.cpu_count() or 1)
+    knobs = {**get_engine(engine).scene_knobs(args.scene), **knobs}
     case = load_case(args.case)
     rd = run(case, engine, scene_kind=args.scene, t_dagger=args.duration, out=args.out, knobs=knobs,
              seed=args.seed, n_periods=args.periods, overwrite=args.overwrite, oversubscribe=args.oversubscribe,

@@ -60,7 +60,7 @@ class EngineInput:
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
 
-    def deck(self, run):
+    def input_file(self, run):
         """The file a user opens to see the engine's input (deck, script) in RunDir `run`, or None."""
         return None
 
@@ -195,6 +195,10 @@ class Engine:
         """Scene kinds this engine simulates: those it has a `prepare_<kind>` method for."""
         return tuple(n[len("prepare_"):] for n in dir(type(self))
                      if n.startswith("prepare_") and n != "prepare_extension" and callable(getattr(self, n)))
+
+    def scene_knobs(self, kind):
+        """Settings this engine chooses for a scene of `kind` when the user does not give them (dict)."""
+        return {}
 
     def scene_hint(self, kind):
         """Extra advice when `kind` is not simulated (e.g. which engine does); '' for none."""

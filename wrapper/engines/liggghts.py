@@ -289,6 +289,10 @@ class LiggghtsInput(EngineInput):
     contact: dict | None = None
     track: dict | None = None
 
+    def input_file(self, run):
+        """The deck (`granseg deck` names it)."""
+        return run.local(self.deck) if self.deck else None
+
 
 def check_window_knobs(k):
     """Cross-check of the window settings in the resolved settings `k` (each one alone is checked by the schema)."""
@@ -464,6 +468,11 @@ class LiggghtsEngine(Engine):
     def check_knobs(self, k):
         """Cross-checks of settings that involve several of them (each one alone is checked by the schema)."""
         check_window_knobs(k)
+
+    def scene_knobs(self, kind):
+        """The whole track (~27 000 grains) runs on two MPI ranks where the machine has them (1.9x faster, README)."""
+        import os
+        return {"np": min(2, os.cpu_count() or 1)} if kind == "track" else {}
 
     def estimate(self, case, scene, n_spheres, duration_s, knobs):
         """Frames, output bytes, memory and wall time of a run before it starts. Sizes measured on a Test II

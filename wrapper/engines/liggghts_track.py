@@ -47,8 +47,8 @@ import numpy as np
 from ..errors import GransegError
 from ..geometry import mesh as gmesh
 from ..geometry.chain import ChainLoop, base_reachable, chain_loop, sphere_column_ridge
-from ..geometry.track import loop_frame, spine_distance
-from .hooke import hooke_parameters, type_index
+from ..geometry.loop import loop_frame, spine_distance
+from .hooke import TYPE_KEYS, hooke_parameters, type_index
 from .liggghts_io import (SHARED_SETTINGS, contact_context, deck_header, read_dump, render_template,
                           write_data_file)
 from .settings import Schema, Setting
@@ -81,8 +81,7 @@ TRACK_SETTINGS = [*SHARED_SETTINGS, *TRACK_ONLY_SETTINGS]
 _TRACK_SCHEMA = Schema("liggghts", TRACK_SETTINGS)
 
 # LIGGGHTS types (1-based, granseg.engines.hooke.TYPE_KEYS)
-T_A, T_B, T_BUMPS, T_CHAIN, T_CAMERA, T_FAR = (type_index(k) for k in ("A", "B", "bumps", "chain", "camera_side",
-                                                                       "far_side"))
+T_A, T_B, T_BUMPS, T_CHAIN, T_CAMERA, T_FAR = (type_index(k) for k in TYPE_KEYS)
 CHAIN_DENSITY = 1.0e12   # kg/m^3: a frozen chain sphere outweighs a grain by ~1e12, so meff = m_grain (wall-like)
 
 

@@ -204,7 +204,7 @@ class ReferenceInput(EngineInput):
             d["geometry"]["side_walls"] = bool(d.get("knobs", {}).get("side_walls", True))
         return super().from_dict(d)
 
-    def deck(self, run):
+    def input_file(self, run):
         """The arrays file (`granseg deck` names it)."""
         return run.local(self.input)
 

@@ -40,6 +40,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from . import hooke as _contact
+from ..cases import BODY_KEYS
 from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
 from . import yade_calibration
 from .base import Engine, EngineInput, ImpactOutcome, RunStats
@@ -51,7 +52,7 @@ __all__ = ["YadeEngine", "YadePair", "yade_contact_table", "yade_pair_settings",
            "viscel_constants", "render_template", "YADE_MATERIALS"]
 
 #: Material ids inside every YADE script (index = material id): the two species, then the walls.
-YADE_MATERIALS = _contact.TYPE_KEYS          # ("A", "B", "bumps", "chain", "camera_side", "far_side")
+YADE_MATERIALS = BODY_KEYS          # one YADE material per body, in the order all engines use
 
 #: fewest time steps per contact the calibration accepts (coarser steps make the impact outcome erratic)
 MIN_STEPS_PER_CONTACT = 10.0
@@ -438,7 +439,7 @@ class YadeInput(EngineInput):
     notes: list = field(default_factory=list)
     out_dir: str = "yade_out"
 
-    def deck(self, run):
+    def input_file(self, run):
         """The file a user opens to see the engine's input (`granseg deck`)."""
         return run.path / self.script
 

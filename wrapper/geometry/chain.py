@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import GransegError
-from .track import loop_frame, track_scene
+from .loop import loop_frame
+from .track import track_scene
 
 __all__ = ["ChainLoop", "chain_loop", "sphere_column_ridge", "base_reachable"]
 

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import GransegError
-from .track import loop_frame
+from .loop import loop_frame
 
 DEFAULT_N_ARC = 8          # facets per half circle of a rod (8: sagitta 2 % of the radius)
 DEFAULT_N_Z = 1            # facets along a rod's axis (the rods are straight)
@@ -275,7 +275,7 @@ def chain_section_meshes(scene, t=0.0, n_arc=DEFAULT_N_ARC, n_z=DEFAULT_N_Z):
 
     For engines that move the chain as four rigid sections (two straights translated, two arcs rotated about the
     sprocket axes) and re-place them every pitch (docs/geometry.md)."""
-    from .track import REGIONS
+    from .loop import REGIONS
     _check_knobs(n_arc, n_z, 1.0)
     xy, tg, nm, reg = scene.chain_rods(t)
     return {name: rods_mesh(xy[reg == k], tg[reg == k], nm[reg == k], scene.d, scene.Z, n_arc, n_z)

@@ -207,19 +207,6 @@ class Scene:
         """Lines (str) describing the scene's rods and bumpiness for the user (after its notes)."""
         return []
 
-    # ---- transitional: callers that still index the record's dict (run.scene["Lx"]) get the attribute ----
-    def __getitem__(self, key):
-        try:
-            return getattr(self, key)
-        except AttributeError:
-            raise KeyError(key) from None
-
-    def get(self, key, default=None):
-        return getattr(self, key, default)
-
-    def __contains__(self, key):
-        return hasattr(self, key)
-
 
 def bumpiness_lines(items):
     """'bumpiness theta (eq 21)' lines for (name, theta [rad]) pairs."""
