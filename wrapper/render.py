@@ -432,7 +432,7 @@ class _Scene:
         bad_sp = np.setdiff1d(np.unique(species), (0, 1))
         if bad_sp.size:
             raise RunDirError(f"{self.run.path} frame {index} has species values {bad_sp.tolist()}; run directories "
-                              "store 0 = A and 1 = B (fix the engine adapter's read_results)")
+                              "store 0 = A and 1 = B (fix the engine adapter's collect)")
         # A failed (unstable) run may have left non-finite positions: draw the others and say how many are missing.
         ok = np.isfinite(x).all(axis=1) & np.isfinite(radius) & (radius > 0)
         n_bad = int((~ok).sum())

@@ -62,6 +62,7 @@ def impact_chart(case_names, progress=None):
 def window_point(case, ranks, chain, t_dagger, workdir):
     """One LIGGGHTS window run (seed 10007, no VTK) on `ranks` MPI ranks with the chain "moving" or "static";
     returns a dict of its cost figures (the run folder is removed)."""
+    from ..engines import get_engine
     from ..runner import run
     out = Path(workdir) / f"{case.name}-np{ranks}-{chain}"
     load = os.getloadavg()[0]
@@ -76,7 +77,7 @@ def window_point(case, ranks, chain, t_dagger, workdir):
                particle_steps_per_s=st["particle_steps_per_s"],
                simulated_s_per_wall_hour=st["steps"] * st["dt"] / st["loop_time_s"] * 3600.0,
                mean_vx_over_U_end=float(f.v[:, 0].mean() / case.U),
-               processors=rd.record["liggghts"]["processors"], load_average_1min_before=load)
+               processors=get_engine("liggghts").input_of(rd).processors, load_average_1min_before=load)
     shutil.rmtree(out, ignore_errors=True)
     return row
 

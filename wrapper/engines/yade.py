@@ -42,6 +42,7 @@ from scipy.optimize import brentq
 from . import hooke as _contact
 from ..cases import BODY_KEYS
 from ..errors import EngineError, EngineNotFound, GransegError, InstabilityError
+from ..geometry.mesh import write_vtk_boundaries
 from . import yade_calibration
 from .base import Engine, EngineInput, ImpactOutcome, RunStats
 from .process import probe_output, run_process
@@ -616,7 +617,7 @@ class YadeEngine(Engine):
             idx = run.write_frame(t, a[:, 0:3], a[:, 3:6], a[:, 6:9], species, radius, ids, index=i)
             if inp.vtk:
                 run.write_vtk_particles(idx, run.frame(idx))
-                _write_vtk_mesh(run.vtk_dir / f"boundaries_{idx:06d}.vtu", scene.boundary_meshes(t=t))
+                write_vtk_boundaries(run.vtk_dir / f"boundaries_{idx:06d}.vtu", scene, t=t)
         stats_path = out_dir / "stats.json"
         st = json.loads(stats_path.read_text()) if stats_path.exists() else {}
         # the frames now live in frames/; the raw YADE output is a duplicate
@@ -645,20 +646,3 @@ class YadeEngine(Engine):
                 out[i] = ImpactOutcome(specs[i], e=r["e"], psi2=-r["beta"] * psi1 if psi1 > 0 else 0.0,
                                        extra={"psi1": psi1, "beta": r["beta"], "max_contacts": r["max_contacts"]})
         return out
-
-
-def _write_vtk_mesh(path, meshes):
-    """Named boundary meshes {name: (V, F)} (the scene's, at a frame time) as one triangle .vtu, with a 'part' id
-    per cell (the position of its mesh in `meshes`), for viewing next to the particles."""
-    import meshio
-    Vs, Fs, tags, off = [], [], [], 0
-    for k, (V, F) in enumerate(meshes.values()):
-        Vs.append(V)
-        Fs.append(F + off)
-        tags.append(np.full(len(F), k, np.int32))
-        off += len(V)
-    mesh = meshio.Mesh(np.concatenate(Vs), [("triangle", np.concatenate(Fs))],
-                       cell_data={"part": [np.concatenate(tags)]})
-    tmp = path.with_name(f".{path.name}.tmp.vtu")
-    meshio.write(tmp, mesh, binary=True)
-    os.replace(tmp, path)
