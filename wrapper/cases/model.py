@@ -313,7 +313,7 @@ def _build(d):
     walls = Walls(**{k: w.get(k, getattr(Walls, k)) for k in WALL_KEYS})
     for k in WALL_KEYS:
         m = getattr(walls, k)
-        want = "rod" if k in ("bumps", "chain") else "flat"
+        want = "rod" if k in ROD_KEYS else "flat"
         if m not in materials:
             raise CaseError(f"walls.{k}", f"unknown material '{m}'", f"use one of {sorted(materials)}")
         if materials[m]["kind"] != want:

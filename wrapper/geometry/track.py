@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..cases.model import WALL_KEYS
 from ..errors import CaseError
 from .scene import WALLS_LOOPS, Observation, Packing, Piece, Scene, bumpiness_lines, mesh_knobs
 from .loop import REGIONS, loop_arclength, loop_frame, spine_distance  # noqa: F401  (re-exported)
@@ -62,7 +63,7 @@ class TrackScene(Scene):
     x2: float
     notes: str = ""
     kind = "track"
-    impact_keys = ("bumps", "chain", "camera_side", "far_side")
+    impact_keys = WALL_KEYS
     moving_pieces = ("chain rods",)
     caption = "race track, chain = inner loop, observation window boxed"
     picture_width = 2000

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..cases.model import WALL_KEYS
 from ..errors import CaseError
 from .scene import WALLS_PLANES, Observation, Packing, Piece, Scene, bumpiness_lines, mesh_knobs
 
@@ -63,7 +64,7 @@ class WindowScene(Scene):
     theta_stationary: float
     notes: str = ""
     kind = "window"
-    impact_keys = ("bumps", "chain", "camera_side", "far_side")
+    impact_keys = WALL_KEYS
     moving_pieces = ("chain rods",)
     caption = "periodic window, chain at the top"
 
