@@ -60,7 +60,7 @@ def test_window_run_shears_from_rest(case, still_state, tmp_path):
 
 
 def test_track_scene_is_refused(case, tmp_path):
-    with pytest.raises(GransegError, match="not the whole track"):
+    with pytest.raises(GransegError, match="does not simulate the 'track' scene.*--engine liggghts for --scene track"):
         runner.run(case, "reference", "track", t_dagger=1.0, out=tmp_path / "t", progress=False)
     assert not (tmp_path / "t").exists()
 

@@ -24,7 +24,9 @@ def register(sub):
     p = sub.add_parser("deck", help="render an engine's deck/script (and inputs) into a folder without running it")
     add_case_argument(p)
     p.add_argument("--engine", default="liggghts", choices=engine_names(), help="engine whose input to render")
-    p.add_argument("--scene", default="window", choices=["window", "track"], help="periodic window or full track")
+    from ..geometry import Scene
+    p.add_argument("--scene", default="window", choices=Scene.kinds(),
+                   help="the scene (periodic window, full track, periodic box)")
     p.add_argument("--out", required=True, help="folder to write (becomes a run directory, not run)")
     p.add_argument("--duration", default=None,
                    help="simulated t-dagger = t U / Y (default: the case's Table 2 value)")

@@ -37,4 +37,6 @@ def _mesh(args):
         lo, hi = V.min(axis=0) * 1e3, V.max(axis=0) * 1e3
         print(f"  {str(path):50s} {len(F):6d} triangles {path.stat().st_size / 1024:8.1f} kB  "
               f"x {lo[0]:.2f}..{hi[0]:.2f}  y {lo[1]:.2f}..{hi[1]:.2f}  z {lo[2]:.2f}..{hi[2]:.2f} mm")
+    if not paths:
+        print(f"  no boundary meshes written: the {scene.kind} scene has no walls or rods")
     return 0

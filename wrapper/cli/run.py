@@ -1,4 +1,4 @@
-"""`granseg run CASE --engine E --scene window|track --duration TDAGGER --out RUN_DIR`."""
+"""`granseg run CASE --engine E --scene window|track|box --duration TDAGGER --out RUN_DIR`."""
 from __future__ import annotations
 
 from ..cases import load_case

@@ -201,14 +201,20 @@ class Engine:
         return {}
 
     def scene_hint(self, kind):
-        """Extra advice when `kind` is not simulated (e.g. which engine does); '' for none."""
+        """Why `kind` is not simulated, when it helps (one short clause); '' for none."""
         return ""
 
     def check_scene(self, kind):
-        if kind not in self.scenes:
-            hint = self.scene_hint(kind)
-            raise GransegError(f"engine '{self.name}' does not simulate the '{kind}' scene; it supports "
-                               f"{', '.join(self.scenes)}" + (f"; {hint}" if hint else ""))
+        """Refuse a scene kind this engine has no `prepare_<kind>` for, naming the engines that do simulate it."""
+        if kind in self.scenes:
+            return
+        from . import engine_names, get_engine
+        others = [n for n in engine_names() if n != self.name and kind in get_engine(n).scenes]
+        hint = self.scene_hint(kind)
+        fix = (f"use --engine {' or '.join(others)} for --scene {kind}, or a scene {self.name} simulates"
+               if others else f"use a scene {self.name} simulates")
+        raise GransegError(f"engine '{self.name}' does not simulate the '{kind}' scene; it supports "
+                           f"{', '.join(self.scenes)}" + (f" ({hint})" if hint else "") + f"; fix: {fix}")
 
     # ---- protocol, owned here ----
     def calculate(self, run, job, progress=True):

@@ -227,10 +227,6 @@ class ReferenceEngine(Engine):
             raise GransegError(f"engine 'reference' needs numba and the reference_dem package ({exc}); "
                                "fix: pip install -e . in the granseg checkout") from None
 
-    def scene_hint(self, kind):
-        return ("the reference DEM simulates the periodic window and the periodic box, not the whole track: use "
-                "--scene window, or --engine liggghts for the whole track")
-
     def estimate(self, case, scene, n_spheres, duration_s, knobs):
         """Frames, output bytes, memory and wall time of a run before it starts. Sizes measured on Test II (708
         spheres): a frame file 92 B/sphere, a VTK file 100 B/sphere, peak memory 0.38 GB (mostly numba); time from

@@ -488,8 +488,7 @@ class YadeEngine(Engine):
                     time_s=time_s, dt_s=dt)
 
     def scene_hint(self, kind):
-        return ("the full race track is not available in YADE. Fix: use --scene window, or --engine liggghts for "
-                "--scene track (the reference DEM also simulates the window only)")
+        return "the full race track is not available in YADE" if kind == "track" else ""
 
     def version(self):
         """YADE's version from `yade --version` (run in a temporary directory; cached per command), or ''."""
