@@ -210,7 +210,7 @@ def test_track_run_through_the_runner(case, scene, loop, small_state, tmp_path):
     f = rd.frame(rd.n_frames - 1)
     assert len(f.x) == small_state.n and set(np.unique(f.species)) <= {0, 1}
     # grains stay in the channel between the chain loop and the stationary loop
-    from granseg.geometry.track import spine_distance
+    from granseg.geometry.loop import spine_distance
     rho, _ = spine_distance(f.x[:, :2], scene.L)
     assert rho.min() > loop.Rc and rho.max() < loop.Rc + scene.Y
     assert get_engine("liggghts").input_of(rd).track["chain"] == "spheres"

@@ -1,8 +1,6 @@
 """`granseg camera RUN_DIR`: the virtual camera of section 5 -> camera.csv and Fig 4/5-style plots."""
 from __future__ import annotations
 
-from pathlib import Path
-
 from ._common import analysis_out
 from .profiles import add_window_arguments, print_notes
 

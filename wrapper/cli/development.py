@@ -1,8 +1,6 @@
 """`granseg development RUN_DIR`: cross-sectional averaged volume fraction along a track run (Fig 3)."""
 from __future__ import annotations
 
-from pathlib import Path
-
 from ._common import analysis_out
 from .profiles import add_window_arguments, print_notes
 

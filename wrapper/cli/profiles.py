@@ -1,8 +1,6 @@
 """`granseg profiles RUN_DIR [--from TDAGGER] [--slices N | --slice-width MM]`: center-averaged profiles."""
 from __future__ import annotations
 
-from pathlib import Path
-
 from ._common import analysis_out
 
 

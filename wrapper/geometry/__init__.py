@@ -3,7 +3,8 @@ fully periodic box, as typed scene objects (granseg.geometry.scene), and their t
 docs/geometry.md."""
 from .scene import Observation, Packing, Piece, Scene
 from .window import WindowScene, window_scene, pitch_lcm, chain_pitch, stationary_pitch
-from .track import TrackScene, track_scene, loop_frame, loop_arclength, spine_distance, stationary_spacing, REGIONS
+from .loop import REGIONS, loop_arclength, loop_frame, spine_distance
+from .track import TrackScene, track_scene, stationary_spacing
 from .box import BoxScene
 
 __all__ = ["Scene", "Observation", "Packing", "Piece", "WindowScene", "window_scene", "TrackScene", "track_scene",

@@ -18,7 +18,7 @@ import numpy as np
 from ..cases.model import WALL_KEYS
 from ..errors import CaseError
 from .scene import WALLS_LOOPS, Observation, Packing, Piece, Scene, bumpiness_lines, mesh_knobs
-from .loop import REGIONS, loop_arclength, loop_frame, spine_distance  # noqa: F401  (re-exported)
+from .loop import loop_arclength, loop_frame, spine_distance
 from .window import chain_pitch, stationary_pitch
 
 def stationary_spacing(xi, cell):
