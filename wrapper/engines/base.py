@@ -220,9 +220,7 @@ class Engine:
     def calculate(self, run, job, progress=True):
         """Prepare, execute and collect one run into RunDir `run` (whose record and initial state exist);
         records the typed input and the statistics. Returns RunStats."""
-        inp = self.stage(run, job, progress=progress)
-        self.execute(run, inp, progress=progress)
-        return self._record_stats(run, self.collect(run, inp))
+        return self._execute_and_collect(run, self.stage(run, job, progress=progress), progress)
 
     def stage(self, run, job, progress=True):
         """The engine's input for `job` written into `run` and recorded, without running it (`granseg deck`):
@@ -253,8 +251,7 @@ class Engine:
                                "longer --duration")
         inp = self.prepare_extension(run, self.input_of(run), float(t_dagger))
         self.save_input(run, inp)
-        self.execute(run, inp, progress=progress)
-        return self._record_stats(run, self.collect(run, inp))
+        return self._execute_and_collect(run, inp, progress)
 
     def input_of(self, run):
         """The engine's typed input record of `run` (the one place it is read back from the record)."""
@@ -266,6 +263,11 @@ class Engine:
 
     def save_input(self, run, inp):
         run.update(**{self.name: inp.to_dict()})
+
+    def _execute_and_collect(self, run, inp, progress):
+        """Run the recorded input `inp`, read its output into the run and record the statistics (RunStats)."""
+        self.execute(run, inp, progress=progress)
+        return self._record_stats(run, self.collect(run, inp))
 
     def _record_stats(self, run, stats):
         merged = dict(run.record.get("stats") or {})

@@ -152,9 +152,18 @@ def sphere_arrays(case, state):
                 species=sp, id=np.asarray(state.id, np.int64), pair_impact=pair, wall_impact=wall)
 
 
+def window_geometry(scene):
+    """Keyword arguments of reference_dem.Window for a WindowScene (lengths [m], U [m/s]); its rod rows must be
+    regular (first axes chain_x0, stationary_x0)."""
+    x0_c = _regular_phase(scene.chain_x0, scene.chain_pitch, scene.Lx, "chain")
+    x0_s = _regular_phase(scene.stationary_x, scene.stationary_pitch, scene.Lx, "stationary")
+    return dict(Lx=scene.Lx, Y=scene.Y, Z=scene.Z, d=scene.d, U=scene.U, chain_pitch=scene.chain_pitch,
+                stationary_pitch=scene.stationary_pitch, chain_x0=x0_c, stationary_x0=x0_s)
+
+
 def window_arrays(case, scene, state):
-    """`sphere_arrays` of a state in a WindowScene, checked to lie in the gap, and the keyword arguments of
-    reference_dem.Window (lengths [m], U [m/s]). Returns (arrays, geometry)."""
+    """`sphere_arrays` of a state in a WindowScene, checked to lie in the gap, and `window_geometry(scene)`.
+    Returns (arrays, geometry)."""
     arrays = sphere_arrays(case, state)
     x, r = arrays["x"], arrays["radius"]
     bad = (x[:, 1] <= 0) | (x[:, 1] >= scene.Y) | (np.abs(x[:, 2]) + r > 0.5 * scene.Z + 1e-9)
@@ -162,11 +171,7 @@ def window_arrays(case, scene, state):
         i = int(np.flatnonzero(bad)[0])
         raise GransegError(f"initial state: sphere {i} at {x[i].tolist()} m is outside the window gap "
                            "(0 < y < Y, |z| + r <= Z/2); fix: make_initial_state(case, window_scene(case))")
-    x0_c = _regular_phase(scene.chain_x0, scene.chain_pitch, scene.Lx, "chain")
-    x0_s = _regular_phase(scene.stationary_x, scene.stationary_pitch, scene.Lx, "stationary")
-    geom = dict(Lx=scene.Lx, Y=scene.Y, Z=scene.Z, d=scene.d, U=scene.U, chain_pitch=scene.chain_pitch,
-                stationary_pitch=scene.stationary_pitch, chain_x0=x0_c, stationary_x0=x0_s)
-    return arrays, geom
+    return arrays, window_geometry(scene)
 
 
 @dataclass
@@ -232,8 +237,7 @@ class ReferenceEngine(Engine):
         spheres): a frame file 92 B/sphere, a VTK file 100 B/sphere, peak memory 0.38 GB (mostly numba); time from
         the kernel's measured rate (RATE_PARTICLE_STEPS at mean dt 28 us), dt scaled with tolerance x radius / U."""
         if hasattr(scene, "chain_x0"):   # prepare's rod-row checks, made before any output exists
-            _regular_phase(scene.chain_x0, scene.chain_pitch, scene.Lx, "chain")
-            _regular_phase(scene.stationary_x, scene.stationary_pitch, scene.Lx, "stationary")
+            window_geometry(scene)
         interval = _frame_interval(knobs, case.time_scale)
         n_frames = int(math.floor(duration_s / interval * (1 + 1e-12))) + 2
         n_vtk = n_frames // knobs["vtk_every_frames"] + 1 if knobs["vtk"] else 0
@@ -437,9 +441,7 @@ class ReferenceEngine(Engine):
         pair_tab, wall_tab = impact_tables(case)
         sp = {s.name: (k, s) for k, s in enumerate(case.species)}
         scene = window_scene(case)
-        geom = Window(Lx=scene.Lx, Y=scene.Y, Z=scene.Z, d=scene.d, U=scene.U, chain_pitch=scene.chain_pitch,
-                      stationary_pitch=scene.stationary_pitch, chain_x0=float(np.min(scene.chain_x0)),
-                      stationary_x0=float(np.min(scene.stationary_x)))
+        geom = Window(**window_geometry(scene))
         r_rod = 0.5 * scene.d
         out = []
         for spec in specs:
