@@ -81,7 +81,7 @@ def run_key(case, engine_name, scene_kind, t_dagger, knobs, seed, n_periods, sta
 
 def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, seed=12345, state=None,
         n_periods=None, overwrite=False, progress=True, command=None, reuse=False, oversubscribe=False,
-        case_source=None, scene=None):
+        case_source=None, scene=None, resume=False):
     """Simulate `case` with `engine` ("reference", "liggghts", "yade") for `t_dagger` (t U / Y; default the
     case's Table 2 value) and return the finished RunDir.
 
@@ -91,7 +91,9 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
     estimated output volume (setting 'max_output_gb'). A run far beyond a normal one states its estimate first.
     A failure marks the run "failed" with the message; frames written so far stay readable.
     reuse=True returns the run already in `out` if it finished with identical inputs (same run_key); otherwise
-    the folder is replaced (only what granseg wrote there: granseg.outdir). case_source: the case as given by the
+    the folder is replaced (only what granseg wrote there: granseg.outdir); a reused run has `rd.reused = True`.
+    resume=True (with reuse) continues a run with identical inputs that was interrupted or died, from its last
+    frame, where its engine can extend (granseg.runner.extend). case_source: the case as given by the
     user (built-in name or TOML path), recorded, and a file copied into the run. scene: a scene object to use
     as it is (rerun passes the recorded one) instead of building the `scene_kind` scene of the case.
     """
@@ -108,8 +110,13 @@ def run(case, engine, scene_kind="window", t_dagger=None, out=None, knobs=None, 
     if reuse and (out / "record.json").exists():
         try:
             old = RunDir.open(out)
-            if old.is_complete and old.record.get("run_key") == key:
+            same = old.record.get("run_key") == key
+            if old.is_complete and same:
+                old.reused = True
                 return old
+            if resume and same and old.status in ("interrupted", "died") and old.n_frames >= 1 \
+                    and eng.can_extend(old):
+                return extend(old, t_dagger, progress=progress, command=command)
         except GransegError:
             pass
         overwrite = True
