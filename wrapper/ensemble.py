@@ -204,3 +204,71 @@ class Ensemble:
             wall += sum(float(s.get("wall_s") or 0.0) for s in rd.record.get("segments") or [])
             n += rd.n_frames
         return {"wall_time_s": wall, "n_frames": int(n)}
+
+
+def ensemble_key(case, engine, scene_kind, t_dagger, knobs, base_seed, n_replicas, n_periods):
+    """Hash of what makes an ensemble (to resume one with identical inputs rather than refuse its folder)."""
+    import hashlib
+    d = {"case": case.digest(), "engine": engine, "scene": scene_kind, "t_dagger": t_dagger, "knobs": knobs,
+         "seed": base_seed, "n": n_replicas, "n_periods": n_periods}
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:20]
+
+
+def plan_ensemble(case, engine, n_replicas, scene_kind="window", t_dagger=None, out=None, knobs=None, seed=12345,
+                  n_periods=None, overwrite=False, command=None, case_source=None, oversubscribe=False):
+    """Check an ensemble of `n_replicas` runs like one run (granseg.runner.preflight: settings, duration, binary,
+    sizes), claim its folder and write its record; returns (Ensemble, [RunTask]) with one task per replica.
+
+    A folder holding an ensemble with identical inputs is resumed: its record is kept and the tasks reuse the
+    finished replicas and continue interrupted ones. A folder with a different ensemble needs overwrite=True."""
+    from .execution import RunTask
+    from .outdir import check_claim
+    from .runner import preflight
+    pre = preflight(case, engine, scene_kind, t_dagger, knobs, seed, n_periods, oversubscribe=oversubscribe)
+    out = Path(out or f"runs/{case.name}-{pre.engine.name}-{scene_kind}-x{int(n_replicas)}")
+    key = ensemble_key(case, pre.engine.name, scene_kind, pre.t_dagger, pre.knobs, seed, int(n_replicas), n_periods)
+    check_claim(out, overwrite=True, busy_file=RECORD)
+    ens = None
+    if is_ensemble(out):
+        try:
+            old = Ensemble.open(out)
+        except RunDirError:
+            old = None
+        if old is not None and old.record.get("key") == key and not overwrite:
+            ens = old
+            ens.log(event="resume", command=list(command if command is not None else sys.argv),
+                    status=ens.describe_status())
+        elif not overwrite:
+            raise RunDirError(f"--out {out} holds another ensemble (different case, engine, settings, duration, "
+                              "seed or replica count) -- fix: choose another folder, or pass --overwrite to replace "
+                              "it (only what granseg wrote is removed)")
+    elif (out / "record.json").exists() and not overwrite:
+        raise RunDirError(f"--out {out} holds a single run, not an ensemble -- fix: choose another folder, or pass "
+                          "--overwrite to replace it")
+    if ens is None:
+        ens = Ensemble.create(out, case=case, engine=pre.engine.name, scene=pre.scene, n_replicas=n_replicas,
+                              base_seed=seed, t_dagger=pre.t_dagger, knobs=pre.knobs, knobs_set=pre.knobs_set,
+                              n_periods=n_periods, command=command, case_source=case_source, overwrite=overwrite,
+                              extra={"key": key, "scene_kind": scene_kind})
+    cmd = tuple(command if command is not None else sys.argv)
+    tasks = [RunTask(out=str(p), case=case.to_dict(), engine=pre.engine.name, scene_kind=scene_kind,
+                     t_dagger=pre.t_dagger, knobs=dict(knobs or {}), seed=s, n_periods=n_periods, command=cmd,
+                     label=f"{ens.path.name}/{p.name}")
+             for p, s in zip(ens.replica_paths, ens.seeds)]
+    return ens, tasks
+
+
+def run_ensemble(case, engine, n_replicas, scene_kind="window", t_dagger=None, out=None, knobs=None, seed=12345,
+                 n_periods=None, overwrite=False, command=None, case_source=None, execution=None, progress=True,
+                 oversubscribe=False):
+    """Run (or resume) an ensemble of `n_replicas` independent replicas on Dask (granseg.execution.Execution;
+    default: a local cluster, one worker per core). Returns the Ensemble; its status says whether every replica
+    finished (a failed replica is recorded in its run directory and in the ensemble's history, the others go on).
+    """
+    from .execution import outcome_table, run_tasks
+    ens, tasks = plan_ensemble(case, engine, n_replicas, scene_kind, t_dagger, out, knobs, seed, n_periods,
+                               overwrite, command, case_source, oversubscribe)
+    outcomes = run_tasks(tasks, execution, progress=progress, desc=f"{ens.path.name}: replicas")
+    ens.log(event="run", t_dagger=ens.record["t_dagger"], outcomes=outcome_table(outcomes),
+            status=ens.describe_status())
+    return ens

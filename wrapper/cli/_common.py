@@ -38,3 +38,21 @@ def analysis_out(args):
         from ..outdir import claim
         return claim(args.out_dir, "analysis", option="--out-dir")
     return Path(args.run_dir)
+
+
+def add_execution_arguments(p):
+    """--scheduler / --cluster / --workers: where the runs of an ensemble or a sweep go (granseg.execution)."""
+    g = p.add_argument_group("execution (Dask)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="address of a running Dask scheduler, e.g. tcp://HOST:8786 (default: a local cluster)")
+    g.add_argument("--cluster", default=None, metavar="FILE",
+                   help="TOML file describing a batch-system cluster (SLURM, PBS, ...) for dask-jobqueue; see "
+                        "docs/ensembles.md")
+    g.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local cluster (default: one per core)")
+
+
+def execution_from(args):
+    """The granseg.execution.Execution of parsed --scheduler / --cluster / --workers, checked."""
+    from ..execution import Execution
+    return Execution(scheduler=args.scheduler, cluster=args.cluster, workers=args.workers).check()
