@@ -78,7 +78,14 @@ class AnalysisResult:
 
 def open_run(path):
     """Open a run directory and check it holds frames. Returns (RunDir, notes) where notes are strings to show the
-    user (partial run). Raises RunDirError for a missing, empty or unknown-format directory."""
+    user (partial run). An ensemble directory (granseg.ensemble) gives (Ensemble, notes), checked to have a replica
+    with frames. Raises RunDirError for a missing, empty or unknown-format directory."""
+    from ..ensemble import is_ensemble
+    if is_ensemble(path):
+        from .ensemble import _replicas_to_read
+        ens, paths, notes = _replicas_to_read(path)
+        open_run(paths[0])
+        return ens, notes
     run = RunDir.open(path)
     n = run.n_frames
     planned = run.record.get("t_dagger")
@@ -189,6 +196,7 @@ class RunAnalysis:
             self._single_frame(fr)
         table, steady, extra = self._conclude(times)
         meta = _base_meta(self.run, self.notes, times, t_min)
+        meta["error"] = "block"   # which error the _se columns are (an ensemble's: "replica")
         meta.update(extra)
         return AnalysisResult(table, steady, meta)
 
@@ -287,8 +295,14 @@ def run_profiles(path, t_from_dagger=None, n_slices=20, slice_width=None, n_bloc
     straight, x1 <= x < x2; box: whole box).
 
     Returns AnalysisResult(table = TransverseProfiles.profiles, steadiness, meta); meta adds nubar_A/B
-    (mean volume fractions of the averaged region, used in eq 28; also `result.nubar`) and the slicing.
+    (mean volume fractions of the averaged region, used in eq 28; also `result.nubar`), the slicing and
+    error = "block". An ensemble directory gives the replicas' profiles combined, with error = "replica"
+    (granseg.analysis.ensemble.ensemble_profiles).
     """
+    from ..ensemble import is_ensemble
+    if is_ensemble(path):
+        from .ensemble import ensemble_profiles
+        return ensemble_profiles(path, t_from_dagger, n_slices, slice_width, n_blocks, t_to_dagger)
     return ProfilesAnalysis(path, t_from_dagger, n_slices, slice_width, n_blocks, t_to_dagger).run_analysis()
 
 
@@ -309,7 +323,12 @@ def camera_stride(times, F):
 
 def run_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None):
     """Virtual camera of a run (section 5). depth [m] defaults to r_AB. Returns AnalysisResult with the
-    VirtualCamera.strips table; meta adds tracking counts, strips, depth, F and camera gaps."""
+    VirtualCamera.strips table; meta adds tracking counts, strips, depth, F and camera gaps. An ensemble directory
+    gives the replicas' cameras combined with between-replica errors (granseg.analysis.ensemble)."""
+    from ..ensemble import is_ensemble
+    if is_ensemble(path):
+        from .ensemble import ensemble_camera
+        return ensemble_camera(path, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger)
     return CameraAnalysis(path, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger).run_analysis()
 
 
