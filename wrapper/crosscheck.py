@@ -25,7 +25,7 @@ Z_LIMIT = 3.0   # |difference| / combined standard error beyond which a slice co
 
 @dataclass
 class CrosscheckResult:
-    runs: dict                  # engine -> RunDir, engines whose run finished
+    runs: dict                  # engine -> RunDir (Ensemble with replicas), engines whose run finished
     profiles: dict              # engine -> AnalysisResult (granseg.analysis.run), engines compared
     detail: pd.DataFrame        # per engine pair, slice, species, quantity: diff, se, z (empty: nothing compared)
     summary: pd.DataFrame       # per engine pair, species, quantity: rms_diff, rms_z, max_abs_z, agree
@@ -50,9 +50,12 @@ def disagreements(detail, z_limit=Z_LIMIT):
 
 
 def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_dagger=None, n_slices=12,
-               n_blocks=8, n_periods=None, reuse=True, progress=True):
+               n_blocks=8, n_periods=None, reuse=True, progress=True, replicas=1, execution=None):
     """Run the window in each engine of `engines` (the first is the reference of the comparison) from one initial
     state and compare their profiles.
+
+    replicas > 1: each engine runs an ensemble of that many replicas from the same replica seeds (derived from
+    `seed`; out_dir/<engine>-x<N>/, on Dask with `execution`), compared with between-replica errors.
 
     knobs: {engine: {setting: value}}; t_dagger: simulated t U / Y for every engine; t_from_dagger: start of the
     averaging window (default: second half). Writes out_dir/<engine>/ run directories, crosscheck_detail.csv,
@@ -68,13 +71,18 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
         raise GransegError("--engines needs at least two engines to compare; give e.g. --engines reference,liggghts")
     knobs = knobs or {}
     # the same initial state in every engine: the runner makes it from (case, scene, seed), identical for all
-    specs = {e: RunSpec(case, e, "window", t_dagger, None, knobs.get(e), seed, n_periods, reuse, progress)
+    replicas = int(replicas)
+    if replicas < 1:
+        raise GransegError(f"--replicas = {replicas} must be >= 1; fix: use e.g. --replicas 4")
+    specs = {e: RunSpec(case, e, "window", t_dagger, None, knobs.get(e), seed, n_periods, reuse,
+                        progress and replicas == 1, replicas, execution)
              for e in engines}
     for sp in specs.values():     # every engine's settings, sizes and binary before anything is written
         sp.preflight()
     from .outdir import claim
     out_dir = claim(out_dir, "crosscheck")   # new, or a cross-check folder granseg wrote (finished runs reused)
-    specs = {e: dataclasses.replace(sp, out=out_dir / e) for e, sp in specs.items()}
+    specs = {e: dataclasses.replace(sp, out=out_dir / (e if replicas == 1 else f"{e}-x{replicas}"))
+             for e, sp in specs.items()}
     failures = {}
 
     @contextmanager
@@ -88,7 +96,7 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
             yield
         except Exception as exc:
             Failure.reraise_interrupt(exc)
-            failures[e] = Failure.of(f"cross-check: {e} {stage}", exc, out_dir / e)
+            failures[e] = Failure.of(f"cross-check: {e} {stage}", exc, specs[e].out)
             if progress:
                 print(f"[crosscheck] FAILED: {failures[e].line()}", file=sys.stderr, flush=True)
 
@@ -122,6 +130,9 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
         else:
             verdict.append(f"{e} vs {ref}: {n_ok}/{n_q} quantities agree (rms z < 2); beyond {Z_LIMIT:g} standard "
                            f"errors: " + ("; ".join(bad) if bad else "none"))
+    if done:
+        from .analysis.ensemble import error_label
+        verdict.append("z-scores use " + "; ".join(dict.fromkeys(error_label(profiles[e].meta) for e in done)))
     for e in done:
         for note in profiles[e].notes:   # e.g. too few frames for the error blocks: z-scores are then inflated
             verdict.append(f"caution ({e}): {note}")

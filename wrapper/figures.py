@@ -42,20 +42,30 @@ def species_marker(meta, label):
 
 
 def run_label(meta, short=False):
-    """'case, engine (knobs)' plus the averaging window; short drops the window."""
+    """'case, engine (knobs)' plus the averaging window and which error the bars show; short drops the window
+    and names only the replica count of an ensemble."""
     knobs = meta["knobs_set"] if "knobs_set" in meta else (meta.get("knobs") or {})
     ks = ", ".join(f"{k}={v}" for k, v in sorted(knobs.items()))
     if len(ks) > 90:
         ks = ks[:87] + "..."
     ks = ks or "defaults"
     lab = f"{meta.get('case', '?')}, {meta.get('engine', '?')} {meta.get('scene', '')} ({ks})"
+    if meta.get("error") == "replica":
+        lab += f" x{meta.get('n_replicas')} replicas"
     if short:
         return lab
     lab += f"; t$^\\dagger$ {meta.get('t_from_dagger', float('nan')):.4g}-{meta.get('t_to_dagger', float('nan')):.4g}"
     lab += f", {meta.get('n_frames_used', '?')} frames"
+    lab += f"; {error_label(meta)}"
     if meta.get("partial"):
         lab += f" [PARTIAL run: {meta.get('status')}]"
     return lab
+
+
+def error_label(meta):
+    """Which error the bars show: "errors: between N replicas" or "errors: block (time) of one run"."""
+    from .analysis.ensemble import error_label as label
+    return label(meta)
 
 
 def _eb(ax, d, col, **kw):
@@ -214,8 +224,9 @@ def plot_compare(runs, path, theory=None, theory_label="kinetic theory", scene_t
     windows = "; ".join(f"{m.get('engine', '?')}: t$^\\dagger$ {m.get('t_from_dagger', float('nan')):.4g}-"
                         f"{m.get('t_to_dagger', float('nan')):.4g}" + (" PARTIAL" if m.get("partial") else "")
                         for _, m in runs)
+    errors = "; ".join(dict.fromkeys(error_label(m) for _, m in runs))
     fig.suptitle(textwrap.fill(f"{scene_title}, {runs[0][1].get('case', '?') if runs else ''}: "
-                               f"simulations (symbols, 1 s.e.) vs {theory_label if theory is not None else 'each other'}"
+                               f"simulations (symbols, 1 s.e.; {errors}) vs {theory_label if theory is not None else 'each other'}"
                                f". Averaging: {windows}", 160), fontsize=9)
     for ax in axs:
         ax.set_xlabel(r"$y/Y$ [-] (0: stationary rods, 1: moving chain)")

@@ -30,7 +30,11 @@ STAGES = ("run", "profiles", "theory", "comparison", "figure")
 class RunSpec:
     """A run to make, or to reuse when a finished one with the same inputs is in `out`: the arguments of
     granseg.runner.run (t_dagger: t U / Y [-]; the initial state is made from `seed`, so runs of one case, scene
-    and seed start from the same state in every engine)."""
+    and seed start from the same state in every engine).
+
+    replicas > 1 makes an ensemble of that many independent replicas instead (granseg.ensemble.run_ensemble: seeds
+    derived from `seed`, so every engine gets the same replica seeds; run on Dask with `execution`, a
+    granseg.execution.Execution, default the local cluster); its profiles then carry between-replica errors."""
     case: Any
     engine: str
     scene_kind: str = "window"
@@ -41,6 +45,8 @@ class RunSpec:
     n_periods: int | None = None
     reuse: bool = True
     progress: bool = False
+    replicas: int = 1
+    execution: Any = None
 
     def preflight(self, progress=False):
         """Every check of this run that needs no output folder (granseg.runner.preflight); raises GransegError.
@@ -50,7 +56,18 @@ class RunSpec:
                          self.n_periods, progress=progress)
 
     def run(self):
-        """Make (or reuse) the run; returns its RunDir."""
+        """Make (or reuse) the run; returns its RunDir (an Ensemble for replicas > 1; a replica that failed is
+        reported as a GransegError naming the ensemble's state, after the others finished)."""
+        if int(self.replicas) > 1:
+            from .ensemble import run_ensemble
+            from .errors import RunDirError
+            ens = run_ensemble(self.case, self.engine, int(self.replicas), self.scene_kind, self.t_dagger, self.out,
+                               self.knobs, self.seed, self.n_periods, overwrite=not self.reuse,
+                               execution=self.execution, progress=self.progress)
+            if not ens.is_complete:
+                raise RunDirError(f"{ens.path}: ensemble {ens.describe_status()} -- fix: see each replica's log "
+                                  "(`granseg status`), then run the same command again to resume it")
+            return ens
         from .runner import run
         return run(self.case, self.engine, self.scene_kind, t_dagger=self.t_dagger, out=self.out, knobs=self.knobs,
                    seed=self.seed, n_periods=self.n_periods, reuse=self.reuse, progress=self.progress)
@@ -109,7 +126,8 @@ def run_workflow(runs, *, t_from_dagger=None, t_to_dagger=None, n_slices=20, n_b
                  nu=None, compare=None, quantities=None, figure=None, theory_label="kinetic theory", step=None):
     """Runs -> profiles -> theory at the measured fractions -> comparison -> figure.
 
-    runs: {label: RunSpec | RunDir | run directory path | AnalysisResult}, in order.
+    runs: {label: RunSpec | RunDir | Ensemble | run or ensemble directory path | AnalysisResult}, in order (an
+      ensemble's profiles have between-replica errors, granseg.analysis.ensemble).
     t_from_dagger, t_to_dagger [t U / Y], n_slices, n_blocks: the averaging of every run
       (granseg.analysis.run.run_profiles; default the second half of each run).
     theory: None (no theory), True (default options) or a granseg.theory.TheoryOptions: solve the window of `case`
@@ -124,6 +142,7 @@ def run_workflow(runs, *, t_from_dagger=None, t_to_dagger=None, n_slices=20, n_b
     Returns a WorkflowResult.
     """
     from .analysis.run import AnalysisResult, run_profiles
+    from .ensemble import Ensemble, is_ensemble
     from .rundir import RunDir
     step = step or _no_step
     out = WorkflowResult()
@@ -143,7 +162,8 @@ def run_workflow(runs, *, t_from_dagger=None, t_to_dagger=None, n_slices=20, n_b
             continue
         with timed("run", label):
             out.runs[label] = item.run() if isinstance(item, RunSpec) else \
-                (item if isinstance(item, RunDir) else RunDir.open(item))
+                (item if isinstance(item, (RunDir, Ensemble)) else
+                 Ensemble.open(item) if is_ensemble(item) else RunDir.open(item))
         if label not in out.runs:
             continue
         with timed("profiles", label):

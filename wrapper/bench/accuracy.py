@@ -15,10 +15,11 @@ Protocol (one case, one initial state shared by every run):
   (`granseg.bench.metrics`); impact-level errors in e and beta0 from sticking-regime single impacts at the same
   knobs (`granseg.bench.calibrate.impact_sweep`).
 * Pareto front: points no other point beats in both cost and deviation (rms z over all quantities).
-
-Runs are short (default T = 3 t-dagger, averaged from 1): the flow is still developing, so this compares methods on
-the same initial-value problem, not on the fully developed state (LIGGGHTS needs about 20 wall s per t-dagger on
-the Test II window here, YADE about 60; the developed state needs T = 250).
+* replicas > 1: the reference and the noise floor are ensembles of that many independent replicas
+  (granseg.ensemble; the noise floor's from base seed + 1), so their errors are between-replica errors, which are
+  calibrated (docs/analysis.md), and the noise floor is their comparison. Each sweep point stays one run (from
+  `seed`) with its block errors; column `error` of every row says which error it carries. With replicas the
+  reference no longer shares the points' initial state, so use it on the developed state (e.g. T = 250, from 100).
 """
 from __future__ import annotations
 
@@ -72,9 +73,11 @@ DEFAULT_POINTS = (
 _IMPACT_FRACTIONS = (0.1, 0.25, 0.4)
 
 
-def _profiles(path, t_from, n_slices):
+def _profiles(path, t_from, n_slices, result=False):
+    """Profiles table (or the AnalysisResult) of a run or ensemble directory."""
     from ..analysis.run import run_profiles
-    return run_profiles(path, t_from_dagger=t_from, n_slices=n_slices).table
+    res = run_profiles(path, t_from_dagger=t_from, n_slices=n_slices)
+    return res if result else res.table
 
 
 def _deviation(prof, ref):
@@ -115,8 +118,26 @@ def _one_run(case, point, t_dagger, out, seed, progress):
     return RunDir.open(out), float(wall)
 
 
+def _reference_runs(case, point, t_dagger, out, seed, replicas, execution, progress):
+    """The reference (or noise floor): one run, or an ensemble of `replicas` (resumed/reused when it matches).
+    Returns (RunDir or Ensemble, RunDir of its first replica for the contact statistics, wall s per run)."""
+    if int(replicas) <= 1:
+        rd, wall = _one_run(case, point, t_dagger, out, seed, progress)
+        return rd, rd, wall
+    from ..ensemble import run_ensemble
+    from .metrics import output_knobs
+    knobs = dict(point.knobs)
+    knobs.update(output_knobs(point.engine, case, t_dagger, min(500, int(round(t_dagger / 0.05)))))
+    ens = run_ensemble(case, point.engine, int(replicas), "window", t_dagger, out, knobs=knobs, seed=seed,
+                       execution=execution, progress=progress)
+    if not ens.is_complete:
+        raise GransegError(f"bench accuracy: the reference ensemble {ens.path} is {ens.describe_status()}; fix: see "
+                           "the replicas' logs and run the benchmark again to resume it")
+    return ens, ens.replicas()[0], ens.stats["wall_time_s"] / ens.n_replicas
+
+
 def accuracy_sweep(case, out_dir, points=DEFAULT_POINTS, t_dagger=3.0, t_from=1.0, n_slices=12, seed=12345,
-                   impacts=True, progress=None, engine_progress=False):
+                   impacts=True, progress=None, engine_progress=False, replicas=1, execution=None):
     """Run the sweep (see module docstring); finished runs in out_dir are reused when their inputs match.
 
     Returns a DataFrame, one row per point plus the noise-floor row: label, engine, knobs, wall_s,
@@ -132,23 +153,28 @@ def accuracy_sweep(case, out_dir, points=DEFAULT_POINTS, t_dagger=3.0, t_from=1.
     say = progress or (lambda m: None)
     ref_point = Point("reference", dict(REFERENCE_KNOBS))
     say(f"reference run: {ref_point.label}, t+ = {t_dagger}")
-    ref_rd, ref_wall = _one_run(case, ref_point, t_dagger, out_dir / "reference", seed, engine_progress)
+    sfx = "" if int(replicas) <= 1 else f"-x{int(replicas)}"
+    ref_rd, ref_first, ref_wall = _reference_runs(case, ref_point, t_dagger, out_dir / f"reference{sfx}", seed,
+                                                  replicas, execution, engine_progress)
     ref = _profiles(ref_rd.path, t_from, n_slices)
     rows = []
 
-    def add(label, point, rd, wall, kind):
-        prof = _profiles(rd.path, t_from, n_slices)
-        rmsz, per = _deviation(prof, ref) if kind != "reference" else (0.0, {})
+    def add(label, point, rd, wall, kind, first=None):
+        res = _profiles(rd.path, t_from, n_slices, result=True)
+        rmsz, per = _deviation(res.table, ref) if kind != "reference" else (0.0, {})
         row = dict(label=label, kind=kind, engine=point.engine, knobs=dict(point.knobs), wall_s=wall,
-                   wall_s_per_tdagger=wall / t_dagger, rmsz=rmsz, **per, status=rd.status, message="")
-        row.update({k: v for k, v in run_contact_stats(rd, max_frames=10).items() if k != "frames_used"})
+                   wall_s_per_tdagger=wall / t_dagger, rmsz=rmsz, **per, status=rd.status, message="",
+                   error=res.meta.get("error", "block"), n_replicas=int(res.meta.get("n_replicas", 1)))
+        row.update({k: v for k, v in run_contact_stats(first or rd, max_frames=10).items() if k != "frames_used"})
         rows.append(row)
         return row
 
-    add(ref_point.label + " (reference)", ref_point, ref_rd, ref_wall, "reference")
-    say("noise floor: reference settings, another seed")
-    rd2, w2 = _one_run(case, ref_point, t_dagger, out_dir / "noise_floor", seed + 1, engine_progress)
-    add(ref_point.label + " seed+1 (noise floor)", ref_point, rd2, w2, "noise")
+    reps = "" if int(replicas) <= 1 else f" x{int(replicas)} replicas"
+    add(ref_point.label + reps + " (reference)", ref_point, ref_rd, ref_wall, "reference", ref_first)
+    say("noise floor: reference settings, another seed" + ("" if not reps else f" ({reps.strip()})"))
+    rd2, first2, w2 = _reference_runs(case, ref_point, t_dagger, out_dir / f"noise_floor{sfx}", seed + 1, replicas,
+                                      execution, engine_progress)
+    add(ref_point.label + reps + " seed+1 (noise floor)", ref_point, rd2, w2, "noise", first2)
     for k, p in enumerate(points):
         say(f"point {k + 1}/{len(points)}: {p.label}")
         try:

@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 
 from ..errors import GransegError
+from ._common import add_execution_arguments, execution_from
 
 
 def register(sub):
@@ -20,6 +21,10 @@ def register(sub):
                    help="average profiles from this t-dagger (default 1)")
     a.add_argument("--slices", type=int, default=12, help="transverse slices of the profiles (default 12)")
     a.add_argument("--no-impacts", action="store_true", help="skip the impact-level errors of each point")
+    a.add_argument("--replicas", type=int, default=1, metavar="N",
+                   help="run the reference and the noise floor as ensembles of N independent replicas, so they "
+                        "carry between-replica errors (default 1: single runs, block errors)")
+    add_execution_arguments(a)
     a.set_defaults(func=_accuracy)
 
     s = bsub.add_parser("stability", help="run the stability probes; table of which detection fired (CSV)")
@@ -47,19 +52,27 @@ def _accuracy(args):
     bad = [e for e in engines if e not in known]
     if bad or not engines:
         raise GransegError(f"--engine: unknown engine(s) {bad or engines}; choose from {', '.join(sorted(known))}")
+    if args.replicas < 1:
+        raise GransegError(f"--replicas = {args.replicas} must be >= 1; fix: use e.g. --replicas 4")
+    execution = execution_from(args)
     case = load_case(args.case)
     points = [p for p in DEFAULT_POINTS if p.engine in engines]
     from ..outdir import claim
     out = claim(args.out, "bench")
     df = accuracy_sweep(case, out, points, t_dagger=args.duration, t_from=args.t_from, n_slices=args.slices,
-                        impacts=not args.no_impacts, progress=lambda m: print(m, flush=True))
+                        impacts=not args.no_impacts, progress=lambda m: print(m, flush=True),
+                        replicas=args.replicas, execution=execution)
     csv_path = out / f"accuracy_{case.name}.csv"
     df.assign(knobs=df.knobs.map(json.dumps)).to_csv(csv_path, index=False)
     png = plot_chart(df, out / f"accuracy_{case.name}.png",
-                     f"{case.name} window, t+ = {args.duration:g} (profiles from {args.t_from:g}), one initial state")
+                     f"{case.name} window, t+ = {args.duration:g} (profiles from {args.t_from:g}), "
+                     + ("one initial state" if args.replicas == 1 else f"reference: {args.replicas} replicas"))
     cols = [c for c in ("label", "wall_s_per_tdagger", "rmsz", "mean_overlap", "multi_contact_fraction",
                         "impact_e_err", "impact_beta_err", "pareto") if c in df]
     print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print("errors: reference and noise floor " + (f"between {args.replicas} replicas" if args.replicas > 1 else
+                                                  "block (time) of one run") + "; sweep points: block (time) of "
+          "one run each")
     print(f"wrote {csv_path} and {png}")
     return 0
 

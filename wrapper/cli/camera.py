@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from ._common import analysis_out
-from .profiles import add_window_arguments, print_notes
+from .profiles import add_window_arguments, print_errors, print_notes
 
 
 def register(sub):
@@ -38,6 +38,7 @@ def _camera(args):
         print(cvi.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     print(f"{m['run']}: {m['n_images']} camera images at F = {m['F']:g} Hz (every {m['frame_stride']} frame(s)), "
           f"{m['tracked']} displacements tracked, {m['lost']} lost (moved more than a radius)")
+    print_errors(res, quantities=("area_fraction", "phi", "ux_rms_over_U", "uy_rms_over_U"))
     print_notes(res)
     print(f"wrote {csv}, {js}, {p4}, {p5}")
     return 0

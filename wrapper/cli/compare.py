@@ -7,7 +7,8 @@ from ..errors import GransegError
 
 def register(sub):
     p = sub.add_parser("compare", help="overlay runs' u/U, fluctuation velocity and phi profiles (Fig 6), with theory")
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories written by `granseg run`")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                   help="run directories written by `granseg run` (or ensemble directories: between-replica errors)")
     p.add_argument("--theory", action="store_true",
                    help="add the kinetic theory of the window at the runs' measured volume fractions")
     p.add_argument("--theory-option", action="append", metavar="KEY=VALUE",
@@ -45,7 +46,10 @@ def _compare(args):
     wf = run_workflow(runs, t_from_dagger=args.t_from, t_to_dagger=args.t_to, n_slices=args.slices,
                       n_blocks=args.blocks, theory=theory, compare=None if args.theory else "first", figure=out,
                       theory_label=tl)
+    from .profiles import print_errors
     for res in wf.profiles.values():
+        print(f"{res.meta['run']}:")
+        print_errors(res, indent="  ")
         for n in res.notes:
             print(f"note: {res.meta['run']}: {n}")
     if wf.theory is not None:

@@ -6,7 +6,7 @@ import sys
 
 from ..cases import load_case
 from ..errors import GransegError
-from ._common import add_case_argument, parse_engine_knobs
+from ._common import add_case_argument, add_execution_arguments, execution_from, parse_engine_knobs
 
 
 def register(sub):
@@ -24,6 +24,10 @@ def register(sub):
                    help="engine setting, e.g. liggghts.dt_factor=0.02 (repeatable)")
     p.add_argument("--out", default=None, help="output folder (default runs/crosscheck-CASE)")
     p.add_argument("--no-reuse", action="store_true", help="rerun even if identical finished runs exist")
+    p.add_argument("--replicas", type=str, default="1", metavar="N",
+                   help="independent replicas per engine (the same N seeds in every engine; default 1): the "
+                        "profiles are compared with between-replica errors")
+    add_execution_arguments(p)
     p.set_defaults(func=_crosscheck)
 
 
@@ -38,6 +42,13 @@ def _crosscheck(args):
                            "fix: use e.g. --from 10, or leave it out (second half of the runs)")
     if args.slices < 2:
         raise GransegError(f"--slices = {args.slices} must be >= 2 (slices across the gap); fix: use e.g. --slices 12")
+    try:
+        replicas = int(args.replicas)
+    except ValueError:
+        replicas = 0
+    if replicas < 1 or str(args.replicas).strip() != str(replicas):
+        raise GransegError(f"--replicas = {args.replicas!r} must be a whole number >= 1; fix: use e.g. --replicas 4")
+    execution = execution_from(args)
     engines = [e.strip() for e in args.engines.split(",") if e.strip()]
     knobs = parse_engine_knobs(args.set)
     for eng, kv in knobs.items():
@@ -47,10 +58,12 @@ def _crosscheck(args):
                                f"{','.join(engines)}; fix: use one of {', '.join(f'{e}.{key}' for e in engines)}")
     case = load_case(args.case)
     res = crosscheck(case, engines, args.duration, args.out or f"runs/crosscheck-{case.name}", knobs=knobs,
-                     seed=args.seed, t_from_dagger=args.t_from, n_slices=args.slices, reuse=not args.no_reuse)
+                     seed=args.seed, t_from_dagger=args.t_from, n_slices=args.slices, reuse=not args.no_reuse,
+                     replicas=replicas, execution=execution)
     for e, rd in res.runs.items():
-        st = rd.record.get("stats", {})
-        print(f"{e:10s} {rd.path}  wall {st.get('wall_time_s', float('nan')):8.1f} s")
+        st = rd.stats if hasattr(rd, "n_replicas") else rd.record.get("stats", {})
+        reps = f" ({rd.n_replicas} replicas)" if hasattr(rd, "n_replicas") else ""
+        print(f"{e:10s} {rd.path}{reps}  wall {st.get('wall_time_s', float('nan')):8.1f} s")
     for line in res.verdict:
         print(line)
     if res.figure is not None:
