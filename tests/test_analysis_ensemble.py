@@ -9,13 +9,15 @@ import pandas as pd
 import pytest
 
 from granseg.analysis.ensemble import combine_replicas, ensemble_steadiness, error_calibration
-from granseg.analysis.run import AnalysisResult, open_run, run_profiles
+from granseg.analysis.run import AnalysisResult, open_run, run_camera, run_profiles
+from granseg.bench.accuracy import Point, accuracy_sweep
 from granseg.cases import load_case
 from granseg.cli import main
 from granseg.convergence import parse_until_error, until_error
 from granseg.ensemble import Ensemble, run_ensemble
 from granseg.errors import GransegError
 from granseg.geometry import window_scene
+from granseg.workflow import RunSpec, run_workflow
 
 from test_analysis_run import write_gas_run
 
@@ -88,6 +90,15 @@ def test_block_errors_calibrated_against_replicas(tmp_path):
     assert isinstance(ens, Ensemble) and not notes
 
 
+def test_camera_of_an_ensemble_says_which_error(tmp_path, capsys):
+    ens = _gas_ensemble(tmp_path / "cam", 3, fresh=False, n_frames=24)
+    res = run_camera(ens.path, n_strips=5)
+    assert res.meta["error"] == "replica" and {"phi_se_block", "ux_rms_over_U_se_block"} <= set(res.table.columns)
+    assert main(["camera", str(ens.path), "--strips", "5", "--out-dir", str(tmp_path / "c")]) == 0
+    out = capsys.readouterr().out
+    assert "errors: between 3 replicas" in out and "calibration, block / replica error" in out
+
+
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """Four replicas of short reference-DEM runs of the Test II window (2 rod periods, t-dagger 2)."""
@@ -111,6 +122,28 @@ def test_profiles_cli_reads_an_ensemble_with_replica_errors(tiny, tmp_path, caps
     np.testing.assert_allclose(df.nu_se, nu.std(0, ddof=1) / 2, rtol=1e-5, atol=1e-12)
     meta = json.loads((out / "profiles.json").read_text())
     assert meta["error"] == "replica" and len(meta["replicas"]) == 4 and meta["error_calibration"]
+
+
+def test_workflow_and_compare_take_ensembles(tiny, tmp_path, capsys):
+    # the same inputs as the fixture: the ensemble is resumed and its replicas reused, not rerun
+    spec = RunSpec(CASE, "reference", "window", 2.0, tiny.path, FRAMES, 5, 2, replicas=4)
+    wf = run_workflow({"ens": spec, "one": tiny.replica_paths[0]}, n_slices=8, compare="first")
+    assert isinstance(wf.runs["ens"], Ensemble) and wf.profiles["ens"].meta["error"] == "replica"
+    assert wf.profiles["one"].meta["error"] == "block" and len(wf.rms_table())
+    fig = tmp_path / "cmp.png"
+    assert main(["compare", str(tiny.path), str(tiny.replica_paths[1]), "--slices", "8", "--out", str(fig)]) == 0
+    out = capsys.readouterr().out
+    assert "errors: between 4 replicas" in out and "errors: block (time) of one run" in out
+    assert fig.stat().st_size > 10_000
+
+
+def test_accuracy_reference_and_noise_floor_as_ensembles(tmp_path):
+    pts = [Point("reference", {"overlap_tolerance": 0.05})]
+    df = accuracy_sweep(CASE, tmp_path, pts, t_dagger=0.6, t_from=0.2, n_slices=6, impacts=False, replicas=2)
+    assert list(df.kind) == ["reference", "noise", "point"]
+    assert list(df.error) == ["replica", "replica", "block"] and list(df.n_replicas) == [2, 2, 1]
+    assert np.isfinite(df.rmsz).all() and (df.wall_s_per_tdagger > 0).all()
+    assert (tmp_path / "reference-x2" / "ensemble.json").is_file()
 
 
 def test_parse_until_error():

@@ -236,6 +236,9 @@ SETTINGS = [
     Bad("crosscheck-duration-inf", ["crosscheck", "test-II", "--duration", "inf"], ("--duration",)),
     Bad("crosscheck-seed-negative", ["crosscheck", "test-II", "--seed", "-5"], ("--seed",)),
     Bad("crosscheck-from-past-end", ["crosscheck", "test-II", "--duration", "2", "--from", "5"], ("--from",)),
+    Bad("crosscheck-replicas-zero", ["crosscheck", "test-II", "--replicas", "0"], ("--replicas", ">= 1")),
+    Bad("crosscheck-replicas-word", ["crosscheck", "test-II", "--replicas", "many"], ("--replicas",)),
+    Bad("bench-accuracy-replicas-zero", ["bench", "accuracy", "--out", "b", "--replicas", "0"], ("--replicas",)),
     # booleans: only true/false, 1/0, yes/no, on/off
     Bad("side-walls-maybe", _RUN + ["--set", "side_walls=maybe"], ("side_walls", "true/false", "yes/no")),
     Bad("liggghts-vtk-maybe", _LIG + ["--set", "vtk=maybe"], ("vtk", "true/false")),
