@@ -178,3 +178,16 @@ def test_until_error_refuses_small_ensembles(tmp_path):
     ens = _gas_ensemble(tmp_path / "three", 3, fresh=True, n_frames=8)
     with pytest.raises(GransegError, match="at least 4 replicas"):
         until_error(ens, "phi", 0.05)
+
+
+@pytest.mark.liggghts
+def test_crosscheck_with_replicas_compares_replica_errors(tmp_path):
+    from granseg.crosscheck import crosscheck
+    knobs = {e: {"output_dtdagger": 0.05} for e in ("reference", "liggghts")}
+    res = crosscheck(CASE, ["reference", "liggghts"], 0.3, tmp_path / "cc", knobs=knobs, n_periods=2, n_slices=6,
+                     progress=False, replicas=2)
+    assert not res.failures and set(res.runs) == {"reference", "liggghts"}
+    assert all(isinstance(r, Ensemble) for r in res.runs.values())
+    assert Ensemble.open(tmp_path / "cc" / "liggghts-x2").seeds == Ensemble.open(tmp_path / "cc" / "reference-x2").seeds
+    assert all(p.meta["error"] == "replica" for p in res.profiles.values())
+    assert "z-scores use errors: between 2 replicas" in res.verdict and len(res.summary)

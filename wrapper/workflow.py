@@ -61,9 +61,17 @@ class RunSpec:
         if int(self.replicas) > 1:
             from .ensemble import run_ensemble
             from .errors import RunDirError
-            ens = run_ensemble(self.case, self.engine, int(self.replicas), self.scene_kind, self.t_dagger, self.out,
-                               self.knobs, self.seed, self.n_periods, overwrite=not self.reuse,
-                               execution=self.execution, progress=self.progress)
+            def go(overwrite):
+                return run_ensemble(self.case, self.engine, int(self.replicas), self.scene_kind, self.t_dagger,
+                                    self.out, self.knobs, self.seed, self.n_periods, overwrite=overwrite,
+                                    execution=self.execution, progress=self.progress)
+            try:
+                ens = go(overwrite=not self.reuse)
+            except RunDirError:
+                if not self.reuse:
+                    raise
+                # another ensemble (or a single run) of granseg's in `out`: replaced, as a single run's would be
+                ens = go(overwrite=True)
             if not ens.is_complete:
                 raise RunDirError(f"{ens.path}: ensemble {ens.describe_status()} -- fix: see each replica's log "
                                   "(`granseg status`), then run the same command again to resume it")

@@ -87,9 +87,11 @@ def combine_replicas(results):
         if key in first.meta:
             meta[key] = int(sum(int(r.meta.get(key) or 0) for r in results))
     meta["partial"] = any(r.partial for r in results)
-    notes = []
+    by_note = {}                      # one line per distinct note, naming the replicas it concerns
     for r in results:
-        notes += [f"{Path(str(r.run)).name}: {x}" for x in r.notes]
+        for x in r.notes:
+            by_note.setdefault(x, []).append(Path(str(r.run)).name)
+    notes = [f"{'every replica' if len(who) == n and n > 1 else ', '.join(who)}: {x}" for x, who in by_note.items()]
     if n == 1:
         notes.append("only one replica: the errors are the block (time) errors of that run")
     elif n < 4:
