@@ -54,7 +54,7 @@ def _profiles(args):
     m = res.meta
     nubar_A, nubar_B = res.nubar
     reps = f" ({m['n_replicas']} replicas)" if m.get("error") == "replica" else ""
-    print(f"{res.run}{reps}: {m['n_frames_used']} of {m['n_frames_run']} frames, t-dagger {res.t_from_dagger:.4g}"
+    print(f"{res.run}{reps}: {m['n_frames_used']} of {m['n_frames_run']} frames{' in all' if reps else ''}, t-dagger {res.t_from_dagger:.4g}"
           f"-{res.t_to_dagger:.4g}, {m['n_slices']} slices; nubar_A = {nubar_A:.4f}, "
           f"nubar_B = {nubar_B:.4f}")
     st = res.steadiness
