@@ -90,6 +90,21 @@ def test_block_errors_calibrated_against_replicas(tmp_path):
     assert isinstance(ens, Ensemble) and not notes
 
 
+def test_unfinished_ensembles_are_analysed_and_say_so(tmp_path):
+    ens = Ensemble.create(tmp_path / "e", case=CASE, engine="synthetic", scene=window_scene(CASE), n_replicas=4,
+                          base_seed=1, t_dagger=1.0)
+    with pytest.raises(GransegError, match="no replica holds frames"):
+        run_profiles(ens.path, n_slices=4)
+    write_gas_run(ens.replica_paths[0], n_frames=12, seed=1, status="running")
+    res = run_profiles(ens.path, n_slices=4)
+    assert res.partial and res.meta["error"] == "block" and any("partial ensemble" in n for n in res.notes)
+    for i in (1, 2):
+        write_gas_run(ens.replica_paths[i], n_frames=12, seed=1 + i)
+    res = run_profiles(ens.path, n_slices=4)
+    assert res.meta["n_replicas"] == 2 and res.meta["error"] == "replica" and res.partial
+    assert any("2 complete replicas" in n for n in res.notes)
+
+
 def test_camera_of_an_ensemble_says_which_error(tmp_path, capsys):
     ens = _gas_ensemble(tmp_path / "cam", 3, fresh=False, n_frames=24)
     res = run_camera(ens.path, n_strips=5)

@@ -227,7 +227,9 @@ def plot_chart(df, path, title=""):
     noise = df[df.kind == "noise"]
     if len(noise):
         nz = float(noise.rmsz.iloc[0])
-        ax.axhspan(0, nz, color="0.85", label=f"noise floor (other seed): rms z = {nz:.2f}")
+        reps = int(noise.n_replicas.iloc[0]) if "n_replicas" in noise else 1
+        what = "other seed" if reps <= 1 else f"two ensembles of {reps} replicas, replica errors"
+        ax.axhspan(0, nz, color="0.85", label=f"noise floor ({what}): rms z = {nz:.2f}")
     ref = df[df.kind == "reference"]
     if len(ref):
         ax.axvline(float(ref.wall_s_per_tdagger.iloc[0]), color="tab:green", ls=":", lw=1,
