@@ -74,8 +74,8 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
     replicas = int(replicas)
     if replicas < 1:
         raise GransegError(f"--replicas = {replicas} must be >= 1; fix: use e.g. --replicas 4")
-    specs = {e: RunSpec(case, e, "window", t_dagger, None, knobs.get(e), seed, n_periods, reuse,
-                        progress and replicas == 1, replicas, execution)
+    specs = {e: RunSpec(case, e, "window", t_dagger, None, knobs.get(e), seed, n_periods, reuse, progress,
+                        replicas, execution)
              for e in engines}
     for sp in specs.values():     # every engine's settings, sizes and binary before anything is written
         sp.preflight()
