@@ -184,9 +184,13 @@ def test_until_error_hits_the_time_limit_and_says_so(tiny):
 def test_until_error_converges(tmp_path):
     ens = run_ensemble(CASE, "reference", 4, "window", 2.0, tmp_path / "conv", n_periods=2, seed=9, progress=False,
                        knobs=FRAMES)
-    conv = until_error(ens, "u_over_U", 1.0, max_t_dagger=8.0, progress=False, n_slices=8)
+    from granseg.analysis.ensemble import ensemble_profiles
+    e0 = np.nanmax(ensemble_profiles(ens.path, n_slices=8).table.query("species != 'mixture'").u_over_U_se)
+    conv = until_error(ens, "u_over_U", 0.7 * e0, max_t_dagger=8.0, progress=False, n_slices=8)   # needs longer runs
     assert conv.converged, conv.reason
-    assert conv.max_error <= 1.0 and conv.rounds[-1]["action"] == "converged" and conv.rounds[-1]["steady"]
+    assert conv.rounds[0]["action"].startswith("extend to") and conv.t_dagger > 2.5
+    assert conv.max_error <= 0.7 * e0 and conv.rounds[-1]["action"] == "converged" and conv.rounds[-1]["steady"]
+    assert all(rd.status == "complete" for rd in Ensemble.open(ens.path).replicas())
 
 
 def test_until_error_refuses_small_ensembles(tmp_path):
