@@ -214,6 +214,11 @@ RUNDIRS = [
         _frames_setup(_reorder)),
     Bad("render-truncated-frame", ["render", "r", "--frame", "last", "--out", "x.png"], ("frame_000005.npz",),
         _frames_setup(_truncate_last)),
+    Bad("profiles-ensemble-without-frames", ["profiles", "ens"], ("ens", "no replica holds frames"),
+        _write("ens/ensemble.json", '{"format": "granseg-ensemble/1", "n_replicas": 2, "replicas": '
+                                    '[{"name": "replica-000", "seed": 1}, {"name": "replica-001", "seed": 2}]}')),
+    Bad("profiles-ensemble-foreign-format", ["profiles", "ens"], ("ensemble.json", "format"),
+        _write("ens/ensemble.json", '{"format": "x"}')),
 ]
 
 # ---------------------------------------------------------------- engine settings and run sizes
