@@ -130,7 +130,7 @@ def crosscheck(case, engines, t_dagger, out_dir, knobs=None, seed=12345, t_from_
         else:
             verdict.append(f"{e} vs {ref}: {n_ok}/{n_q} quantities agree (rms z < 2); beyond {Z_LIMIT:g} standard "
                            f"errors: " + ("; ".join(bad) if bad else "none"))
-    if done:
+    if len(done) >= 2:
         from .analysis.ensemble import error_label
         verdict.append("z-scores use " + "; ".join(dict.fromkeys(error_label(profiles[e].meta) for e in done)))
     for e in done:
