@@ -357,7 +357,33 @@ MESSAGES = [
     Bad("demo-setting-without-engine", ["demo", "--set", "skin=1", "--out", "d"], ("skin", "engine")),
 ]
 
-ALL = CASES + PATHS + SETTINGS + RUNDIRS + MESSAGES
+_SW = ["sweep", "test-II", "--out", "sw"]
+SWEEPS = [
+    # --vary input is refused before any run starts or anything is written
+    Bad("sweep-without-vary", _SW, ("--vary",)),
+    Bad("sweep-vary-without-values", _SW + ["--vary", "experiment.U"], ("--vary", "experiment.U", "KEY=V1")),
+    Bad("sweep-vary-empty-value", _SW + ["--vary", "experiment.U=0.8,,1.0"], ("--vary", "empty")),
+    Bad("sweep-vary-value-twice", _SW + ["--vary", "experiment.U=0.8,0.8"], ("experiment.U", "0.8", "twice")),
+    Bad("sweep-vary-key-twice", _SW + ["--vary", "experiment.U=0.8", "--vary", "experiment.U=1"],
+        ("experiment.U", "twice")),
+    Bad("sweep-vary-whole-table", _SW + ["--vary", "species=1,2"], ("species", "field")),
+    Bad("sweep-vary-bad-key-name", _SW + ["--vary", "experiment U=1"], ("--vary", "experiment U")),
+    Bad("sweep-vary-unknown-case-field", _SW + ["--vary", "species.B.nuu=0.1"], ("species.B.nuu", "known")),
+    Bad("sweep-vary-not-a-number", _SW + ["--vary", "experiment.U=0.8,fast"], ("experiment.U", "fast")),
+    Bad("sweep-vary-negative-speed", _SW + ["--vary", "experiment.U=0.8,-1"], ("experiment.U", "-1")),
+    Bad("sweep-vary-above-close-packing", _SW + ["--vary", "species.B.nu_window=0.05,0.5"],
+        ("nu_window", "0.5", "packing")),
+    Bad("sweep-vary-unknown-pair", _SW + ["--vary", "pairs.acrylic-foo.e=0.9"], ("acrylic-foo", "materials")),
+    Bad("sweep-vary-unknown-setting", _SW + ["--vary", "skinn=1,2"], ("skinn", "skin")),
+    Bad("sweep-vary-setting-out-of-range", _SW + ["--vary", "overlap_tolerance=0.01,0.7"],
+        ("overlap_tolerance", "0.7", "range")),
+    Bad("sweep-vary-and-set-one-key", _SW + ["--vary", "skin=1,1.2", "--set", "skin=1"], ("skin", "--set")),
+    Bad("sweep-replicas-zero", _SW + ["--vary", "skin=1,1.2", "--replicas", "0"], ("--replicas",)),
+    Bad("sweep-from-after-the-end", _SW + ["--vary", "skin=1,1.2", "--duration", "2", "--from", "5"],
+        ("--from", "--duration")),
+]
+
+ALL = CASES + PATHS + SETTINGS + RUNDIRS + MESSAGES + SWEEPS
 
 
 @pytest.mark.parametrize("bad", [pytest.param(b, id=b.id, marks=list(b.marks)) for b in ALL])
