@@ -269,7 +269,7 @@ def _point_row(p, t_from_dagger, n_slices):
     row = {"point": p.name, **p.texts, "status": ens.status, "n_replicas": 0,
            "n_replicas_planned": ens.n_replicas, "error": "none", "t_from_dagger": math.nan,
            "t_to_dagger": math.nan}
-    heads, nubars, at, notes = [], [], None, []
+    heads, nubars, steady, at, notes = [], [], [], None, []
     for rd in ens.replicas(complete_only=True):
         try:
             res = run_profiles(rd.path, t_from_dagger=t_from_dagger, n_slices=n_slices)
@@ -278,10 +278,11 @@ def _point_row(p, t_from_dagger, n_slices):
             continue
         heads.append(headline(res))
         nubars.append(res.nubar)
+        steady.append(bool(res.meta.get("steady")))
         at = at or positions(res.table)
         row["t_from_dagger"], row["t_to_dagger"] = res.t_from_dagger, res.t_to_dagger
     h, kind = combine_headlines(heads)
-    row.update(n_replicas=len(heads), error=kind, **h)
+    row.update(n_replicas=len(heads), n_steady=sum(steady), error=kind, **h)
     th = {f"theory_{n}": math.nan for n in NAMES}
     if nubars:
         import numpy as np
@@ -311,7 +312,8 @@ def _point_row(p, t_from_dagger, n_slices):
 
 def gather(sw, t_from_dagger=None, n_slices=20):
     """The results table (pandas DataFrame, one row per point) read from the points' run directories: varied
-    values, status, n_replicas (used) and n_replicas_planned, error ("replica": between-replica standard errors;
+    values, status, n_replicas (used) and n_replicas_planned, n_steady (replicas whose profiles pass the
+    steadiness check: first vs second half of the averaging window), error ("replica": between-replica standard errors;
     "block": one run's block errors), the averaging window, each headline and its _se, theory_<headline>,
     notes (failed replicas, theory failures)."""
     import pandas as pd

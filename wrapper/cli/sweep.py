@@ -49,7 +49,7 @@ def _sweep(args):
     sw = run_sweep(args.case, varies, args.engine, args.out, n_replicas=n, knobs=knobs, scene_kind=args.scene,
                    t_dagger=duration, seed=seed, n_periods=args.periods, execution=execution, t_from_dagger=t_from)
     df = sw.results
-    cols = ["point", "status", "n_replicas", "seg_B", "seg_B_se", "theory_seg_B", "slip_cold", "slip_chain",
+    cols = ["point", "status", "n_replicas", "n_steady", "seg_B", "seg_B_se", "theory_seg_B", "slip_cold", "slip_chain",
             "T_ratio", "nu_mean"]
     with _pd_options():
         print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
