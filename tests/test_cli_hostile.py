@@ -381,6 +381,8 @@ SWEEPS = [
     Bad("sweep-replicas-zero", _SW + ["--vary", "skin=1,1.2", "--replicas", "0"], ("--replicas",)),
     Bad("sweep-from-after-the-end", _SW + ["--vary", "skin=1,1.2", "--duration", "2", "--from", "5"],
         ("--from", "--duration")),
+    Bad("sweep-out-holds-a-run", ["sweep", "test-II", "--vary", "skin=1,1.2", "--out", "runs/r"],
+        ("runs/r", "not a sweep"), _reference_run("runs/r")),
 ]
 
 ALL = CASES + PATHS + SETTINGS + RUNDIRS + MESSAGES + SWEEPS

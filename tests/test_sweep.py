@@ -70,6 +70,13 @@ def test_sweep_2x2_with_replicas_and_resume(tmp_path):
     keep = df.point != victim.name
     pd.testing.assert_frame_equal(df[keep].reset_index(drop=True), df2[keep].reset_index(drop=True))
     assert df2.status[1] == "complete" and df2.n_replicas[1] == 2
+    # another sweep into the same folder is refused before anything is written
+    before = sorted((str(p), p.stat().st_mtime_ns) for p in out.rglob("*"))
+    other = list(args)
+    other[other.index("--replicas") + 1] = "3"
+    res = granseg(other, tmp_path)
+    assert res.returncode == 2 and "another sweep" in res.stderr, res.stderr[-2000:]
+    assert sorted((str(p), p.stat().st_mtime_ns) for p in out.rglob("*")) == before
 
 
 def test_a_failing_point_is_reported_and_the_others_go_on(tmp_path):

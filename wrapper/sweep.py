@@ -166,9 +166,11 @@ def plan_points(case_source, varies, engine, knobs=None, scene_kind="window", t_
     return points
 
 
-def sweep_key(case_source, varies, engine, knobs, scene_kind, t_dagger, seed, n_replicas, n_periods):
+def sweep_key(points, varies, engine, knobs, scene_kind, t_dagger, seed, n_replicas, n_periods):
+    """Hash of what makes a sweep (its points' cases, so an edited case file is another sweep)."""
     import hashlib
-    d = {"case": str(case_source), "vary": [[v.key, v.texts] for v in varies], "engine": engine, "knobs": knobs,
+    d = {"cases": [p.case.digest() for p in points], "vary": [[v.key, v.texts] for v in varies], "engine": engine,
+         "knobs": knobs,
          "scene": scene_kind, "t_dagger": t_dagger, "seed": seed, "n": n_replicas, "n_periods": n_periods}
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:20]
 
@@ -206,9 +208,14 @@ def plan_sweep(case_source, varies, engine, out, n_replicas=1, knobs=None, scene
     t_dagger = None if t_dagger is None else check_duration(t_dagger)
     seed = check_seed(seed)
     points = plan_points(case_source, varies, engine, knobs, scene_kind, t_dagger, seed, n_periods, oversubscribe)
-    key = sweep_key(case_source, varies, engine, knobs, scene_kind, t_dagger, seed, n_replicas, n_periods)
+    key = sweep_key(points, varies, engine, knobs, scene_kind, t_dagger, seed, n_replicas, n_periods)
     out = Path(out)
     check_claim(out, overwrite=True, busy_file=RECORD)
+    from .outdir import read_manifest
+    man = read_manifest(out) if out.is_dir() else None
+    if man and man.get("entries") and man.get("kind") != "sweep":
+        raise GransegError(f"--out {out} holds a granseg {man.get('kind')} folder, not a sweep -- fix: choose "
+                           "another --out folder")
     rp = out / RECORD
     if rp.is_file():
         try:
