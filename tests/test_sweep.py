@@ -132,3 +132,22 @@ def test_headline_picks_the_right_slices():
     assert kind == "replica" and m["seg_B"] == 2.0 and math.isclose(m["seg_B_se"], 1.0 / math.sqrt(3))
     assert m["slip_cold_se"] == pytest.approx(0.0, abs=1e-15)
     assert combine_headlines([h])[1] == "block"
+
+
+def test_theory_headline_at_the_simulation_positions():
+    from granseg.analysis.headline import theory_headline
+    from granseg.cases import load_case
+    case = load_case("test-II")
+    y = np.linspace(0.2, 0.8, 61)
+    th = pd.DataFrame({"y_over_Y": y, "phi_A": y, "phi_B": 2 - y, "u_over_U": y, "T_dagger": 1 + y, "nu": 0.3})
+    h = theory_headline(th, case, {"phi_A_cold": 0.1, "phi_B_cold": 0.1, "phi_A_chain": 0.7, "phi_B_chain": 0.7,
+                                   "u_cold": 0.3, "u_chain": 0.9, "T_cold": 0.3, "T_chain": 0.7})
+    assert set(h) == set(NAMES)
+    assert h["phi_A_cold"] == pytest.approx(0.2)          # outside the domain: its edge
+    assert h["phi_A_chain"] == pytest.approx(0.7) and h["phi_B_mid"] == pytest.approx(1.5)
+    assert h["seg_B"] == pytest.approx(1.8 - 1.3)
+    assert h["slip_cold"] == pytest.approx(0.3) and h["slip_chain"] == pytest.approx(0.2)
+    assert h["T_ratio"] == pytest.approx(1.7 / 1.3) and h["nu_mean"] == pytest.approx(0.3)
+    # default: the domain's edges ((d + r_AB)/2 from the rod-axis planes), within the profile's own range
+    edge = 0.5 * (case.cell.d + case.r_AB) / case.cell.Y
+    assert theory_headline(th, case)["phi_A_cold"] == pytest.approx(max(edge, 0.2))

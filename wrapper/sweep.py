@@ -296,7 +296,8 @@ def _point_row(p, t_from_dagger, n_slices):
         from .theory import solve_window
         nu = tuple(float(np.mean([nb[i] for nb in nubars])) for i in (0, 1))
         try:
-            th = theory_headline(solve_window(p.case, nu=nu).profiles, p.case, at)
+            th = {f"theory_{k}": v for k, v in
+                  theory_headline(solve_window(p.case, nu=nu).profiles, p.case, at).items()}
         except GransegError as exc:
             notes.append(f"theory: {exc}")
     row.update(th)

@@ -152,7 +152,7 @@ def combine_headlines(headlines):
 
 def theory_headline(theory_profiles, case, at=None):
     """The headline numbers of kinetic-theory profiles (TheoryResult.profiles: y_over_Y in simulation
-    coordinates, u_over_U, T_dagger, nu, phi_A, phi_B) with "theory_" prefixes.
+    coordinates, u_over_U, T_dagger, nu, phi_A, phi_B): dict with the names of `headline` (no errors).
 
     at: y / Y of each headline (as `positions` gives them for the simulation's slices), so theory and simulation
     are compared at the same place; positions outside the theory's domain (the loci of sphere centres,
@@ -185,4 +185,4 @@ def theory_headline(theory_profiles, case, at=None):
     h["T_ratio"] = t1 / t0 if t0 else math.nan
     nu = np.asarray(theory_profiles.nu, dtype=float)[order]
     h["nu_mean"] = float(np.trapezoid(nu, yt) / (yt[-1] - yt[0])) if yt[-1] > yt[0] else float(nu.mean())
-    return {f"theory_{n}": h[n] for n in NAMES}
+    return {n: h[n] for n in NAMES}
