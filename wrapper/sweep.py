@@ -362,7 +362,7 @@ def _title(sw):
     r = sw.record
     n = r.get("n_replicas", 1)
     err = f"errors: between {n} replicas" if n > 1 else "errors: block (time) of one run"
-    dur = r.get("t_dagger")
+    dur = r.get("t_dagger") or (sw.points[0].ensemble.record.get("t_dagger") if sw.points[0].ensemble else None)
     return (f"{r.get('case_name')} {r.get('scene_kind')}, {r.get('engine')}"
             + (f", t-dagger {dur:g}" if dur else "") + f"; {err}; lines: theory at the measured mean fractions")
 
