@@ -104,30 +104,35 @@ def test_parse_vary_types_and_kinds():
 
 
 def _table(n=10):
-    """A profiles table: phi_A rising, phi_B falling across the gap, u = y/Y, T = 1 + y/Y; no B in slice 0."""
+    """A profiles table: phi_A rising, phi_B falling across the gap, u = y/Y, T = 1 + y/Y; the theory's domain
+    (y_th >= 0 up to Y - offset) starts 0.12 Y from each wall."""
     y = (np.arange(n) + 0.5) / n
     rows = []
     for sp, phi in (("A", 0.8 + 0.4 * y), ("B", 1.6 - 1.2 * y), ("mixture", np.full(n, np.nan))):
-        d = pd.DataFrame({"slice": np.arange(n), "species": sp, "y_lo": y - 0.05, "y_hi": y + 0.05, "y": y,
-                          "y_over_Y": y, "count": 5, "phi": phi, "phi_se": 0.01, "u_over_U": y, "u_over_U_se": 0.02,
+        d = pd.DataFrame({"slice": np.arange(n), "species": sp, "y_lo": y - 0.5 / n, "y_hi": y + 0.5 / n, "y": y,
+                          "y_over_Y": y, "y_th": y - 0.12, "count": 5, "phi": phi, "phi_se": 0.01, "u_over_U": y, "u_over_U_se": 0.02,
                           "T_dagger": 1 + y, "T_dagger_se": 0.1, "nu": 0.3, "nu_se": 0.01})
         rows.append(d)
     t = pd.concat(rows, ignore_index=True)
-    t.loc[(t.species == "B") & (t.slice == 0), "count"] = 0
     return t
 
 
 def test_headline_picks_the_right_slices():
     t = _table()
     h = headline_of_table(t)
-    assert math.isclose(h["phi_B_cold"], 1.6 - 1.2 * 0.15)       # slice 0 has no B centres
-    assert math.isclose(h["phi_A_chain"], 0.8 + 0.4 * 0.95) and math.isclose(h["phi_B_mid"], 1.6 - 1.2 * 0.55)
-    assert math.isclose(h["seg_B"], 1.2 * (0.95 - 0.15)) and math.isclose(h["seg_B_se"], 0.01 * math.sqrt(2))
+    # the first / last slices wholly inside [0.12, 0.88]: 0.2-0.3 and 0.7-0.8
+    assert math.isclose(h["phi_B_cold"], 1.6 - 1.2 * 0.25)
+    assert math.isclose(h["phi_A_chain"], 0.8 + 0.4 * 0.75) and math.isclose(h["phi_B_mid"], 1.6 - 1.2 * 0.55)
+    assert math.isclose(h["seg_B"], 1.2 * (0.75 - 0.25)) and math.isclose(h["seg_B_se"], 0.01 * math.sqrt(2))
     assert math.isclose(h["slip_cold"], 0.05) and math.isclose(h["slip_chain"], 0.05)
     assert math.isclose(h["T_ratio"], 1.95 / 1.05)
     assert math.isclose(h["T_ratio_se"], 1.95 / 1.05 * math.hypot(0.1 / 1.95, 0.1 / 1.05))
     assert math.isclose(h["nu_mean"], 0.3) and math.isclose(h["nu_mean_se"], 0.01 / math.sqrt(10))
-    assert positions(t)["phi_B_cold"] == pytest.approx(0.15)
+    assert positions(t)["phi_B_cold"] == pytest.approx(0.25)
+    # slices too coarse to lie inside: the first / last whose centres do
+    coarse = _table(2)
+    assert positions(coarse)["phi_A_cold"] == pytest.approx(0.25)
+    assert positions(coarse)["phi_A_chain"] == pytest.approx(0.75)
     m, kind = combine_headlines([{**h, "seg_B": 1.0}, {**h, "seg_B": 2.0}, {**h, "seg_B": 3.0}])
     assert kind == "replica" and m["seg_B"] == 2.0 and math.isclose(m["seg_B_se"], 1.0 / math.sqrt(3))
     assert m["slip_cold_se"] == pytest.approx(0.0, abs=1e-15)

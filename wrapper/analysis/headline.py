@@ -3,10 +3,11 @@
 y = 0 is the stationary ("cold") wall's rod-axis plane, y = Y the chain's. Mixture quantities unless a species is
 named. Every headline Q comes with Q_se:
 
-- phi_A_cold, phi_B_cold: phi (eq 28) of the first slice where the centres of both species were sampled (next to
-  the cold wall; nearer slices hold only the smaller spheres' volume, so their phi is set by geometry alone);
+- phi_A_cold, phi_B_cold: phi (eq 28) of the first slice lying wholly inside the theory's domain, the loci of
+  sphere centres (d + r_AB)/2 from the rod-axis planes (nearer the wall the larger spheres' volume cannot reach,
+  so phi there measures the excluded volume, not segregation);
 - phi_A_mid, phi_B_mid: phi of the slice holding y = Y/2;
-- phi_A_chain, phi_B_chain: phi of the last slice where the centres of both species were sampled;
+- phi_A_chain, phi_B_chain: phi of the last slice lying wholly inside the theory's domain;
 - seg_B = phi_B_cold - phi_B_chain: the segregation measure of the maps (> 0: B gathers at the cold wall);
 - slip_cold = u/U of the first sampled slice; slip_chain = 1 - u/U of the last sampled slice (both / U);
 - T_ratio = T_dagger(last sampled slice) / T_dagger(first sampled slice): granular temperature across the gap;
@@ -67,11 +68,18 @@ def _at(d, col, i):
 
 
 def _phi_ends(table):
-    """Indices of the first and last slices where both species' centres were sampled (count > 0) and both phi
-    are finite."""
+    """Indices of the first and last slices lying wholly inside the theory's domain (the loci of sphere centres,
+    (d + r_AB)/2 from each rod-axis plane: the table's y - y_th) with both phi finite. Nearer a wall the larger
+    spheres' volume cannot reach, so phi there is set by the excluded volume rather than by segregation. Slicing
+    too coarse for such a slice: the first and last slices whose centres lie inside."""
     a, b = _rows(table, "A"), _rows(table, "B")
-    ok = (a["count"].values > 0) & (b["count"].values > 0) & np.isfinite(a.phi.values) & np.isfinite(b.phi.values)
-    return _first_last(np.where(ok, 1.0, np.nan))
+    Y = float(a.y.iloc[0] / a.y_over_Y.iloc[0])
+    off = float((a.y - a.y_th).iloc[0]) if "y_th" in a else 0.0
+    ok = np.isfinite(a.phi.values) & np.isfinite(b.phi.values)
+    inside = ok & (a.y_lo.values >= off - 1e-12 * Y) & (a.y_hi.values <= Y - off + 1e-12 * Y)
+    if not inside.any():
+        inside = ok & (a.y.values >= off) & (a.y.values <= Y - off)
+    return _first_last(np.where(inside, 1.0, np.nan))
 
 
 def positions(table):
