@@ -110,8 +110,8 @@ def _table(n=10):
     rows = []
     for sp, phi in (("A", 0.8 + 0.4 * y), ("B", 1.6 - 1.2 * y), ("mixture", np.full(n, np.nan))):
         d = pd.DataFrame({"slice": np.arange(n), "species": sp, "y_lo": y - 0.5 / n, "y_hi": y + 0.5 / n, "y": y,
-                          "y_over_Y": y, "y_th": y - 0.12, "count": 5, "phi": phi, "phi_se": 0.01, "u_over_U": y, "u_over_U_se": 0.02,
-                          "T_dagger": 1 + y, "T_dagger_se": 0.1, "nu": 0.3, "nu_se": 0.01})
+                          "y_over_Y": y, "y_th": y - 0.12, "count": 5, "phi": phi, "phi_se": 0.01, "u_over_U": y,
+                          "u_over_U_se": 0.02, "T_dagger": 1 + y, "T_dagger_se": 0.1, "nu": 0.3, "nu_se": 0.01})
         rows.append(d)
     t = pd.concat(rows, ignore_index=True)
     return t
