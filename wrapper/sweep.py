@@ -298,8 +298,8 @@ def _point_row(p, t_from_dagger, n_slices):
         try:
             th = {f"theory_{k}": v for k, v in
                   theory_headline(solve_window(p.case, nu=nu).profiles, p.case, at).items()}
-        except GransegError as exc:
-            notes.append(f"theory: {exc}")
+        except Exception as exc:    # noqa: BLE001 -- a theory that fails at one point must not lose the table
+            notes.append(f"theory: {exc if isinstance(exc, GransegError) else repr(exc)}")
     row.update(th)
     if ens.status != "complete":
         states = ens.replica_states()
