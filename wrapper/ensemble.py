@@ -272,3 +272,45 @@ def run_ensemble(case, engine, n_replicas, scene_kind="window", t_dagger=None, o
     ens.log(event="run", t_dagger=ens.record["t_dagger"], outcomes=outcome_table(outcomes),
             status=ens.describe_status())
     return ens
+
+
+def extend_ensemble(ens, t_dagger, execution=None, progress=True, command=None):
+    """Extend every replica of Ensemble `ens` to the total t-dagger `t_dagger` (t U / Y from t = 0) as Dask tasks
+    (granseg.runner.extend in each replica). Checked first, before any task: every replica exists and none is
+    running, the engine can continue its runs, and `t_dagger` goes beyond what each replica reached. A replica
+    already there is reused; a failed extension is recorded in its run directory and the others go on. The record's
+    target t-dagger becomes `t_dagger` and the extension is logged. Returns `ens`."""
+    from .engines import get_engine
+    from .errors import GransegError
+    from .execution import RunTask, outcome_table, run_tasks
+    from .rundir import RunDir
+    states = ens.replica_states()
+    for r, s in zip(ens.record["replicas"], states):
+        if s == "missing":
+            raise GransegError(f"{ens.path / r['name']} was never run, so it cannot be extended; fix: finish the "
+                               "ensemble first by running its `granseg run --replicas` command again")
+        if s == "running":
+            raise GransegError(f"{ens.path / r['name']} is still running; fix: wait for it to finish, or stop it, "
+                               "before extending")
+    eng = get_engine(ens.record["engine"])
+    rds = [RunDir.open(p) for p in ens.replica_paths]
+    if not all(eng.can_extend(rd) for rd in rds):
+        raise GransegError(f"engine '{eng.name}' cannot continue the replicas of {ens.path}; fix: run a new ensemble "
+                           "with the longer --duration")
+    ts = ens.case.time_scale
+    reached = max((rd.times[-1] / ts for rd in rds if rd.n_frames), default=0.0)
+    if t_dagger <= reached * (1 + 1e-9):
+        raise GransegError(f"--duration {t_dagger:g} does not go beyond the t-dagger {reached:.6g} the replicas "
+                           "have reached; fix: give a longer --duration (the new total t-dagger from t = 0)")
+    cmd = tuple(command if command is not None else sys.argv)
+    tasks = [RunTask(out=str(rd.path), case=ens.record["case"], engine=eng.name,
+                     scene_kind=ens.record.get("scene_kind", "window"), t_dagger=ens.record["t_dagger"],
+                     knobs=dict(ens.record.get("knobs") or {}), seed=r["seed"],
+                     n_periods=ens.record.get("n_periods"), extend_to=float(t_dagger), command=cmd,
+                     label=f"{ens.path.name}/{r['name']}")
+             for rd, r in zip(rds, ens.record["replicas"])]
+    outcomes = run_tasks(tasks, execution, progress=progress, desc=f"{ens.path.name}: extend")
+    ens.update(t_dagger=float(t_dagger))
+    ens.log(event="extend", t_dagger=float(t_dagger), command=list(cmd), outcomes=outcome_table(outcomes),
+            status=ens.describe_status())
+    return ens

@@ -64,6 +64,19 @@ class Execution:
             cluster_spec(self.cluster)
         return self
 
+    def probe(self, timeout="5s"):
+        """With --scheduler: connect once and disconnect, so an unreachable address is refused before an ensemble or
+        a sweep writes anything (the other kinds start their own cluster and need no probe). Returns self."""
+        self.check()
+        if self.scheduler:
+            from distributed import Client
+            try:
+                Client(self.scheduler, timeout=timeout).close()
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise GransegError(f"--scheduler {self.scheduler}: cannot connect ({exc}); fix: start the scheduler "
+                                   "(`dask scheduler`) and give its address, e.g. tcp://HOST:8786") from None
+        return self
+
     def describe(self, n_local=None):
         if self.scheduler:
             return f"Dask scheduler {self.scheduler}"

@@ -53,6 +53,7 @@ def add_execution_arguments(p):
 
 
 def execution_from(args):
-    """The granseg.execution.Execution of parsed --scheduler / --cluster / --workers, checked."""
+    """The granseg.execution.Execution of parsed --scheduler / --cluster / --workers, checked (and a --scheduler
+    reached once), before anything is written."""
     from ..execution import Execution
-    return Execution(scheduler=args.scheduler, cluster=args.cluster, workers=args.workers).check()
+    return Execution(scheduler=args.scheduler, cluster=args.cluster, workers=args.workers).probe()

@@ -1,5 +1,6 @@
 """`granseg deck CASE --engine liggghts --scene window|track --out DIR`: render an engine's input without running it;
-`granseg extend RUN_DIR --duration TDAGGER`: continue a run from its last restart file to a longer duration.
+`granseg extend RUN_DIR --duration TDAGGER`: continue a run from its last restart file to a longer duration (an
+ensemble directory: every replica, as Dask tasks, granseg.ensemble.extend_ensemble).
 
 `deck` runs the runner's checks (`granseg.runner.preflight`) and the adapter's `stage` (precompute and prepare:
 what `Engine.calculate` does before it executes), so every engine with a `prepare_<scene>` method (LIGGGHTS, YADE, ...) gets the command for
@@ -17,7 +18,7 @@ from pathlib import Path
 from ..cases import load_case
 from ..engines import engine_names
 from ..outdir import check_claim
-from ._common import add_case_argument, parse_knobs
+from ._common import add_case_argument, add_execution_arguments, execution_from, parse_knobs
 
 
 def register(sub):
@@ -38,8 +39,10 @@ def register(sub):
     p.set_defaults(func=_deck)
     e = sub.add_parser("extend", help="continue a run (LIGGGHTS, reference DEM) from its last complete state to a "
                                       "longer duration")
-    e.add_argument("run_dir", help="run directory written by `granseg run`")
+    e.add_argument("run_dir", help="run directory written by `granseg run`, or an ensemble directory (`--replicas "
+                                   "N`: every replica is extended)")
     e.add_argument("--duration", required=True, help="new total simulated t-dagger = t U / Y from t = 0")
+    add_execution_arguments(e)
     e.set_defaults(func=_extend)
 
 
@@ -81,8 +84,30 @@ def _deck(args):
 
 
 def _extend(args):
+    from ..ensemble import is_ensemble
+    from ..errors import GransegError
+    if is_ensemble(args.run_dir):
+        return _extend_ensemble(args)
+    given = [o for o, v in (("--scheduler", args.scheduler), ("--cluster", args.cluster),
+                            ("--workers", args.workers)) if v is not None]
+    if given:
+        raise GransegError(f"{given[0]} places the replicas of an ensemble on Dask, and {args.run_dir} is one run; "
+                           f"fix: remove {given[0]}")
     from ..rundir import RunDir
     from ..runner import extend
     rd = extend(RunDir.open(args.run_dir), args.duration)
     print(f"{rd.path}: {rd.status}, {rd.n_frames} frames, t-dagger {rd.times[-1] / rd.case.time_scale:.4g}")
+    return 0
+
+
+def _extend_ensemble(args):
+    from ..engines.settings import check_duration
+    from ..ensemble import Ensemble, extend_ensemble
+    t_dagger = check_duration(args.duration)
+    execution = execution_from(args)
+    ens = extend_ensemble(Ensemble.open(args.run_dir), t_dagger, execution=execution)
+    print(f"{ens.path}: ensemble {ens.describe_status()}; every replica extended to t-dagger {t_dagger:g}")
+    if not ens.is_complete:
+        print(f"extend again with the same command to finish the others; `granseg status {ens.path}` lists them")
+        return 1
     return 0

@@ -13,6 +13,11 @@ def register(sub):
 
 
 def _rerun(args):
+    from ..ensemble import is_ensemble
+    from ..errors import GransegError
+    if is_ensemble(args.run_dir):
+        raise GransegError(f"{args.run_dir} is an ensemble, not one run; fix: rerun one replica (e.g. granseg rerun "
+                           f"{args.run_dir}/replica-000 --out NEW), or run the ensemble's command again to finish it")
     from ..rundir import RunDir
     from ..runner import rerun
     src = RunDir.open(args.run_dir)

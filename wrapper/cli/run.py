@@ -1,14 +1,17 @@
-"""`granseg run CASE --engine E --scene window|track|box --duration TDAGGER --out RUN_DIR`."""
+"""`granseg run CASE --engine E --scene window|track|box --duration TDAGGER --out RUN_DIR`, or with
+`--replicas N` an ensemble of N independent replicas run as Dask tasks (granseg.ensemble), optionally extended
+until the replica error of one profile is small enough (`--until-error phi=0.05`, granseg.convergence)."""
 from __future__ import annotations
 
 from ..cases import load_case
 from ..engines import engine_names
 from ..errors import GransegError
-from ._common import add_case_argument, parse_knobs
+from ._common import add_case_argument, add_execution_arguments, execution_from, parse_knobs
 
 
 def register(sub):
-    p = sub.add_parser("run", help="simulate a case with one engine into a run directory")
+    p = sub.add_parser("run", help="simulate a case with one engine into a run directory (or, with --replicas N, "
+                                   "an ensemble directory of N independent replicas)")
     add_case_argument(p)
     p.add_argument("--engine", default=None, choices=engine_names(),
                    help="simulation engine (default: reference for the window, liggghts for the track)")
@@ -18,8 +21,10 @@ def register(sub):
                         "periodic box (homogeneous tests)")
     p.add_argument("--duration", type=str, default=None,
                    help="simulated t-dagger = t U / Y (default: the case's Table 2 value)")
-    p.add_argument("--out", default=None, help="run directory (default runs/CASE-ENGINE-SCENE)")
-    p.add_argument("--seed", type=str, default=12345, help="seed of the initial state")
+    p.add_argument("--out", default=None, help="run directory (default runs/CASE-ENGINE-SCENE, with --replicas N "
+                                               "runs/CASE-ENGINE-SCENE-xN)")
+    p.add_argument("--seed", type=str, default=12345,
+                   help="seed of the initial state (with --replicas: the base seed the replicas' seeds derive from)")
     p.add_argument("--periods", type=int, default=None,
                    help="window length in common rod periods (default: nearest to the paper's 34 mm)")
     p.add_argument("--np", type=int, default=None,
@@ -30,16 +35,37 @@ def register(sub):
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="engine setting (repeatable); `granseg settings ENGINE` lists them with defaults and ranges")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run directory")
+    g = p.add_argument_group("replicas (docs/ensembles.md)")
+    g.add_argument("--replicas", type=str, default="1",
+                   help="independent replicas (seeds derived from --seed); N >= 2 makes an ensemble directory whose "
+                        "analyses give between-replica errors; running the same command again resumes it")
+    g.add_argument("--until-error", default=None, metavar="QUANTITY=X",
+                   help="extend the replicas until the largest replica error of that profile (a profiles column, "
+                        "in its own units, e.g. phi=0.05) is at most X and the run is steady; needs --replicas >= 4")
+    g.add_argument("--max-duration", type=str, default=None, metavar="TDAGGER",
+                   help="with --until-error: stop extending at this total t-dagger (and say it did not converge)")
+    add_execution_arguments(p)
     p.set_defaults(func=_run)
+
+
+def check_replicas(text):
+    """--replicas as a whole number >= 1; raises GransegError naming the option and the fix."""
+    try:
+        n = int(str(text).strip())
+    except ValueError:
+        raise GransegError(f"--replicas {text!r} is not a whole number; fix: use e.g. --replicas 4") from None
+    if n < 1:
+        raise GransegError(f"--replicas = {n} must be >= 1; fix: use e.g. --replicas 4 (1 is a single run)")
+    return n
 
 
 def _run(args):
     from ..engines import get_engine
     from ..engines.settings import check_duration, check_seed
-    from ..runner import run
     # parsed here, not by argparse, so a bad value is one line naming the option and the fix
     args.duration = check_duration(args.duration)
     args.seed = check_seed(args.seed)
+    n_replicas = check_replicas(args.replicas)
     knobs = parse_knobs(args.set)
     # the cheapest engine that can do the scene: the registry lists them cheapest first (docs/benchmarks.md)
     engine = args.engine or next((n for n in engine_names() if args.scene in get_engine(n).scenes), "reference")
@@ -53,6 +79,73 @@ def _run(args):
             raise GransegError("--np and --set np= both given; fix: give only one of them")
         knobs["np"] = args.np
     knobs = {**get_engine(engine).scene_knobs(args.scene), **knobs}
+    until = _check_until_error(args, n_replicas, engine)
+    if n_replicas == 1:
+        given = [o for o, v in (("--scheduler", args.scheduler), ("--cluster", args.cluster),
+                                ("--workers", args.workers)) if v is not None]
+        if given:
+            raise GransegError(f"{given[0]} places the replicas of an ensemble on Dask, and this is one run; fix: "
+                               f"add --replicas N (N >= 2), or remove {given[0]}")
+        return _single(args, engine, knobs)
+    execution = execution_from(args)
+    case = load_case(args.case)
+    from ..ensemble import run_ensemble
+    ens = run_ensemble(case, engine, n_replicas, scene_kind=args.scene, t_dagger=args.duration, out=args.out,
+                       knobs=knobs, seed=args.seed, n_periods=args.periods, overwrite=args.overwrite,
+                       case_source=args.case, execution=execution, oversubscribe=args.oversubscribe)
+    _print_ensemble(ens)
+    if not ens.is_complete:
+        print(f"rerun the same command to run the unfinished replicas (the finished ones are reused); "
+              f"`granseg status {ens.path}` lists them")
+        return 1
+    if until is not None:
+        from ..convergence import until_error
+        quantity, target = until
+        conv = until_error(ens, quantity, target, max_t_dagger=args.max_duration, execution=execution)
+        state = "converged" if conv.converged else "not converged"
+        print(f"{ens.path}: --until-error {quantity}={target:g} {state} at t-dagger {conv.t_dagger:.4g} "
+              f"(largest replica error {conv.max_error:.3g}, {len(conv.rounds)} round(s)): {conv.reason}")
+        if not ens.is_complete:
+            _print_ensemble(ens)
+            return 1
+    print(f"analyse with between-replica errors: granseg profiles {ens.path}")
+    return 0
+
+
+def _check_until_error(args, n_replicas, engine):
+    """(quantity, target) of --until-error, or None; with --max-duration checked too. Before anything runs."""
+    if args.until_error is None:
+        if args.max_duration is not None:
+            raise GransegError("--max-duration caps the extensions of --until-error; fix: add --until-error "
+                               "QUANTITY=X, or remove --max-duration (--duration sets a fixed run length)")
+        return None
+    from ..engines.settings import check_duration
+    if n_replicas < 4:
+        raise GransegError(f"--until-error needs errors from at least 4 replicas, got --replicas {n_replicas}; "
+                           "fix: use --replicas 4 or more")
+    from ..engines import get_engine
+    from ..engines.base import Engine
+    if type(get_engine(engine)).prepare_extension is Engine.prepare_extension:
+        raise GransegError(f"--until-error extends the replicas, and engine '{engine}' cannot continue a run; fix: "
+                           "use --engine reference or liggghts, or remove --until-error and give --duration")
+    try:
+        from ..convergence import parse_until_error
+    except ModuleNotFoundError as exc:     # the convergence module ships with the replica analysis
+        if exc.name != "granseg.convergence":
+            raise
+        raise GransegError("--until-error: this granseg has no convergence module (granseg.convergence); fix: "
+                           "update granseg, or remove --until-error and give --duration") from None
+    quantity, target = parse_until_error(args.until_error)
+    if args.max_duration is not None:
+        args.max_duration = check_duration(args.max_duration, option="--max-duration")
+        if args.duration is not None and args.max_duration <= args.duration:
+            raise GransegError(f"--max-duration {args.max_duration:g} is not beyond --duration {args.duration:g}, "
+                               "so --until-error could never extend; fix: give a longer --max-duration")
+    return quantity, target
+
+
+def _single(args, engine, knobs):
+    from ..runner import run
     case = load_case(args.case)
     rd = run(case, engine, scene_kind=args.scene, t_dagger=args.duration, out=args.out, knobs=knobs,
              seed=args.seed, n_periods=args.periods, overwrite=args.overwrite, oversubscribe=args.oversubscribe,
@@ -60,3 +153,9 @@ def _run(args):
     st = rd.record.get("stats", {})
     print(f"{rd.path}: {rd.status}, {rd.n_frames} frames, wall time {st.get('wall_time_s', float('nan')):.1f} s")
     return 0
+
+
+def _print_ensemble(ens):
+    wall = ens.stats["wall_time_s"]
+    print(f"{ens.path}: ensemble {ens.describe_status()}; {ens.n_replicas} replicas of {ens.record['engine']} "
+          f"to t-dagger {ens.record['t_dagger']:g}, run time {wall:.1f} s summed over replicas")

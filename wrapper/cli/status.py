@@ -1,16 +1,22 @@
 """`granseg status RUN_DIR`: what state a run is in (running, complete, failed, interrupted, or died), how far
-it got, and its history of segments (the first run and each extension)."""
+it got, and its history of segments (the first run and each extension). For an ensemble directory: the
+ensemble's state and one line per replica."""
 from __future__ import annotations
+
+from pathlib import Path
 
 
 def register(sub):
     p = sub.add_parser("status", help="state of a run directory: status (died if its process is gone), frames, "
-                                      "t-dagger reached, segments")
-    p.add_argument("run_dir", help="run directory written by `granseg run`")
+                                      "t-dagger reached, segments; of an ensemble: each replica's")
+    p.add_argument("run_dir", help="run directory written by `granseg run` (or an ensemble: `--replicas N`)")
     p.set_defaults(func=_status)
 
 
 def _status(args):
+    from ..ensemble import is_ensemble
+    if is_ensemble(args.run_dir):
+        return _ensemble_status(args.run_dir)
     from ..errors import RunDirError
     from ..rundir import RunDir
     rd = RunDir.open(args.run_dir)
@@ -36,4 +42,47 @@ def _status(args):
         from ..engines import get_engine
         if get_engine(rec["engine"]).can_extend(rd):
             print(f"continue with: granseg extend {args.run_dir} --duration {rec.get('t_dagger')}")
+    return 0
+
+
+def _ensemble_status(path):
+    """The ensemble's state, then per replica: name, seed, state, frames and t-dagger reached, and a failure's
+    message; then how to go on."""
+    from ..ensemble import Ensemble
+    from ..rundir import RunDir
+    from ..errors import RunDirError
+    ens = Ensemble.open(path)
+    rec = ens.record
+    print(f"{ens.path}: ensemble {ens.describe_status()}; case {rec.get('case_name')}, engine {rec.get('engine')}, "
+          f"scene {rec.get('scene_kind', '?')}, target t-dagger {rec.get('t_dagger')}, base seed "
+          f"{rec.get('base_seed')}")
+    ts = ens.case.time_scale
+    # a task that failed before its run directory existed has its message only in the ensemble's history
+    last_msg = {}
+    for ev in rec.get("history") or []:
+        for o in ev.get("outcomes") or []:
+            last_msg[str(Path(o.get("path", "")).name)] = o.get("message", "") if o.get("status") == "failed" else ""
+    for r, p, state in zip(rec["replicas"], ens.replica_paths, ens.replica_states()):
+        line = f"{r['name']}: {state}, seed {r['seed']}"
+        try:
+            rd = RunDir.open(p)
+        except RunDirError:
+            rd = None
+        if rd is not None:
+            reached = rd.times[-1] / ts if rd.n_frames else 0.0
+            line += f", {rd.n_frames} frames, t-dagger {reached:.4g}"
+            if state == "died":
+                line += f" ({rd.died_reason()})"
+            if state != "complete" and rd.record.get("message"):
+                line += f": {rd.record['message'].splitlines()[0]}"
+        elif last_msg.get(r["name"]):
+            line += f": {last_msg[r['name']].splitlines()[0]}"
+        print(line)
+    for ev in rec.get("history") or []:
+        if ev.get("event") == "until-error":
+            keys = ("round", "t_dagger", "max_error", "steady", "converged", "reason")
+            print("until-error: " + ", ".join(f"{k} {ev[k]}" for k in keys if k in ev))
+    if ens.status == "incomplete":
+        cmd = " ".join(str(c) for c in (rec.get("command") or [])[1:])
+        print(f"finish the unfinished replicas by running the same command again{': granseg ' + cmd if cmd else ''}")
     return 0
