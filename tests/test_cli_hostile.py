@@ -357,7 +357,83 @@ MESSAGES = [
     Bad("demo-setting-without-engine", ["demo", "--set", "skin=1", "--out", "d"], ("skin", "engine")),
 ]
 
-ALL = CASES + PATHS + SETTINGS + RUNDIRS + MESSAGES
+# ---------------------------------------------------------------- ensembles (--replicas) and Dask execution
+def _ensemble(rel, n=2, drop=None):
+    """A finished ensemble of `n` real short reference runs (each task executed in this process, no cluster),
+    optionally with one replica's folder removed."""
+    def setup(d):
+        from granseg.cases import load_case
+        from granseg.ensemble import plan_ensemble
+        from granseg.execution import execute
+        _, tasks = plan_ensemble(load_case("test-II"), "reference", n, t_dagger=0.05, out=Path(d) / rel,
+                                 knobs={"output_dtdagger": 0.01, "vtk": False}, command=["granseg"])
+        for t in tasks:
+            assert execute(t).ok
+        if drop:
+            import shutil
+            shutil.rmtree(Path(d) / rel / drop)
+    return setup
+
+
+_ENS = ["run", "test-II", "--duration", "0.05", "--out", "e"]
+_CLUSTER = 'type = "slurm"\njobs = 2\n[cluster.options]\ncores = 1\nmemory = "2GB"\n'
+ENSEMBLES = [
+    Bad("replicas-zero", [*_ENS, "--replicas", "0"], ("--replicas", ">= 1")),
+    Bad("replicas-not-a-number", [*_ENS, "--replicas", "two"], ("--replicas", "two")),
+    Bad("replicas-fraction", [*_ENS, "--replicas", "2.5"], ("--replicas", "2.5")),
+    Bad("workers-zero", [*_ENS, "--replicas", "2", "--workers", "0"], ("--workers", ">= 1")),
+    Bad("workers-without-replicas", [*_ENS, "--workers", "2"], ("--workers", "--replicas")),
+    Bad("workers-with-scheduler", [*_ENS, "--replicas", "2", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"],
+        ("--workers", "local cluster")),
+    Bad("scheduler-and-cluster", [*_ENS, "--replicas", "2", "--scheduler", "tcp://127.0.0.1:1", "--cluster",
+                                  "c.toml"], ("--scheduler", "--cluster"), _write("c.toml", "[cluster]\n" + _CLUSTER)),
+    Bad("scheduler-unreachable", [*_ENS, "--replicas", "2", "--scheduler", "tcp://127.0.0.1:1"],
+        ("--scheduler", "127.0.0.1:1", "connect")),
+    Bad("scheduler-not-an-address", [*_ENS, "--replicas", "2", "--scheduler", "nonsense:::"],
+        ("--scheduler", "nonsense")),
+    Bad("cluster-file-missing", [*_ENS, "--replicas", "2", "--cluster", "nosuch.toml"], ("--cluster", "nosuch.toml")),
+    Bad("cluster-not-toml", [*_ENS, "--replicas", "2", "--cluster", "c.toml"], ("c.toml", "TOML"),
+        _write("c.toml", "[cluster\n")),
+    Bad("cluster-keys-above-the-table", [*_ENS, "--replicas", "2", "--cluster", "c.toml"],
+        ("c.toml", "type", "[cluster]"), _write("c.toml", _CLUSTER)),
+    Bad("cluster-no-table", [*_ENS, "--replicas", "2", "--cluster", "c.toml"], ("c.toml", "[cluster]"),
+        _write("c.toml", "# empty\n")),
+    Bad("cluster-no-type", [*_ENS, "--replicas", "2", "--cluster", "c.toml"], ("c.toml", "type"),
+        _write("c.toml", "[cluster]\njobs = 2\n")),
+    Bad("cluster-unknown-type", [*_ENS, "--replicas", "2", "--cluster", "c.toml"], ("cluster.type", "kubernetes"),
+        _write("c.toml", '[cluster]\ntype = "kubernetes"\n')),
+    Bad("cluster-jobs-zero", [*_ENS, "--replicas", "2", "--cluster", "c.toml"], ("cluster.jobs",),
+        _write("c.toml", '[cluster]\ntype = "slurm"\njobs = 0\n')),
+    Bad("cluster-typo-key", [*_ENS, "--replicas", "2", "--cluster", "c.toml"], ("c.toml", "job"),
+        _write("c.toml", '[cluster]\ntype = "slurm"\njob = 2\n')),
+    Bad("cluster-without-its-batch-system", [*_ENS, "--replicas", "2", "--cluster", "c.toml"],
+        ("c.toml", "sbatch", "login node"), _write("c.toml", "[cluster]\n" + _CLUSTER)),
+    Bad("until-error-few-replicas", [*_ENS, "--replicas", "2", "--until-error", "phi=0.05"],
+        ("--until-error", "4 replicas")),
+    Bad("until-error-engine-cannot-extend", [*_ENS, "--engine", "yade", "--replicas", "4", "--until-error",
+                                             "phi=0.05"], ("--until-error", "yade")),
+    Bad("max-duration-without-until-error", [*_ENS, "--replicas", "4", "--max-duration", "10"],
+        ("--max-duration", "--until-error")),
+    Bad("ensemble-over-a-single-run", ["run", "test-II", "--duration", "0.05", "--replicas", "2", "--out", "r"],
+        ("r", "single run", "--overwrite"), _granseg_run("r")),
+    Bad("ensemble-over-another-ensemble", [*_ENS, "--replicas", "3", "--set", "output_dtdagger=0.01", "--set",
+                                           "vtk=false"], ("another ensemble", "--overwrite"), _ensemble("e")),
+    Bad("ensemble-record-not-json", ["status", "e"], ("ensemble.json", "JSON"),
+        _write("e/ensemble.json", "{oops")),
+    Bad("ensemble-record-foreign-format", ["status", "e"], ("ensemble.json", "format"),
+        _write("e/ensemble.json", '{"format": "x"}')),
+    Bad("extend-ensemble-not-longer", ["extend", "e", "--duration", "0.05"], ("--duration", "reached"),
+        _ensemble("e")),
+    Bad("extend-ensemble-missing-replica", ["extend", "e", "--duration", "1"], ("replica-001", "never run"),
+        _ensemble("e", drop="replica-001")),
+    Bad("extend-ensemble-workers-zero", ["extend", "e", "--duration", "1", "--workers", "0"], ("--workers",),
+        _ensemble("e")),
+    Bad("extend-run-with-workers", ["extend", "r", "--duration", "1", "--workers", "2"], ("--workers", "one run"),
+        _granseg_run("r")),
+    Bad("rerun-an-ensemble", ["rerun", "e", "--out", "n"], ("ensemble", "replica-000"), _ensemble("e")),
+]
+
+ALL = CASES + PATHS + SETTINGS + RUNDIRS + MESSAGES + ENSEMBLES
 
 
 @pytest.mark.parametrize("bad", [pytest.param(b, id=b.id, marks=list(b.marks)) for b in ALL])

@@ -41,6 +41,10 @@ SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_N
 _JOBQUEUE_TYPES = {"slurm": "SLURMCluster", "pbs": "PBSCluster", "sge": "SGECluster", "lsf": "LSFCluster",
                    "htcondor": "HTCondorCluster", "moab": "MoabCluster", "oar": "OARCluster"}
 
+#: the command each batch system submits its jobs with (dask-jobqueue calls it)
+_SUBMIT = {"slurm": "sbatch", "pbs": "qsub", "sge": "qsub", "lsf": "bsub", "htcondor": "condor_submit",
+           "moab": "msub", "oar": "oarsub"}
+
 
 @dataclass(frozen=True)
 class Execution:
@@ -65,9 +69,18 @@ class Execution:
         return self
 
     def probe(self, timeout="5s"):
-        """With --scheduler: connect once and disconnect, so an unreachable address is refused before an ensemble or
-        a sweep writes anything (the other kinds start their own cluster and need no probe). Returns self."""
+        """Refuse, before an ensemble or a sweep writes anything, what would only fail later: a --scheduler that
+        cannot be reached (connect once and disconnect), a --cluster whose batch system's submit command (sbatch,
+        qsub, ...) is not here. Returns self."""
         self.check()
+        if self.cluster:
+            import shutil
+            kind = cluster_spec(self.cluster)[0]
+            submit = _SUBMIT[kind]
+            if shutil.which(submit) is None:    # else the jobs never start and the tasks wait for workers forever
+                raise GransegError(f"--cluster {self.cluster}: type {kind} submits jobs with `{submit}`, which is not "
+                                   "on this machine's PATH; fix: run granseg on the cluster's login node, or drop "
+                                   "--cluster to use the local cluster")
         if self.scheduler:
             from distributed import Client
             try:
@@ -106,8 +119,10 @@ class Execution:
         if self.cluster:
             cluster = _jobqueue_cluster(self.cluster)
         else:
+            # dashboard on a free port: None does not disable it here, and a second cluster would warn that 8787 is
+            # taken
             cluster = LocalCluster(n_workers=self.local_workers(n_tasks, cores_per_task), threads_per_worker=1,
-                                   processes=True, dashboard_address=None, silence_logs=logging.ERROR,
+                                   processes=True, dashboard_address=":0", silence_logs=logging.ERROR,
                                    env=SINGLE_THREAD_ENV)
         try:
             client = Client(cluster)
@@ -134,6 +149,10 @@ def cluster_spec(path):
         d = tomllib.loads(p.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise GransegError(f"--cluster {path} is not valid TOML ({exc}); fix: correct the syntax") from None
+    stray = sorted(set(d) - {"cluster"})
+    if stray:   # e.g. `type = "slurm"` written above the [cluster] header
+        raise GransegError(f"--cluster {path}: key(s) {stray} outside the [cluster] table; fix: put type and jobs "
+                           "under [cluster] and the SLURMCluster keywords under [cluster.options]")
     c = d.get("cluster")
     if not isinstance(c, dict):
         raise GransegError(f"--cluster {path} has no [cluster] table; fix: add [cluster] with type = \"slurm\" "
@@ -142,6 +161,9 @@ def cluster_spec(path):
     if unknown:
         raise GransegError(f"--cluster {path}: unknown key(s) {unknown} in [cluster]; fix: use type, jobs and a "
                            "[cluster.options] table")
+    if "type" not in c:
+        raise GransegError(f"--cluster {path}: [cluster] has no type; fix: add type = \"slurm\" (or pbs, sge, lsf, "
+                           "htcondor, moab, oar)")
     kind = str(c.get("type", "")).lower()
     if kind not in _JOBQUEUE_TYPES:
         raise GransegError(f"--cluster {path}: cluster.type = {c.get('type')!r} is not one of "
@@ -156,19 +178,27 @@ def cluster_spec(path):
     return kind, jobs, opts
 
 
-def _jobqueue_cluster(path):
+def _jobqueue_cluster(path, scale=True):
+    """The dask-jobqueue cluster of a cluster file; its jobs are submitted (scale) unless scale=False. Every job
+    script exports SINGLE_THREAD_ENV before the worker starts, as the local cluster's workers have it."""
     kind, jobs, opts = cluster_spec(path)
     try:
         import dask_jobqueue
     except ImportError:
         raise GransegError("--cluster needs dask-jobqueue; fix: pip install dask-jobqueue") from None
     cls = getattr(dask_jobqueue, _JOBQUEUE_TYPES[kind])
+    opts = dict(opts)
+    prologue = opts.get("job_script_prologue") or []
+    if isinstance(prologue, str):
+        prologue = [prologue]
+    opts["job_script_prologue"] = [f"export {k}={v}" for k, v in SINGLE_THREAD_ENV.items()] + list(prologue)
     try:
         cluster = cls(**opts)
     except (TypeError, ValueError) as exc:
         raise GransegError(f"--cluster {path}: {_JOBQUEUE_TYPES[kind]} rejects [cluster.options] ({exc}); fix: "
                            "use the keywords of dask_jobqueue's documentation") from None
-    cluster.scale(jobs=jobs)
+    if scale:
+        cluster.scale(jobs=jobs)
     return cluster
 
 
