@@ -162,3 +162,33 @@ def test_a_lost_worker_is_retried_and_the_ensemble_completes(tmp_path):
     assert any(s.get("resumed_from") == "died" for s in rr["segments"]), rr["segments"]
     ts = np.array([float(np.load(f)["t"]) for f in frames(rep)])
     assert np.all(np.diff(ts) > 0)
+
+
+def _doc_block(lang_start):
+    """The body of the first fenced block of docs/ensembles.md whose text starts with `lang_start` (its
+    language tag, or the newline of an untagged block and its first line)."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "ensembles.md").read_text()
+    blocks = text.split("```")[1::2]
+    return next(b.split("\n", 1)[1] for b in blocks if b.startswith(lang_start))
+
+
+def test_the_documented_slurm_cluster_file_gives_the_documented_job_script(tmp_path):
+    pytest.importorskip("dask_jobqueue")
+    from granseg.execution import _jobqueue_cluster, cluster_spec
+    path = tmp_path / "cluster.toml"
+    path.write_text(_doc_block("toml"))
+    kind, jobs, opts = cluster_spec(path)
+    assert (kind, jobs, opts["cores"], opts["processes"]) == ("slurm", 8, 1, 1)
+    cluster = _jobqueue_cluster(path, scale=False)      # no jobs submitted
+    try:
+        script = cluster.job_script()
+    finally:
+        cluster.close()
+    documented = _doc_block("\n#!/usr/bin/env bash").strip().splitlines()
+    got = [ln for ln in script.strip().splitlines() if ln.strip()]
+    assert len(got) == len(documented)
+    for g, d in zip(got, documented):
+        if "dask_worker" in d:      # the interpreter and the scheduler's address are this process's
+            assert g.split()[1:3] == d.split()[1:3] and g.split()[4:] == d.split()[4:], (g, d)
+        else:
+            assert g == d
