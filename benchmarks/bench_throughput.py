@@ -2,7 +2,7 @@
 2-core local cluster (2 worker processes) against the same 4 runs one after another (a 1-worker cluster), warm
 numba cache, interleaved repeats, medians and the ratio (granseg.bench.throughput).
 
-    python benchmarks/bench_throughput.py [--case test-II] [--duration 250] [--runs 4] [--workers 2] [--repeats 3]
+    python benchmarks/bench_throughput.py [--case test-II] [--duration 500] [--runs 4] [--workers 2] [--repeats 3]
 
 Run it on an idle machine: the load average before and after is printed and recorded, and a busy machine
 lowers the ratio. Writes benchmarks/results/throughput.json.
@@ -21,7 +21,8 @@ from granseg.cases import load_case
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="test-II")
-    ap.add_argument("--duration", type=float, default=250.0, help="t-dagger of each run (default: Test II's 250)")
+    ap.add_argument("--duration", type=float, default=500.0,
+                    help="t-dagger of each run (default 500: about 25 s per run on this machine when idle)")
     ap.add_argument("--runs", type=int, default=4)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
