@@ -418,6 +418,8 @@ ENSEMBLES = [
         ("r", "single run", "--overwrite"), _granseg_run("r")),
     Bad("ensemble-over-another-ensemble", [*_ENS, "--replicas", "3", "--set", "output_dtdagger=0.01", "--set",
                                            "vtk=false"], ("another ensemble", "--overwrite"), _ensemble("e")),
+    Bad("single-run-over-an-ensemble", ["run", "test-II", "--duration", "0.05", "--out", "e"],
+        ("e", "holds an ensemble", "--replicas"), _ensemble("e")),
     Bad("ensemble-record-not-json", ["status", "e"], ("ensemble.json", "JSON"),
         _write("e/ensemble.json", "{oops")),
     Bad("ensemble-record-foreign-format", ["status", "e"], ("ensemble.json", "format"),

@@ -122,7 +122,9 @@ def test_extend_an_ensemble_extends_every_replica(ensemble, tmp_path):
         assert rr["status"] == "complete" and len(rr["segments"]) == 2 and rr["segments"][-1]["t_dagger"] == 3
         assert len(frames(path / name)) > n0
     rec = json.loads((path / "ensemble.json").read_text())
-    assert rec["t_dagger"] == 3 and rec["history"][-1]["event"] == "extend"
+    assert rec["t_dagger"] == 2 and rec["extended_to"] == 3 and rec["history"][-1]["event"] == "extend"
+    st = granseg(["status", "e"], tmp_path)
+    assert "first run to t-dagger 2.0, t-dagger reached 3" in st.stdout.splitlines()[0]
 
 
 def test_a_lost_worker_is_retried_and_the_ensemble_completes(tmp_path):

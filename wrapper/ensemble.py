@@ -278,8 +278,9 @@ def extend_ensemble(ens, t_dagger, execution=None, progress=True, command=None):
     """Extend every replica of Ensemble `ens` to the total t-dagger `t_dagger` (t U / Y from t = 0) as Dask tasks
     (granseg.runner.extend in each replica). Checked first, before any task: every replica exists and none is
     running, the engine can continue its runs, and `t_dagger` goes beyond what each replica reached. A replica
-    already there is reused; a failed extension is recorded in its run directory and the others go on. The record's
-    target t-dagger becomes `t_dagger` and the extension is logged. Returns `ens`."""
+    already there is reused; a failed extension is recorded in its run directory and the others go on. The record
+    keeps the first run's t_dagger (what a resume of the ensemble's command runs to) and notes `extended_to`; the
+    extension is logged. Returns `ens`."""
     from .engines import get_engine
     from .errors import GransegError
     from .execution import RunTask, outcome_table, run_tasks
@@ -310,7 +311,7 @@ def extend_ensemble(ens, t_dagger, execution=None, progress=True, command=None):
                      label=f"{ens.path.name}/{r['name']}")
              for rd, r in zip(rds, ens.record["replicas"])]
     outcomes = run_tasks(tasks, execution, progress=progress, desc=f"{ens.path.name}: extend")
-    ens.update(t_dagger=float(t_dagger))
+    ens.update(extended_to=float(t_dagger))
     ens.log(event="extend", t_dagger=float(t_dagger), command=list(cmd), outcomes=outcome_table(outcomes),
             status=ens.describe_status())
     return ens

@@ -145,7 +145,11 @@ def _check_until_error(args, n_replicas, engine):
 
 
 def _single(args, engine, knobs):
+    from ..ensemble import is_ensemble
     from ..runner import run
+    if args.out and is_ensemble(args.out) and not args.overwrite:
+        raise GransegError(f"--out {args.out} holds an ensemble, not a single run; fix: add its --replicas N to "
+                           "resume it, choose another folder, or pass --overwrite to replace it")
     case = load_case(args.case)
     rd = run(case, engine, scene_kind=args.scene, t_dagger=args.duration, out=args.out, knobs=knobs,
              seed=args.seed, n_periods=args.periods, overwrite=args.overwrite, oversubscribe=args.oversubscribe,
@@ -157,5 +161,5 @@ def _single(args, engine, knobs):
 
 def _print_ensemble(ens):
     wall = ens.stats["wall_time_s"]
-    print(f"{ens.path}: ensemble {ens.describe_status()}; {ens.n_replicas} replicas of {ens.record['engine']} "
-          f"to t-dagger {ens.record['t_dagger']:g}, run time {wall:.1f} s summed over replicas")
+    print(f"{ens.path}: ensemble {ens.describe_status()}; {ens.record['engine']} {ens.record.get('scene_kind', '')} "
+          f"runs to t-dagger {ens.record['t_dagger']:g}, run time {wall:.1f} s summed over the replicas")

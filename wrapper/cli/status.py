@@ -53,10 +53,20 @@ def _ensemble_status(path):
     from ..errors import RunDirError
     ens = Ensemble.open(path)
     rec = ens.record
-    print(f"{ens.path}: ensemble {ens.describe_status()}; case {rec.get('case_name')}, engine {rec.get('engine')}, "
-          f"scene {rec.get('scene_kind', '?')}, target t-dagger {rec.get('t_dagger')}, base seed "
-          f"{rec.get('base_seed')}")
     ts = ens.case.time_scale
+    rds = {}
+    for p in ens.replica_paths:
+        try:
+            rds[p] = RunDir.open(p)
+        except RunDirError:
+            pass
+    # what the replicas reached (extensions and --until-error rounds go beyond the first run's duration)
+    reached = [rd.times[-1] / ts if rd.n_frames else 0.0 for rd in rds.values()]
+    span = "" if not reached else (f", t-dagger reached {min(reached):.4g}" if max(reached) - min(reached) < 1e-9
+                                   else f", t-dagger reached {min(reached):.4g} to {max(reached):.4g}")
+    print(f"{ens.path}: ensemble {ens.describe_status()}; case {rec.get('case_name')}, engine {rec.get('engine')}, "
+          f"scene {rec.get('scene_kind', '?')}, first run to t-dagger {rec.get('t_dagger')}{span}, base seed "
+          f"{rec.get('base_seed')}")
     # a task that failed before its run directory existed has its message only in the ensemble's history
     last_msg = {}
     for ev in rec.get("history") or []:
@@ -64,10 +74,7 @@ def _ensemble_status(path):
             last_msg[str(Path(o.get("path", "")).name)] = o.get("message", "") if o.get("status") == "failed" else ""
     for r, p, state in zip(rec["replicas"], ens.replica_paths, ens.replica_states()):
         line = f"{r['name']}: {state}, seed {r['seed']}"
-        try:
-            rd = RunDir.open(p)
-        except RunDirError:
-            rd = None
+        rd = rds.get(p)
         if rd is not None:
             reached = rd.times[-1] / ts if rd.n_frames else 0.0
             line += f", {rd.n_frames} frames, t-dagger {reached:.4g}"
@@ -80,8 +87,10 @@ def _ensemble_status(path):
         print(line)
     for ev in rec.get("history") or []:
         if ev.get("event") == "until-error":
-            keys = ("round", "t_dagger", "max_error", "steady", "converged", "reason")
-            print("until-error: " + ", ".join(f"{k} {ev[k]}" for k in keys if k in ev))
+            fmt = {"t_dagger": "t-dagger {:.4g}", "max_error": "largest replica error {:.3g}",
+                   "target": "target {:g}", "steady": "steady {}", "action": "{}"}
+            print(f"until-error {ev.get('quantity', '')}: " + ", ".join(f.format(ev[k]) for k, f in fmt.items()
+                                                                     if ev.get(k) is not None))
     if ens.status == "incomplete":
         cmd = " ".join(str(c) for c in (rec.get("command") or [])[1:])
         print(f"finish the unfinished replicas by running the same command again{': granseg ' + cmd if cmd else ''}")
