@@ -95,7 +95,7 @@ def _run(args):
                        case_source=args.case, execution=execution, oversubscribe=args.oversubscribe)
     _print_ensemble(ens)
     if not ens.is_complete:
-        print(f"rerun the same command to run the unfinished replicas (the finished ones are reused); "
+        print(f"run the same command again to finish the other replicas (the finished ones are reused); "
               f"`granseg status {ens.path}` lists them")
         return 1
     if until is not None:
