@@ -141,7 +141,7 @@ def test_cores_check_and_its_exceptions(monkeypatch):
 
 def test_knobs_set_is_recorded_typed_and_read_back(tmp_path):
     """The record keeps the user's settings as given (typed) next to the resolved ones; analysis reads them."""
-    from granseg.analysis.run import _knobs_set
+    from granseg.analysis.single import _knobs_set
     from granseg.cases import load_case
     from granseg.runner import run
     rd = run(load_case("test-II"), "reference", t_dagger=0.5, out=tmp_path / "r", progress=False,

@@ -80,7 +80,20 @@ class Frame:
         return len(self.radius)
 
 
-class RunDir:
+class JsonRecord:
+    """A folder described by one JSON record (`self.record`, a dict, stored at `self.record_path`): a run
+    directory, an ensemble."""
+
+    def save_record(self):
+        atomic_write_text(self.record_path, json.dumps(self.record, indent=1, default=_json_default))
+
+    def update(self, **fields):
+        """Set record fields and save."""
+        self.record.update(fields)
+        self.save_record()
+
+
+class RunDir(JsonRecord):
     """A run directory. Create with `RunDir.create`, open with `RunDir.open`."""
 
     def __init__(self, path, record):
@@ -179,14 +192,6 @@ class RunDir:
         from .outdir import watch
         watch(path)     # what an analysis command writes here becomes the run's (listed in its manifest)
         return cls(path, rec)
-
-    def save_record(self):
-        atomic_write_text(self.record_path, json.dumps(self.record, indent=1, default=_json_default))
-
-    def update(self, **fields):
-        """Set record fields and save."""
-        self.record.update(fields)
-        self.save_record()
 
     def finish(self, status="complete", message="", stats=None, wall_s=None):
         """Mark the run finished ("complete", "failed" or "interrupted") with a message and statistics; closes

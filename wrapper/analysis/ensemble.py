@@ -39,7 +39,7 @@ def _quantities(table):
 def combine_replicas(results):
     """One AnalysisResult from the same analysis of every replica (list of AnalysisResult, same rows), with
     between-replica errors (see the module doc). steadiness is left empty (ensemble_steadiness fills it)."""
-    from .run import AnalysisResult
+    from .single import AnalysisResult
     results = list(results)
     if not results:
         raise RunDirError("no replica to combine -- fix: let at least one replica of the ensemble finish "
@@ -167,7 +167,7 @@ def ensemble_profiles(path, t_from_dagger=None, n_slices=20, slice_width=None, n
     """Center-averaged profiles of every replica of the ensemble at `path` (arguments as
     granseg.analysis.run.run_profiles; t-dagger = t U / Y), combined with between-replica errors
     (combine_replicas). steadiness=True adds ensemble_steadiness (first vs second half of the averaging window)."""
-    from .run import ProfilesAnalysis
+    from .single import ProfilesAnalysis
     ens, paths, notes = _replicas_to_read(path)
     res = combine_replicas([ProfilesAnalysis(p, t_from_dagger, n_slices, slice_width, n_blocks,
                                              t_to_dagger).run_analysis() for p in paths])
@@ -180,7 +180,7 @@ def ensemble_profiles(path, t_from_dagger=None, n_slices=20, slice_width=None, n
 def ensemble_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None):
     """The virtual camera (granseg.analysis.run.run_camera, same arguments) of every replica, combined with
     between-replica errors. The steadiness table is the first replica's (block errors)."""
-    from .run import CameraAnalysis
+    from .single import CameraAnalysis
     ens, paths, notes = _replicas_to_read(path)
     results = [CameraAnalysis(p, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger).run_analysis() for p in paths]
     res = combine_replicas(results)
@@ -191,7 +191,7 @@ def ensemble_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=
 def _halves(run_path, t_from_dagger, t_to_dagger):
     """(t_from, t_split_lo, t_split_hi, t_to) in t-dagger: the averaging window's frames cut in two halves."""
     from ..rundir import RunDir
-    from .run import averaging_times
+    from .single import averaging_times
     rd = RunDir.open(run_path)
     times, _ = averaging_times(rd, t_from_dagger, min_frames=4, t_to_dagger=t_to_dagger)
     ts = rd.case.time_scale
@@ -204,7 +204,7 @@ _NO_STEADINESS = ["quantity", "species", "max_abs_z", "rms_z", "n_points", "stea
 
 def _steadiness(paths, full, n_slices, slice_width, n_blocks):
     """The replica steadiness table; empty when a replica has fewer than 4 frames in the window (as one run's)."""
-    from .run import ProfilesAnalysis
+    from .single import ProfilesAnalysis
     halves = [[], []]
     try:
         cuts = [_halves(p, full.t_from_dagger, full.t_to_dagger) for p in paths]
