@@ -28,8 +28,10 @@ def main():
     ap.add_argument("--periods", type=int, default=None, help="rod periods of the window (default: the engine's)")
     ap.add_argument("--workers", type=int, default=None, help="local Dask workers (default: one per core)")
     ap.add_argument("--work", default="/tmp/granseg_bench_replica_errors")
+    ap.add_argument("--seeds", default="1001,2002", help="base seeds of the two ensembles (default 1001,2002)")
     ap.add_argument("--tag", default="", help="suffix of the result files")
     args = ap.parse_args()
+    seeds = tuple(int(s) for s in args.seeds.split(","))
     from granseg.bench.replica_errors import replica_error_calibration
     from granseg.cases import load_case
     from granseg.execution import Execution
@@ -38,7 +40,7 @@ def main():
     t0 = time.time()
     summary, detail = replica_error_calibration(
         case, args.work, n_replicas=args.replicas, t_dagger=t_dagger, t_from=args.t_from, n_slices=args.slices,
-        engine=args.engine, n_periods=args.periods, execution=Execution(workers=args.workers),
+        engine=args.engine, seeds=seeds, n_periods=args.periods, execution=Execution(workers=args.workers),
         say=lambda m: print(m, flush=True))
     summary.update(benchmark="replica-error calibration", host=platform.node(), cpus=os.cpu_count(),
                    total_wall_s=time.time() - t0, date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))

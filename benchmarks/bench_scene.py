@@ -52,6 +52,9 @@ def main():
     ap.add_argument("--seed", type=int, default=12345)
     ap.add_argument("--seed2", type=int, default=777)
     ap.add_argument("--tag", default="", help="suffix of the side-wall / track result files (e.g. _test-I)")
+    ap.add_argument("--replicas", type=int, default=1,
+                    help="independent replicas per run (>= 2: ensembles compared in units of replica errors; the "
+                         "result files get the suffix _x<N>)")
     ap.add_argument("--track", default=None, metavar="RUN_DIR",
                     help="compare this finished full-track run with the periodic window instead")
     args = ap.parse_args()
@@ -67,11 +70,13 @@ def main():
     case = load_case(args.case)
     periods = [int(p) for p in args.periods.split(",")]
     rows = window_length(case, periods, args.duration, args.t_from, args.work, n_slices=args.slices,
-                         progress=lambda m: print(m, flush=True))
+                         progress=lambda m: print(m, flush=True), replicas=args.replicas)
     RESULTS.mkdir(exist_ok=True)
-    write_csv(RESULTS / "scene_window_length.csv", rows)
-    (RESULTS / "scene_window_length.json").write_text(json.dumps(
+    sfx = f"_x{args.replicas}" if args.replicas > 1 else ""
+    write_csv(RESULTS / f"scene_window_length{sfx}.csv", rows)
+    (RESULTS / f"scene_window_length{sfx}.json").write_text(json.dumps(
         dict(benchmark="window length vs noise and bias (reference DEM)", case=case.name, t_dagger=args.duration,
+             replicas=args.replicas, errors="between replicas" if args.replicas > 1 else "block (time)",
              t_from=args.t_from, date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), rows=rows), indent=1))
     for r in rows:
         print(f"{r['n_periods']:3d} periods N={r['n_spheres']:5d} wall={r['wall_s']:.3g} s se(u/U)={r['se_u']:.3g} "
@@ -87,11 +92,13 @@ def side_walls(args):
     case = load_case(args.case)
     n = int(args.periods.split(",")[0])
     runs, rows = measure(case, n, args.duration, args.t_from, args.work, n_slices=args.slices, seed=args.seed,
-                         seed2=args.seed2, progress=lambda m: print(m, flush=True))
+                         seed2=args.seed2, progress=lambda m: print(m, flush=True), replicas=args.replicas)
     RESULTS.mkdir(exist_ok=True)
-    write_csv(RESULTS / f"scene_side_walls{args.tag}.csv", rows)
-    (RESULTS / f"scene_side_walls{args.tag}.json").write_text(json.dumps(
+    tag = args.tag + (f"_x{args.replicas}" if args.replicas > 1 else "")
+    write_csv(RESULTS / f"scene_side_walls{tag}.csv", rows)
+    (RESULTS / f"scene_side_walls{tag}.json").write_text(json.dumps(
         dict(benchmark="side walls on/off (reference DEM window, kinetic theory)", case=case.name, n_periods=n,
+             replicas=args.replicas, errors="between replicas" if args.replicas > 1 else "block (time)",
              t_dagger=args.duration, t_from=args.t_from, slices=args.slices,
              date=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), runs=runs, rows=rows), indent=1))
     for r in runs:

@@ -3,6 +3,11 @@
 numba cache, interleaved repeats, medians and the ratio (granseg.bench.throughput).
 
     python benchmarks/bench_throughput.py [--case test-II] [--duration 500] [--runs 4] [--workers 2] [--repeats 3]
+                                          [--set vtk=false] [--out FILE]
+
+By default each run writes what a user's run writes (frames and VTK), in a second thread of the reference DEM, so
+two runs side by side compete for the cores with their writer threads; `--set vtk=false` makes every run
+single-threaded (frames only).
 
 Run it on an idle machine: the load average before and after is printed and recorded, and a busy machine
 lowers the ratio. Writes benchmarks/results/throughput.json.
@@ -27,10 +32,14 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--periods", type=int, default=None, help="window length in rod periods (default: the case's)")
+    ap.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
+                    help="reference engine setting of every run (e.g. vtk=false)")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "throughput.json"))
     args = ap.parse_args(argv)
+    knobs = dict(kv.split("=", 1) for kv in args.set)
     res = throughput(load_case(args.case), args.duration, n_runs=args.runs, workers=args.workers,
-                     repeats=args.repeats, n_periods=args.periods, progress=lambda m: print(m, flush=True))
+                     repeats=args.repeats, n_periods=args.periods, progress=lambda m: print(m, flush=True),
+                     knobs=knobs)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=1))
     m = res["median_wall_s"]

@@ -194,3 +194,17 @@ def test_the_documented_slurm_cluster_file_gives_the_documented_job_script(tmp_p
             assert g.split()[1:3] == d.split()[1:3] and g.split()[4:] == d.split()[4:], (g, d)
         else:
             assert g == d
+
+
+def test_run_until_error_extends_the_replicas_and_says_when_it_stops(tmp_path):
+    """`--until-error` through the CLI: an unreachable target extends the 4 replicas to --max-duration, then says
+    it did not converge and why; every round is in the ensemble's history."""
+    res = granseg(["run", "test-II", "--periods", "2", "--duration", "1", "--replicas", "4", "--workers", "2",
+                   "--until-error", "phi=1e-6", "--max-duration", "1.5", "--out", "e"], tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "not converged" in res.stdout and "time limit" in res.stdout
+    rec = json.loads((tmp_path / "e" / "ensemble.json").read_text())
+    rounds = [h for h in rec["history"] if h.get("event") == "until-error"]
+    assert rounds[0]["action"].startswith("extend to 1.5") and rounds[-1]["action"] == "time limit"
+    for r in rec["replicas"]:
+        assert record(tmp_path / "e" / r["name"])["segments"][-1]["t_dagger"] == pytest.approx(1.5)

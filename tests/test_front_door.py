@@ -73,7 +73,7 @@ def readme_lines():
 def shortened(cmd):
     """The argument list of a README command with only its duration shortened (see the module docstring)."""
     args = shlex.split(cmd)[1:]
-    if args[0] == "run":
+    if args[0] in ("run", "sweep"):
         engine = args[args.index("--engine") + 1] if "--engine" in args else (
             "liggghts" if "track" in args else "reference")
         short = SHORT_DURATION[engine]

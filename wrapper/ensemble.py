@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RunDirError
+from .rundir import JsonRecord
 
 FORMAT = "granseg-ensemble/1"
 RECORD = "ensemble.json"
@@ -43,7 +44,7 @@ def is_ensemble(path):
     return (Path(path) / RECORD).is_file()
 
 
-class Ensemble:
+class Ensemble(JsonRecord):
     """An ensemble directory. Create with `Ensemble.create`, open with `Ensemble.open`."""
 
     def __init__(self, path, record):
@@ -102,14 +103,6 @@ class Ensemble:
         from .outdir import watch
         watch(path)
         return cls(path, rec)
-
-    def save_record(self):
-        from .rundir import _json_default, atomic_write_text
-        atomic_write_text(self.record_path, json.dumps(self.record, indent=1, default=_json_default))
-
-    def update(self, **fields):
-        self.record.update(fields)
-        self.save_record()
 
     def log(self, **event):
         """Append an event (a round of --until-error, a resume) to the record's history, with its time."""
@@ -223,8 +216,16 @@ def plan_ensemble(case, engine, n_replicas, scene_kind="window", t_dagger=None, 
     finished replicas and continue interrupted ones. A folder with a different ensemble needs overwrite=True."""
     from .execution import RunTask
     from .outdir import check_claim
+    from .engines import get_engine
     from .runner import preflight
-    pre = preflight(case, engine, scene_kind, t_dagger, knobs, seed, n_periods, oversubscribe=oversubscribe)
+    eng = get_engine(engine) if isinstance(engine, str) else engine
+    knobs = dict(knobs or {})
+    if "vtk" in eng.schema:
+        # replicas are for statistics: frames carry all that analyses and renders read, VTK files are for viewing
+        # one run, N copies of them are disk for nothing, and the reference DEM writes them in a second thread
+        # that competes with the other replicas for the cores (docs/ensembles.md); --set vtk=true keeps them
+        knobs.setdefault("vtk", False)
+    pre = preflight(case, eng, scene_kind, t_dagger, knobs, seed, n_periods, oversubscribe=oversubscribe)
     out = Path(out or f"runs/{case.name}-{pre.engine.name}-{scene_kind}-x{int(n_replicas)}")
     key = ensemble_key(case, pre.engine.name, scene_kind, pre.t_dagger, pre.knobs, seed, int(n_replicas), n_periods)
     check_claim(out, overwrite=True, busy_file=RECORD)
@@ -252,7 +253,7 @@ def plan_ensemble(case, engine, n_replicas, scene_kind="window", t_dagger=None, 
                               extra={"key": key, "scene_kind": scene_kind})
     cmd = tuple(command if command is not None else sys.argv)
     tasks = [RunTask(out=str(p), case=case.to_dict(), engine=pre.engine.name, scene_kind=scene_kind,
-                     t_dagger=pre.t_dagger, knobs=dict(knobs or {}), seed=s, n_periods=n_periods, command=cmd,
+                     t_dagger=pre.t_dagger, knobs=knobs, seed=s, n_periods=n_periods, command=cmd,
                      label=f"{ens.path.name}/{p.name}")
              for p, s in zip(ens.replica_paths, ens.seeds)]
     return ens, tasks

@@ -45,7 +45,8 @@ def run_label(meta, short=False):
     """'case, engine (knobs)' plus the averaging window and which error the bars show; short drops the window
     and names only the replica count of an ensemble."""
     knobs = meta["knobs_set"] if "knobs_set" in meta else (meta.get("knobs") or {})
-    ks = ", ".join(f"{k}={v}" for k, v in sorted(knobs.items()))
+    # VTK output settings never change a result (ensembles turn VTK off by default): not worth a legend
+    ks = ", ".join(f"{k}={v}" for k, v in sorted(knobs.items()) if not k.startswith("vtk"))
     if len(ks) > 90:
         ks = ks[:87] + "..."
     ks = ks or "defaults"

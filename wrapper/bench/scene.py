@@ -65,20 +65,31 @@ def _say_runs(progress, says):
 
 
 def _wall_s(rd, fallback):
-    """Recorded wall time of a run [s], else `fallback`."""
+    """Recorded wall time of a run [s] (of an ensemble: per replica, the mean), else `fallback`."""
+    from ..ensemble import Ensemble
+    if isinstance(rd, Ensemble):
+        return rd.stats["wall_time_s"] / rd.n_replicas or fallback
     return float(rd.record.get("stats", {}).get("wall_time_s") or fallback)
 
 
-def window_length(case, periods, duration, t_from, work_dir, n_slices=12, progress=None):
+def _one_run(rd):
+    """A run directory of `rd` (an ensemble's first replica), for sizes and contact statistics."""
+    from ..ensemble import Ensemble
+    return rd.replicas()[0] if isinstance(rd, Ensemble) else rd
+
+
+def window_length(case, periods, duration, t_from, work_dir, n_slices=12, progress=None, replicas=1):
     """Reference DEM window runs of n_periods in `periods`, t-dagger `duration`, profiles averaged from t_from
-    [t-dagger]; runs go to work_dir/p<n> (reused when their inputs match). Returns one dict per length: n_periods,
+    [t-dagger]; runs go to work_dir/p<n> (reused when their inputs match); replicas > 1: an ensemble per length,
+    compared in units of the replica errors (work_dir/p<n>-x<replicas>). Returns one dict per length: n_periods,
     Lx [m], n_spheres, wall_s, se_u, se_sqrtT, se_phi (mean standard errors over the slices), max_overlap,
     rmsz_vs_longest (u/U, sqrt(T)/U and phi of A and B against the longest window) and se_u_x_sqrt_cost."""
     from ..workflow import RunSpec, run_workflow
     from .metrics import output_knobs, run_contact_stats
     knobs = output_knobs("reference", case, duration, int(round(duration / 0.25)))
-    specs = {n: RunSpec(case, "reference", "window", duration, Path(work_dir) / f"p{n}", knobs, n_periods=n)
-             for n in periods}
+    sfx = f"-x{replicas}" if replicas > 1 else ""
+    specs = {n: RunSpec(case, "reference", "window", duration, Path(work_dir) / f"p{n}{sfx}", knobs, n_periods=n,
+                        replicas=replicas) for n in periods}
     longest = max(periods)
     t0 = time.perf_counter()
     wf = run_workflow(specs, t_from_dagger=t_from, n_slices=n_slices, compare=[(n, longest) for n in periods],
@@ -90,23 +101,26 @@ def window_length(case, periods, duration, t_from, work_dir, n_slices=12, progre
         rd, tab = wf.runs[n], wf.profiles[n].table
         mix = tab[tab.species == "mixture"]
         sp = tab[tab.species.isin(["A", "B"])]
-        r = dict(n_periods=n, Lx=float(rd.scene.Lx), n_spheres=int(rd.frame(0).x.shape[0]),
+        one = _one_run(rd)
+        r = dict(n_periods=n, Lx=float(rd.scene.Lx), n_spheres=int(one.frame(0).x.shape[0]), replicas=replicas,
                  wall_s=_wall_s(rd, time.perf_counter() - t0), se_u=float(np.nanmean(mix.u_over_U_se)),
                  se_sqrtT=float(np.nanmean(mix.sqrtT_over_U_se)), se_phi=float(np.nanmean(sp.phi_se)),
-                 max_overlap=run_contact_stats(rd, 5)["max_overlap"])
+                 max_overlap=run_contact_stats(one, 5)["max_overlap"])
         r["rmsz_vs_longest"] = rms_z(wf.vs_run[n, longest])[0]
         r["se_u_x_sqrt_cost"] = r["se_u"] * np.sqrt(r["wall_s"])
         rows.append(r)
     return rows
 
 
-def side_walls(case, n_periods, duration, t_from, work_dir, n_slices=12, seed=12345, seed2=777, progress=None):
+def side_walls(case, n_periods, duration, t_from, work_dir, n_slices=12, seed=12345, seed2=777, progress=None,
+               replicas=1):
     """Side walls on/off: reference DEM window runs of n_periods with the flat side walls and without them
     (setting side_walls=false: z periodic with period Z), on two seeds each (the wall effect twice, and the
     seed-to-seed noise floor with and without walls), profiles averaged from t_from [t-dagger]; and the kinetic
     theory at each run's measured mean fractions with its side-wall terms (side_walls=sliding) and without them
     (side_walls=none), compared with both runs. Returns (runs, rows): one dict per run (seed, spheres, wall s,
-    fractions) and one per comparison (rms z per quantity, theory differences, rms against the theory)."""
+    fractions) and one per comparison (rms z per quantity, theory differences, rms against the theory).
+    replicas > 1: every run is an ensemble (base seeds seed and seed2) and z is in units of the replica errors."""
     from ..theory import TheoryOptions
     from ..workflow import RunSpec, run_workflow
     from .metrics import output_knobs
@@ -121,7 +135,10 @@ def side_walls(case, n_periods, duration, t_from, work_dir, n_slices=12, seed=12
         name = f"p{n_periods}" if (walls and sd == 12345) else f"p{n_periods}_{tag}_s{sd}"
         if case.name != "test-II":
             name = f"{case.name}_{name}"
-        specs[tag] = RunSpec(case, "reference", "window", duration, Path(work_dir) / name, knobs, sd, n_periods)
+        if replicas > 1:
+            name += f"-x{replicas}"
+        specs[tag] = RunSpec(case, "reference", "window", duration, Path(work_dir) / name, knobs, sd, n_periods,
+                             replicas=replicas)
         says[tag] = (f"reference window {n_periods} periods, side walls {'on' if walls else 'off'}, seed {sd}, "
                      f"t+ = {duration}")
     # the wall effect on two seeds, and the seed-to-seed noise with and without walls
@@ -130,7 +147,8 @@ def side_walls(case, n_periods, duration, t_from, work_dir, n_slices=12, seed=12
     t0 = time.perf_counter()
     wf = run_workflow(specs, t_from_dagger=t_from, n_slices=n_slices, compare=pairs, quantities=QUANTITIES,
                       step=_say_runs(progress, says))
-    runs = [dict(run=tag, side_walls=walls, seed=sd, n_spheres=int(wf.runs[tag].frame(0).x.shape[0]),
+    runs = [dict(run=tag, side_walls=walls, seed=sd, replicas=replicas,
+                 n_spheres=int(_one_run(wf.runs[tag]).frame(0).x.shape[0]),
                  wall_s=_wall_s(wf.runs[tag], time.perf_counter() - t0), nubar_A=wf.profiles[tag].nubar[0],
                  nubar_B=wf.profiles[tag].nubar[1]) for tag, walls, sd in variants]
     rows = []

@@ -128,13 +128,7 @@ def _check_until_error(args, n_replicas, engine):
     if type(get_engine(engine)).prepare_extension is Engine.prepare_extension:
         raise GransegError(f"--until-error extends the replicas, and engine '{engine}' cannot continue a run; fix: "
                            "use --engine reference or liggghts, or remove --until-error and give --duration")
-    try:
-        from ..convergence import parse_until_error
-    except ModuleNotFoundError as exc:     # the convergence module ships with the replica analysis
-        if exc.name != "granseg.convergence":
-            raise
-        raise GransegError("--until-error: this granseg has no convergence module (granseg.convergence); fix: "
-                           "update granseg, or remove --until-error and give --duration") from None
+    from ..convergence import parse_until_error
     quantity, target = parse_until_error(args.until_error)
     if args.max_duration is not None:
         args.max_duration = check_duration(args.max_duration, option="--max-duration")
