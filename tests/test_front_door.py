@@ -146,13 +146,20 @@ def test_readme_commands_run_verbatim_from_a_fresh_cwd(tmp_path):
         out = _out_of(args)
         if out:
             assert (cwd / out).exists(), f"granseg {' '.join(args)} did not write {out}"
-        if args[0] == "run":   # a finished run, read back through the relative path the README gives
+        if args[0] == "run":   # a finished run or ensemble, read back through the relative path the README gives
+            from granseg.ensemble import Ensemble, is_ensemble
             from granseg.rundir import RunDir
+            if is_ensemble(cwd / out):
+                ens = Ensemble.open(cwd / out)
+                assert ens.is_complete and ens.n_replicas == int(args[args.index("--replicas") + 1]), out
+                continue
             rd = RunDir.open(cwd / out)
             assert rd.is_complete and rd.n_frames >= 2, (out, rd.record.get("message"))
     # what the README's comments promise
     assert (cwd / "runs/ref/profiles.csv").is_file() and (cwd / "runs/cam/camera.csv").is_file()
     assert (cwd / "runs/crosscheck-test-II/crosscheck_summary.csv").is_file()
+    assert '"error": "replica"' in (cwd / "runs/ens/profiles.json").read_text()
+    assert (cwd / "sweeps/nuB-e/results.csv").is_file() and (cwd / "sweeps/nuB-e/plots/map-seg_B.png").is_file()
     from granseg.rundir import RunDir
     ref, again = RunDir.open(cwd / "runs/ref"), RunDir.open(cwd / "runs/ref-again")
     assert [s["status"] for s in ref.record["segments"]] == ["complete", "complete"]
