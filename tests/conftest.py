@@ -2,8 +2,16 @@
 CI=true a missing engine fails them (CI must install it)."""
 import os
 import shutil
+import signal
 
 import pytest
+
+# A suite started in the background (`nohup make test &`) inherits SIGINT and SIGHUP ignored, and every granseg it
+# starts would too; the interrupt tests send them as a terminal does, so they get their usual meaning back here
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+if signal.getsignal(signal.SIGHUP) == signal.SIG_IGN:
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
 def require_binary(name):

@@ -90,14 +90,6 @@ class Execution:
                                    "(`dask scheduler`) and give its address, e.g. tcp://HOST:8786") from None
         return self
 
-    def describe(self, n_local=None):
-        if self.scheduler:
-            return f"Dask scheduler {self.scheduler}"
-        if self.cluster:
-            kind, jobs, _ = cluster_spec(self.cluster)
-            return f"{kind} cluster from {self.cluster} ({jobs} jobs)"
-        return f"local Dask cluster of {n_local or self.workers or os.cpu_count()} worker process(es)"
-
     @contextmanager
     def client(self, n_tasks=None, cores_per_task=1):
         """A dask.distributed Client on the chosen cluster, closed (with the local cluster) on exit."""
