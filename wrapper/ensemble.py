@@ -50,7 +50,6 @@ class Ensemble(JsonRecord):
     def __init__(self, path, record):
         self.path = Path(path).absolute()
         self.record = record
-        self._case = None
 
     @property
     def record_path(self):
@@ -175,19 +174,7 @@ class Ensemble(JsonRecord):
         return st + ": " + "; ".join(f"{len(v)} {k} ({', '.join(v[:4])}{', ...' if len(v) > 4 else ''})"
                                      for k, v in counts.items())
 
-    # ---- what runs and analyses read ----
-    @property
-    def case(self):
-        if self._case is None:
-            from .cases import Case
-            self._case = Case.from_dict(self.record["case"])
-        return self._case
-
-    @property
-    def scene(self):
-        from .geometry import Scene
-        return Scene.from_dict(self.record["scene"]) if self.record.get("scene") else None
-
+    # ---- what runs and analyses read (case, scene: JsonRecord) ----
     @property
     def stats(self):
         """Summed over the replicas: wall_time_s (every segment of every replica, the first run and each

@@ -92,6 +92,27 @@ class JsonRecord:
         self.record.update(fields)
         self.save_record()
 
+    _case = _scene = _scene_src = None
+
+    @property
+    def case(self):
+        """The resolved Case of the record."""
+        if self._case is None:
+            from .cases import Case
+            self._case = Case.from_dict(self.record["case"])
+        return self._case
+
+    @property
+    def scene(self):
+        """The scene (a granseg.geometry.Scene rebuilt from record["scene"], the dict on disk), or None for a
+        record without scene geometry. RunDirError when the record cannot be rebuilt."""
+        d = self.record["scene"]
+        if self._scene_src is not d:
+            from .geometry import Scene
+            self._scene = Scene.from_dict(d) if d else None
+            self._scene_src = d
+        return self._scene
+
 
 class RunDir(JsonRecord):
     """A run directory. Create with `RunDir.create`, open with `RunDir.open`."""
@@ -100,8 +121,6 @@ class RunDir(JsonRecord):
         # absolute once, here: engines run in other working directories and must never see a relative path
         self.path = Path(path).absolute()
         self.record = record
-        self._case = None
-        self._scene = self._scene_src = None
 
     # ---- layout ----
     @property
@@ -280,24 +299,6 @@ class RunDir(JsonRecord):
     def is_complete(self):
         return self.status == "complete"
 
-    @property
-    def case(self):
-        """The resolved Case of this run."""
-        if self._case is None:
-            from .cases import Case
-            self._case = Case.from_dict(self.record["case"])
-        return self._case
-
-    @property
-    def scene(self):
-        """The run's scene (a granseg.geometry.Scene rebuilt from record["scene"], the dict on disk), or None for
-        a run recorded without scene geometry. RunDirError when the record cannot be rebuilt."""
-        d = self.record["scene"]
-        if self._scene_src is not d:
-            from .geometry import Scene
-            self._scene = Scene.from_dict(d) if d else None
-            self._scene_src = d
-        return self._scene
 
     # ---- frames ----
     def _frame_path(self, i):

@@ -105,13 +105,6 @@ def _override(key, value):
     return d
 
 
-def _merge(a, b):
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def _safe(text):
     """A value as it may appear in a folder name."""
     return re.sub(r"[^A-Za-z0-9_.+\-]", "_", str(text))
@@ -134,7 +127,7 @@ def plan_points(case_source, varies, engine, knobs=None, scene_kind="window", t_
     """Every point of the sweep (cartesian product, first key slowest), each case validated and each point
     preflighted like one run (settings, duration, sizes, binary), before anything is written. Raises
     GransegError naming the --vary value at fault."""
-    from .cases import load_case
+    from .cases import _merge, load_case
     from .runner import preflight
     from .engines import get_engine
     knobs = dict(knobs or {})

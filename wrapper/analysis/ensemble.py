@@ -29,6 +29,8 @@ __all__ = ["combine_replicas", "ensemble_profiles", "ensemble_camera", "error_ca
 #: quantities of the steadiness check, as TransverseProfiles.steadiness
 STEADINESS_QUANTITIES = ("nu", "u_over_U", "sqrtT_over_U", "phi")
 _SUMMED = ("count",)
+#: columns of a steadiness table (as TransverseProfiles.steadiness)
+_NO_STEADINESS = ["quantity", "species", "max_abs_z", "rms_z", "n_points", "steady"]
 
 
 def _quantities(table):
@@ -101,8 +103,7 @@ def combine_replicas(results):
     cal = error_calibration(table) if n > 1 else pd.DataFrame(columns=["quantity", "species", "block_over_replica",
                                                                        "n_points"])
     meta["error_calibration"] = cal.to_dict(orient="records")
-    steady = pd.DataFrame(columns=["quantity", "species", "max_abs_z", "rms_z", "n_points", "steady"])
-    return AnalysisResult(table, steady, meta)
+    return AnalysisResult(table, pd.DataFrame(columns=_NO_STEADINESS), meta)
 
 
 def error_calibration(table):
@@ -199,9 +200,6 @@ def _halves(run_path, t_from_dagger, t_to_dagger):
     return times[0] / ts, times[h - 1] / ts, times[h] / ts, times[-1] / ts
 
 
-_NO_STEADINESS = ["quantity", "species", "max_abs_z", "rms_z", "n_points", "steady"]
-
-
 def _steadiness(paths, full, n_slices, slice_width, n_blocks):
     """The replica steadiness table; empty when a replica has fewer than 4 frames in the window (as one run's)."""
     from .single import ProfilesAnalysis
@@ -213,20 +211,15 @@ def _steadiness(paths, full, n_slices, slice_width, n_blocks):
     for p, (a, b1, b2, c) in zip(paths, cuts):
         halves[0].append(ProfilesAnalysis(p, a, n_slices, slice_width, max(2, n_blocks // 2), b1).run_analysis())
         halves[1].append(ProfilesAnalysis(p, b2, n_slices, slice_width, max(2, n_blocks // 2), c).run_analysis())
+    from .compare import compare_profiles, summarize_comparison
     h1, h2 = combine_replicas(halves[0]).table, combine_replicas(halves[1]).table
-    rows = []
-    for sp in ("A", "B", "mixture"):
-        s1, s2 = (h1.species == sp).to_numpy(), (h2.species == sp).to_numpy()
-        for q in STEADINESS_QUANTITIES:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                z = (h2[q].to_numpy(float)[s2] - h1[q].to_numpy(float)[s1]) / np.hypot(
-                    h1[f"{q}_se"].to_numpy(float)[s1], h2[f"{q}_se"].to_numpy(float)[s2])
-            z = z[np.isfinite(z)]
-            if z.size:
-                rms = float(np.sqrt(np.mean(z ** 2)))
-                rows.append({"quantity": q, "species": sp, "max_abs_z": float(np.max(np.abs(z))), "rms_z": rms,
-                             "n_points": int(z.size), "steady": bool(rms < 2.0)})
-    return pd.DataFrame(rows, columns=_NO_STEADINESS)
+    # second half against first, in units of the halves' combined replica errors
+    st = summarize_comparison(compare_profiles(h2, h1, quantities=STEADINESS_QUANTITIES))
+    st = st.rename(columns={"agree": "steady"})
+    st["species"] = pd.Categorical(st.species, ["A", "B", "mixture"])
+    st["quantity"] = pd.Categorical(st.quantity, STEADINESS_QUANTITIES)
+    st = st.sort_values(["species", "quantity"]).astype({"species": str, "quantity": str})
+    return st[_NO_STEADINESS].reset_index(drop=True)
 
 
 def ensemble_steadiness(path, t_from_dagger=None, n_slices=20, slice_width=None, n_blocks=10, t_to_dagger=None):
