@@ -5,6 +5,8 @@ Layout (format "granseg-run/1")::
     RUN_DIR/record.json    resolved case, engine, versions, scene, seed, knobs, command, status, stats
     RUN_DIR/input/         rendered deck or script, initial.npz, meshes
     RUN_DIR/frames/        frame_NNNNNN.npz: t [s], x, v, omega (N, 3), species (N,) int8, radius (N,), id (N,)
+    RUN_DIR/observed/      images_NNNNNN.npz: the observation region's spheres at the camera rate between frame
+                           NNNNNN-1 (excluded) and frame NNNNNN (included), when the engine writes them (ObservedSeries)
     RUN_DIR/vtk/           particles_NNNNNN.vtu and meshes, for viewing
     RUN_DIR/log.txt        engine output
     RUN_DIR/heartbeat      touched every HEARTBEAT_S while the run's process works on it
@@ -45,8 +47,10 @@ STALE_S = 120.0           # a run on another host whose heartbeat is older than 
 #: when the run is created, so --overwrite can remove them and nothing else
 LAYOUT = {"record.json": "file", "log.txt": "file", "log.stdout": "file", "liggghts.log": "file",
           "heartbeat": "file", "input": "dir", "frames": "dir", "vtk": "dir", "dump": "dir", "restart": "dir",
-          "yade_out": "dir"}
+          "yade_out": "dir", "observed": "dir"}
 FRAME_KEYS = ("t", "x", "v", "omega", "species", "radius", "id")
+#: one chunk of the observed series: M images, image k holds the spheres start[k]:start[k+1] of the flat arrays
+OBSERVED_KEYS = ("t", "start", "x", "v", "species", "id")
 
 
 def atomic_write_text(path, text):
@@ -130,6 +134,10 @@ class RunDir(JsonRecord):
     @property
     def frames_dir(self):
         return self.path / "frames"
+
+    @property
+    def observed_dir(self):
+        return self.path / "observed"
 
     @property
     def vtk_dir(self):
@@ -384,6 +392,40 @@ class RunDir(JsonRecord):
                 continue
             yield self._load(p)
 
+    # ---- the observed series (images of the observation region between frames) ----
+    def _observed_path(self, i):
+        return self.observed_dir / f"images_{i:06d}.npz"
+
+    def write_observed(self, i, images):
+        """Write chunk i of the observed series atomically: the images taken after frame i-1 up to and including
+        frame i's time. images: list of (t [s], x (n, 3) [m], v (n, 3) [m/s], species (n,) int8, id (n,)), in time
+        order; an empty list writes an empty chunk (frame i then still has its chunk)."""
+        n = [len(im[1]) for im in images]
+        start = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
+        cat = (lambda k, shape, dt: np.concatenate([np.asarray(im[k], dt).reshape(shape) for im in images])
+               if images else np.zeros((0,) + shape[1:], dt))
+        arrays = dict(t=np.array([im[0] for im in images], np.float64), start=start,
+                      x=cat(1, (-1, 3), np.float64), v=cat(2, (-1, 3), np.float32),
+                      species=cat(3, (-1,), np.int8), id=cat(4, (-1,), np.int32))
+        self.observed_dir.mkdir(exist_ok=True)
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        atomic_write_bytes(self._observed_path(i), buf.getvalue(), note=False)   # observed/ is listed whole
+
+    def drop_observed_after(self, i):
+        """Delete the chunks of the observed series past frame i (left by a killed segment)."""
+        for p in sorted(self.observed_dir.glob("images_*.npz")):
+            if int(p.stem.split("_")[1]) > i:
+                p.unlink()
+
+    def observed_series(self):
+        """The run's observed series (ObservedSeries) when the record says it was written and frame 0 has its
+        chunk; None otherwise (runs of engines or scenes without it: read the frames)."""
+        if not self.record.get("observed") and not (self.observed_dir / "images_000000.npz").exists():
+            return None
+        series = ObservedSeries(self)
+        return series if series.n_chunks else None
+
     # ---- viewing ----
     def write_vtk_particles(self, i, frame):
         """Write vtk/particles_{i:06d}.vtu with species, radius, velocity and spin (for ParaView/pyvista)."""
@@ -397,6 +439,76 @@ class RunDir(JsonRecord):
         meshio.write(tmp, mesh, binary=True)
         os.replace(tmp, path)
         return path
+
+
+class ObservedSeries:
+    """The observed series of a run: images of the observation region at the camera rate (observed/, written by the
+    reference engine on the track; docs/contracts.md). Only the chunks of frames on disk count (0 .. n_frames-1,
+    contiguous from 0): a chunk past the last frame (a kill between the two) is ignored, so images and frames
+    always end together. Image t [s], x (n, 3) [m] in the run's scene coordinates, v (n, 3) [m/s] (float32 on
+    disk), species (n,), id (n,) (the frames' ids); the region and interval are in run.record["observed"]."""
+
+    def __init__(self, run):
+        self.run = run
+        paths = []
+        for i in range(run.n_frames):
+            p = run._observed_path(i)
+            if not p.exists():
+                break
+            paths.append(p)
+        self.paths = paths
+        self._times = None
+
+    @property
+    def n_chunks(self):
+        return len(self.paths)
+
+    def _load(self, p, keys):
+        try:
+            with np.load(p) as z:
+                return {k: z[k] for k in keys}
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+            raise RunDirError(f"{p} is not a complete chunk of the observed series ({type(exc).__name__}: {exc}); "
+                              "fix: delete it and the frames from its index on, then `granseg extend` the run") \
+                from None
+
+    @property
+    def times(self):
+        """(M,) image times [s], strictly increasing (else RunDirError)."""
+        if self._times is None:
+            parts = [self._load(p, ("t",))["t"] for p in self.paths]
+            t = np.concatenate(parts) if parts else np.zeros(0)
+            if np.any(np.diff(t) <= 0):
+                raise RunDirError(f"{self.run.observed_dir}: image times do not increase -- fix: rebuild the run "
+                                  "with `granseg rerun`")
+            self._times = t
+        return self._times
+
+    @property
+    def n_images(self):
+        return int(len(self.times))
+
+    @property
+    def t_last(self):
+        """Time of the last image [s] (None without images)."""
+        return float(self.times[-1]) if self.n_images else None
+
+    def images(self, times=None):
+        """Yield the images (rundir.Frame: omega is not recorded, NaN; radius from the case's species) in time
+        order, only those at `times` [s] (rounded to 1e-12 s) when given."""
+        want = None if times is None else set(np.round(np.asarray(times, float), 12))
+        radii = np.array([s.radius for s in self.run.case.species])
+        for p in self.paths:
+            z = self._load(p, OBSERVED_KEYS)
+            st = z["start"]
+            for k, t in enumerate(z["t"]):
+                if want is not None and round(float(t), 12) not in want:
+                    continue
+                s = slice(st[k], st[k + 1])
+                sp = z["species"][s]
+                n = len(sp)
+                yield Frame(float(t), z["x"][s], z["v"][s].astype(np.float64), np.full((n, 3), np.nan), sp,
+                            radii[sp.astype(np.int64)], z["id"][s].astype(np.int64))
 
 
 class _Heartbeat:

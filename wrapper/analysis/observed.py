@@ -75,11 +75,13 @@ def rod_share(scene):
     return per_len / scene.Y
 
 
-def observed_fractions(path, t_from_dagger=None, t_to_dagger=None, n_blocks=10):
+def observed_fractions(path, t_from_dagger=None, t_to_dagger=None, n_blocks=10, source="auto"):
     """ObservedFractions of the track run at `path` over t-dagger t_from..t_to (default: its second half, as the
-    profiles). RunDirError for a run that is not a track run or has too few frames."""
+    profiles), from its observed series (the region at the camera rate) when it has one, else its frames (source:
+    "auto", "observed" or "frames"; the notes say which). RunDirError for a run that is not a track run or has
+    too few frames."""
     from ..geometry.seed import open_track_run
-    from .single import averaging_times
+    from .single import _frames_at, averaging_times, pick_source
     run = open_track_run(path, option="track run")
     scene, case = run.scene, run.case
     if run.n_frames < 2:
@@ -88,14 +90,15 @@ def observed_fractions(path, t_from_dagger=None, t_to_dagger=None, n_blocks=10):
     notes = []
     if run.status != "complete":
         notes.append(f"run status '{run.status}': averaged over the frames written so far")
-    times, _ = averaging_times(run, t_from_dagger, min_frames=2, t_to_dagger=t_to_dagger)
-    want = set(np.round(times, 12))
+    series, source_name = pick_source(run, source)
+    times, _ = averaging_times(run, t_from_dagger, min_frames=2, t_to_dagger=t_to_dagger,
+                               times=None if series is None else series.times)
+    notes.append(f"read the {source_name}" + ("" if series is None else
+                                              f" ({len(times)} images in the span)"))
     vol = np.array([s.volume for s in case.species])
     box = (scene.x2 - scene.x1) * scene.Y * scene.Z
     rows = []
-    for fr in run.iter_frames(t_min=float(times.min()) - 1e-12):
-        if round(fr.t, 12) not in want:
-            continue
+    for fr in (_frames_at(run, times) if series is None else series.images(times)):
         _, m = scene.to_observation(fr.x)
         yw = scene.to_window_y(fr.x[:, 1])
         m &= (yw > 0) & (yw < scene.Y)

@@ -42,15 +42,17 @@ def run_profiles(path, t_from_dagger=None, n_slices=20, slice_width=None, n_bloc
     return ProfilesAnalysis(path, t_from_dagger, n_slices, slice_width, n_blocks, t_to_dagger).run_analysis()
 
 
-def run_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None):
-    """Virtual camera of a run (section 5). depth [m] defaults to r_AB. Returns AnalysisResult with the
+def run_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None, source="auto"):
+    """Virtual camera of a run (section 5). depth [m] defaults to r_AB. source: "auto" reads the run's observed
+    series (the observation region at the camera rate, rundir.ObservedSeries) when it has one, else its frames;
+    "observed" or "frames" force one (meta["source"] says which was read). Returns AnalysisResult with the
     VirtualCamera.strips table; meta adds tracking counts, strips, depth, F and camera gaps. An ensemble directory
     gives the replicas' cameras combined with between-replica errors (granseg.analysis.ensemble)."""
     from ..ensemble import is_ensemble
     if is_ensemble(path):
         from .ensemble import ensemble_camera
         return ensemble_camera(path, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger)
-    return CameraAnalysis(path, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger).run_analysis()
+    return CameraAnalysis(path, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger, source).run_analysis()
 
 
 def run_development(path, t_from_dagger=None, bin_width=0.01, n_blocks=10, t_to_dagger=None):

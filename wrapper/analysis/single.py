@@ -95,11 +95,12 @@ def open_single_run(path):
     return run, notes
 
 
-def averaging_times(run, t_from_dagger=None, min_frames=2, t_to_dagger=None):
+def averaging_times(run, t_from_dagger=None, min_frames=2, t_to_dagger=None, times=None):
     """Times [s] of the frames to average, shape (k,), and the start time [s]. Default: the second half of the
-    run, up to its last frame (or t_to_dagger). Raises RunDirError when the window starts after the last frame or
-    holds fewer than min_frames."""
-    times = run.times
+    run, up to its last frame (or t_to_dagger). `times`: the output to choose from (default the frames' times; the
+    observed series' image times). Raises RunDirError when the window starts after the last frame or holds fewer
+    than min_frames."""
+    times = run.times if times is None else np.asarray(times, float)
     ts = run.case.time_scale
     t_last = float(times.max())
     t_min = 0.5 * t_last if t_from_dagger is None else float(t_from_dagger) * ts
@@ -144,12 +145,32 @@ def _frames_at(run, times):
             yield fr
 
 
+#: what an analysis reads: the frames, the observed series (images of the observation region at the camera rate,
+#: rundir.ObservedSeries), or "auto": the observed series when the run has one, else the frames
+SOURCES = ("auto", "observed", "frames")
+
+
+def pick_source(run, source):
+    """(ObservedSeries or None, name "observed series" / "frames") for `source` in SOURCES; RunDirError for
+    "observed" on a run without the series, or an unknown source."""
+    if source not in SOURCES:
+        raise RunDirError(f"source {source!r} is not one of {', '.join(SOURCES)}; fix: use 'auto'")
+    series = None if source == "frames" else run.observed_series()
+    if source == "observed" and series is None:
+        raise RunDirError(f"{run.path} has no observed series (observed/; the reference engine writes it on the "
+                          "track); fix: read its frames (source 'frames' or 'auto')")
+    return series, ("observed series" if series is not None else "frames")
+
+
 class RunAnalysis:
     """One analysis of one run directory: prepare, one frame at a time, conclude (see the module doc).
 
     Subclasses set up their compute object in `_prepare`, take a `rundir.Frame` in `_single_frame` and return
     (table, steadiness, meta) from `_conclude`; `frame_times` may thin the averaged frames (the camera's rate).
-    `run_analysis()` returns the AnalysisResult."""
+    `run_analysis()` returns the AnalysisResult. `source` (SOURCES): the output read; "frames" unless a driver
+    reads the observation region only (the camera)."""
+
+    source = "frames"
 
     def __init__(self, path, t_from_dagger=None, t_to_dagger=None, n_blocks=10):
         self.run, self.notes = open_single_run(path)
@@ -182,14 +203,17 @@ class RunAnalysis:
         raise NotImplementedError
 
     def run_analysis(self):
-        times, t_min = averaging_times(self.run, self.t_from_dagger, t_to_dagger=self.t_to_dagger)
+        series, self.source_name = pick_source(self.run, self.source)
+        times, t_min = averaging_times(self.run, self.t_from_dagger, t_to_dagger=self.t_to_dagger,
+                                       times=None if series is None else series.times)
         times = self.frame_times(times)
         self._prepare()
-        for fr in _frames_at(self.run, times):
+        for fr in (_frames_at(self.run, times) if series is None else series.images(times)):
             self._single_frame(fr)
         table, steady, extra = self._conclude(times)
         meta = _base_meta(self.run, self.notes, times, t_min)
         meta["error"] = "block"   # which error the _se columns are (an ensemble's: "replica")
+        meta["source"] = self.source_name
         meta.update(extra)
         return AnalysisResult(table, steady, meta)
 
@@ -227,8 +251,10 @@ class ProfilesAnalysis(RunAnalysis):
 class CameraAnalysis(RunAnalysis):
     """The virtual camera (VirtualCamera) at the case's frame rate F over the scene's observation window."""
 
-    def __init__(self, path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None):
+    def __init__(self, path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None,
+                 source="auto"):
         super().__init__(path, t_from_dagger, t_to_dagger, n_blocks)
+        self.source = source      # the camera sees the observation region only: its images when the run has them
         self.n_strips = n_strips
         self.depth = self.case.r_AB if depth is None else float(depth)
 
@@ -294,7 +320,8 @@ def camera_stride(times, F):
         raise RunDirError(
             f"the run's frames are {dt * 1e3:.4g} ms apart but the virtual camera samples at F = {F:g} Hz "
             f"(every {1e3 / F:.4g} ms, Table 2), so frames must be written every 1/F or a whole fraction of it -- "
-            f"fix: rerun with `--set output_interval={1 / F:.6g}` (seconds; or a whole fraction of it)")
+            f"fix: rerun with `--set output_interval={1 / F:.6g}` (seconds; or a whole fraction of it; the "
+            "reference engine's track writes the camera's images itself, setting observed_interval)")
     return k
 
 

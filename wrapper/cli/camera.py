@@ -36,7 +36,8 @@ def _camera(args):
         cvi = camera_vs_interior(res.table, interior)
         print("camera vs interior (section 4: the camera's phi represents the interior):")
         print(cvi.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    print(f"{m['run']}: {m['n_images']} camera images at F = {m['F']:g} Hz (every {m['frame_stride']} frame(s)), "
+    what = "image(s) of the observed series" if m.get("source") == "observed series" else "frame(s)"
+    print(f"{m['run']}: {m['n_images']} camera images at F = {m['F']:g} Hz (every {m['frame_stride']} {what}), "
           f"{m['tracked']} displacements tracked, {m['lost']} lost (moved more than a radius)")
     print_errors(res, quantities=("area_fraction", "phi", "ux_rms_over_U", "uy_rms_over_U"))
     print_notes(res)

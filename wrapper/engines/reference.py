@@ -39,6 +39,13 @@ SETTINGS = [
     Setting("skin", "float", 1.0, "Verlet skin / smaller radius (1.0-1.5 fastest on Test II)", gt=0),
     Setting("output_dtdagger", "float", 0.5, "time between frames in t-dagger units (t U / Y)", gt=0),
     Setting("output_interval", "float", 0.0, "time between frames; 0: use output_dtdagger", "s", ge=0),
+    Setting("observed_interval", "float", None,
+            "time between images of the observation region (x1..x2 of the lower straight +- observed_margin, whole "
+            "gap and depth: observed/images_NNNNNN.npz); none: the case's camera period 1/F on the track, off "
+            "elsewhere; 0: off", "s", ge=0, optional=True),
+    Setting("observed_margin", "float", None,
+            "margin along the flow on both sides of x1..x2 in the observed images; none: the larger sphere diameter",
+            "m", ge=0, optional=True),
     Setting("vtk", "bool", True, "write vtk/particles_NNNNNN.vtu"),
     Setting("vtk_every_frames", "int", 1, "one VTK file every this many frames", ge=1),
     Setting("gravity_x", "float", 0.0, "residual gravity along x (window axes), off by default", "m/s^2"),
@@ -167,6 +174,68 @@ def output_times(duration_s, interval):
     return np.array(times)
 
 
+#: bytes per sphere per image of the observed series: x float64 (24), v float32 (12), species int8 (1), id int32 (4)
+OBSERVED_BYTES_PER_SPHERE = 41
+
+
+def observed_plan(case, scene, knobs):
+    """The observed series of a run: dict(interval_s [s], margin_m [m], x_lo, x_hi, y_lo, y_hi [m] in the scene's
+    coordinates: a sphere is imaged when x_lo <= x < x_hi and y_lo < y < y_hi, at any z) or None (off).
+    Default (observed_interval none): on for the track at the case's camera period 1/F, off elsewhere. The region
+    is the camera's x1..x2 of the lower straight widened by the margin along the flow, across the whole gap (the
+    `to_observation` mask of the track) and the whole depth, so that `granseg camera --depth` and `granseg
+    observed` (all depths) can both read it. GransegError for a series asked of a scene that has none."""
+    interval = knobs.get("observed_interval")
+    track = getattr(scene, "kind", None) == "track"
+    if interval is None:
+        interval = 1.0 / case.F if track else 0.0
+    if not interval:
+        return None
+    if not track:
+        raise GransegError(f"setting observed_interval = {interval:g} s: the observed series is the track's (a "
+                           f"{getattr(scene, 'kind', 'scene')} is all observed: its frames at output_interval = 1/F "
+                           "are the camera's); fix: remove --set observed_interval, or use --scene track")
+    margin = knobs.get("observed_margin")
+    if margin is None:
+        margin = 2.0 * max(s.radius for s in case.species)
+    off = scene.Rc + scene.Y        # y_win = y_track + Rc + Y (TrackScene.to_observation)
+    return dict(interval_s=float(interval), margin_m=float(margin), x_lo=float(scene.x1 - margin),
+                x_hi=float(scene.x2 + margin), y_lo=float(-scene.Y - off), y_hi=float(2.0 * scene.Y - off))
+
+
+def observed_mask(plan, x):
+    """(N,) bool: the spheres at x (N, 3) [m] inside the observed region of `plan` (observed_plan)."""
+    return ((x[:, 0] >= plan["x_lo"]) & (x[:, 0] < plan["x_hi"]) & (x[:, 1] > plan["y_lo"])
+            & (x[:, 1] < plan["y_hi"]))
+
+
+def observed_times(duration_s, interval):
+    """Image times [s] of the observed series: 0, interval, 2 interval, ... up to duration_s."""
+    n = int(math.floor(duration_s / interval * (1 + 1e-12)))
+    return np.arange(n + 1) * interval
+
+
+def merged_times(frames, images, tol):
+    """All the kernel's output times: the frame times and the image times, an image within tol [s] of a frame
+    taking the frame's time (one stop of the kernel). Returns (times, is_frame, is_image), sorted."""
+    frames = np.asarray(frames, float)
+    images = np.asarray(images, float)
+    if len(frames):
+        j = np.clip(np.searchsorted(frames, images), 1, len(frames)) if len(images) else np.zeros(0, int)
+        near = np.where(np.abs(frames[j - 1] - images) <= np.abs(frames[np.minimum(j, len(frames) - 1)] - images),
+                        j - 1, np.minimum(j, len(frames) - 1)) if len(images) else j
+        hit = np.abs(frames[near] - images) <= tol if len(images) else np.zeros(0, bool)
+    else:
+        near, hit = np.zeros(len(images), int), np.zeros(len(images), bool)
+    on_frame = np.zeros(len(frames), bool)
+    on_frame[near[hit]] = True
+    times = np.concatenate([frames, images[~hit]])
+    is_frame = np.concatenate([np.ones(len(frames), bool), np.zeros(int((~hit).sum()), bool)])
+    is_image = np.concatenate([on_frame, np.ones(int((~hit).sum()), bool)])
+    order = np.argsort(times, kind="stable")
+    return times[order], is_frame[order], is_image[order]
+
+
 def sphere_arrays(case, state):
     """Plain arrays for reference_dem from a Case and State, for any scene.
 
@@ -222,7 +291,9 @@ class ReferenceInput(EngineInput):
     with; n_spheres; pair_impact (2, 2, 3), wall_impact (2, 4, 3) of (e, mu_f, beta0) in `wall_order`; knobs: the
     resolved settings; time_scale: Y / U [s]; boundary: the reference_dem class of the boundaries ("Window", "Box")
     and geometry its keyword arguments (lengths [m], U [m/s]); U: speed of the moving boundary [m/s] (0: none);
-    t_start [s] and resume_frame (frame whose saved kernel state continues the run bit for bit) of an extension."""
+    t_start [s] and resume_frame (frame whose saved kernel state continues the run bit for bit) of an extension;
+    observed: the observed series (observed_plan: interval [s] and region [m]) or None; its image times are the
+    arrays file's observed_times."""
     input: str
     duration_s: float
     output_interval_s: float
@@ -238,6 +309,7 @@ class ReferenceInput(EngineInput):
     U: float = 0.0
     t_start: float = 0.0
     resume_frame: int | None = None
+    observed: dict | None = None
 
     @classmethod
     def from_dict(cls, d):
@@ -284,6 +356,11 @@ class ReferenceEngine(Engine):
         n_frames = int(math.floor(duration_s / interval * (1 + 1e-12))) + 2
         n_vtk = n_frames // knobs["vtk_every_frames"] + 1 if knobs["vtk"] else 0
         out = n_frames * (92.0 * n_spheres + 1200) + n_vtk * (100.0 * n_spheres + 2000)
+        plan = observed_plan(case, scene, knobs)
+        if plan is not None:   # the observed images: the region's share of the spheres (nominal volume basis)
+            share = (plan["x_hi"] - plan["x_lo"]) * scene.Y * scene.Z / scene.volume
+            n_img = duration_s / plan["interval_s"] + 1
+            out += n_img * (OBSERVED_BYTES_PER_SPHERE * share * n_spheres + 16) + n_frames * 1500
         r_small = min(s.radius for s in case.species)
         dt = TEST_II_DT * (knobs["overlap_tolerance"] / TEST_II_TOL) * (r_small / TEST_II_R_SMALL) * (TEST_II_U / case.U)
         time_s = n_spheres * duration_s / dt / RATE_PARTICLE_STEPS
@@ -355,12 +432,15 @@ class ReferenceEngine(Engine):
         interval = _frame_interval(k, case.time_scale)
         duration_s = on_grid(job.duration_s, interval)
         times = output_times(duration_s, interval)
+        plan = observed_plan(case, job.scene, k)
+        if plan is not None:   # the images of the observation region, between (and at) the frames
+            a["observed_times"] = observed_times(duration_s, plan["interval_s"])
         path = run.input_dir / "reference_input.npz"
         np.savez(path, output_times=times, **a)
         return ReferenceInput(input=str(path), duration_s=duration_s, output_interval_s=interval,
                               n_frames=len(times), n_spheres=len(a["x"]), pair_impact=a["pair_impact"].tolist(),
                               wall_impact=a["wall_impact"].tolist(), wall_order=list(wall_order), knobs=dict(k),
-                              time_scale=case.time_scale, boundary=boundary, geometry=geometry, U=U)
+                              time_scale=case.time_scale, boundary=boundary, geometry=geometry, U=U, observed=plan)
 
     def execute(self, run, inp, progress=True):
         """Run the simulation in-process; frames (and VTK) are written as the run goes, and the kernel's statistics
@@ -398,6 +478,20 @@ class ReferenceEngine(Engine):
             import meshio  # noqa: F401  (start-up, ~50 ms: imported in the writer thread it holds the GIL and stalls the loop)
 
         kernel = {}
+        # the kernel stops at the frames and at the observed images (an image at a frame's time is one stop); the
+        # images since the last frame are kept here and written with the next frame, as one chunk
+        # (observed/images_NNNNNN.npz, index = the frame's), so frames and images stay consistent after a kill
+        plan = inp.observed
+        if plan is not None:
+            iv = plan["interval_s"]
+            stops, at_frame, at_image = merged_times(a["output_times"], a["observed_times"],
+                                                     1e-9 * min(iv, inp.output_interval_s))
+        else:
+            stops = a["output_times"]
+            at_frame, at_image = np.ones(len(stops), bool), np.zeros(len(stops), bool)
+        frame_t = set(stops[at_frame].tolist())
+        image_t = set(stops[at_image].tolist())
+        images = []
         # cumulative impact tally per frame (impacts.npz): rows of the frames already on disk, then this segment's
         volume = domain_volume(inp.boundary, inp.geometry)
         old = read_impact_rows(run) if inp.t_start > 0 else None
@@ -407,7 +501,9 @@ class ReferenceEngine(Engine):
             imp_t, imp_tally = list(old[0][keep]), list(old[1][keep])
         tally_start = imp_tally[-1] if imp_tally else None
 
-        def write_outputs(i, fr, kern):
+        def write_outputs(i, fr, kern, chunk):
+            if chunk is not None:   # before its frame: a frame on disk implies its images are
+                run.write_observed(i, chunk)
             run.write_frame(fr.t, fr.x, fr.v, fr.omega, fr.species, fr.radius, fr.id, index=i)
             # the kernel's private state at this frame (after it: a kill between the two leaves an older state,
             # which `extend` then does not use), so that `extend` continues bit for bit
@@ -416,6 +512,8 @@ class ReferenceEngine(Engine):
                 run.write_vtk_particles(i, fr)
 
         def on_checkpoint(t, kern):
+            if t not in frame_t:            # an image only: the frames carry the kernel state and the tally
+                return
             kernel["state"] = kern          # already copies
             imp_t.append(t)
             imp_tally.append(kern["tally"])
@@ -424,11 +522,20 @@ class ReferenceEngine(Engine):
                 out_jobs.append(out_pool.submit(write_impacts, run, rows[0], rows[1], volume))
 
         def on_output(t, x, v, w, st):
+            if t in image_t:
+                m = observed_mask(plan, x)
+                images.append((t, x[m], v[m].astype(np.float32), sp8[m], ids[m].astype(np.int32)))
+            if t not in frame_t:
+                return False
+            chunk = None
+            if plan is not None:
+                chunk = list(images)
+                images.clear()
             i = next_frame[0]
             next_frame[0] += 1
             # copies: the kernel keeps moving x, v, w
             out_jobs.append(out_pool.submit(write_outputs, i, Frame(t, x.copy(), v.copy(), w.copy(), sp8, radius,
-                                                                    ids), kernel.pop("state")))
+                                                                    ids), kernel.pop("state"), chunk))
             return False
 
         def on_progress(t, st):
@@ -451,7 +558,7 @@ class ReferenceEngine(Engine):
                       f"duration {duration} s ({duration / ts:g} t-dagger), knobs {k}\n")
             try:
                 res = simulate(a["x"], a["v"], a["omega"], radius, a["mass"], species, geom, a["pair_impact"],
-                               a["wall_impact"], t_end=duration, output_times=a["output_times"],
+                               a["wall_impact"], t_end=duration, output_times=stops,
                                t0=float(inp.t_start), checkpoint=on_checkpoint,
                                resume=read_kernel_state(run, inp.resume_frame) if inp.resume_frame is not None
                                else None,
@@ -462,7 +569,10 @@ class ReferenceEngine(Engine):
                                overlap_limit=k["overlap_limit"],
                                speed_limit=k["speed_limit_U"] * abs(inp.U) if inp.U else None,
                                backtrack=bool(k["backtrack"]), tally=tally_start,
-                               max_chunk=min(inp.output_interval_s, 0.1 * ts), stop=interrupt)
+                               # a chunk paces the progress bar and the interrupt polls only: the outputs stop
+                               # the kernel anyway, and a chunk of the output interval added steps of a few ulp,
+                               # so that the trajectory depended on the frame interval
+                               max_chunk=0.1 * ts, stop=interrupt)
             except ValueError as exc:   # the kernel's input checks (e.g. a window too short for the cell list)
                 raise GransegError(f"reference DEM cannot run this input: {exc} -- fix: use a longer window "
                                    "(--periods) or a smaller 'skin'") from None
@@ -472,6 +582,11 @@ class ReferenceEngine(Engine):
                 out_pool.shutdown(wait=True)   # every frame reached so far is on disk before anything is raised
                 if imp_t:
                     write_impacts(run, imp_t, imp_tally, volume)
+                if plan is not None:   # how far the images got (the chunks on disk are the truth; see RunDir)
+                    series = run.observed_series()
+                    run.update(observed={**plan, "n_images": 0 if series is None else series.n_images,
+                                         "t_last": None if series is None else series.t_last,
+                                         "n_chunks": 0 if series is None else series.n_chunks})
             for job in out_jobs:
                 job.result()   # a failed write is raised here
             st = dict(res.stats)
@@ -515,6 +630,10 @@ class ReferenceEngine(Engine):
         times = times[times > last.t * (1 + 1e-12)]
         a.update(x=last.x, v=last.v, omega=last.omega, output_times=times)
         i = run.n_frames - 1
+        if inp.observed is not None:   # the images after the last frame; chunks past it (a kill) are dropped
+            img = observed_times(duration_s, inp.observed["interval_s"])
+            a["observed_times"] = img[img > last.t * (1 + 1e-12)]
+            run.drop_observed_after(i)
         path = run.input_dir / f"reference_continue_{i:06d}.npz"
         np.savez(path, **a)
         exact = read_kernel_state(run, i) is not None
