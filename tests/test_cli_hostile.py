@@ -265,6 +265,12 @@ SETTINGS = [
     Bad("side-walls-maybe", _RUN + ["--set", "side_walls=maybe"], ("side_walls", "true/false", "yes/no")),
     Bad("track-side-walls-false", ["run", "test-II", "--engine", "reference", "--scene", "track", "--set",
                                    "side_walls=false"], ("side_walls", "--scene track")),
+    # the observed series (the camera's images of the track's observation region): the track's only; the track's
+    # default engine is the reference DEM (its setting is checked)
+    Bad("observed-series-on-the-window", _RUN + ["--set", "observed_interval=0.002"],
+        ("observed_interval", "--scene track")),
+    Bad("track-default-engine-reference", ["run", "test-II", "--scene", "track", "--set", "observed_margin=-1"],
+        ("'reference'", "observed_margin")),
     Bad("liggghts-vtk-maybe", _LIG + ["--set", "vtk=maybe"], ("vtk", "true/false")),
     Bad("yade-rod-calibration-2", _YADE + ["--set", "rod_calibration=2"], ("rod_calibration", "true/false")),
     Bad("yade-rod-shape-unknown", _YADE + ["--set", "rod_shape=round"], ("rod_shape", "cylinder", "facets")),

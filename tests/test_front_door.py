@@ -34,7 +34,7 @@ MARK = "not run in the test suite"
 
 #: README lines (as parsed: comment and [optional] parts dropped) that the suite cannot run, and why
 NOT_RUN = {
-    "granseg run test-II --scene track --duration 5 --out runs/track":
+    "granseg run test-II --engine liggghts --scene track --duration 5 --out runs/track":
         "full track, 27,341 grains and 19,584 chain rods on 2 LIGGGHTS ranks: 0.1 t-dagger alone took 95 s on "
         "the 2-core machine (5 t-dagger: far beyond the suite's budget)",
     "granseg development runs/track":
@@ -76,8 +76,7 @@ def shortened(cmd):
     """The argument list of a README command with only its duration shortened (see the module docstring)."""
     args = shlex.split(cmd)[1:]
     if args[0] in ("run", "sweep"):
-        engine = args[args.index("--engine") + 1] if "--engine" in args else (
-            "liggghts" if "track" in args else "reference")
+        engine = args[args.index("--engine") + 1] if "--engine" in args else "reference"   # every scene's default
         short = SHORT_DURATION[engine]
     elif args[0] == "crosscheck":
         short = SHORT_CROSSCHECK

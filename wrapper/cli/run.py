@@ -14,7 +14,8 @@ def register(sub):
                                    "an ensemble directory of N independent replicas)")
     add_case_argument(p)
     p.add_argument("--engine", default=None, choices=engine_names(),
-                   help="simulation engine (default: reference for the window, liggghts for the track)")
+                   help="simulation engine (default: reference, for the window, the track and the boxes; "
+                        "--engine liggghts for the soft-sphere track)")
     from ..geometry import Scene
     p.add_argument("--scene", default="window", choices=Scene.kinds(),
                    help="periodic observation window (theory comparisons), full track (experiments) or fully "
