@@ -6,6 +6,8 @@ observed series equal those read from full frames written at the camera rate by 
 series holds exactly the region's spheres of every image; `extend` appends to frames and images bit for bit, also
 after a kill left a chunk past the last frame; a series asked of the window is refused before anything is written.
 """
+import time
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -89,18 +91,20 @@ def test_series_holds_exactly_the_region_of_every_image(case, pair):
         assert 30 < img.n < len(fr.x) // 3
 
 
-def test_extend_appends_frames_and_images_exactly(case, state, tmp_path):
-    """t-dagger 1, a stale chunk past the last frame (a kill between writing a chunk and its frame), extend to 2:
-    frames and images equal those of an uninterrupted t-dagger 2 run, bit for bit."""
-    from granseg.runner import extend, run
-    knobs = {"output_dtdagger": 0.5, "vtk": False}
-    a = run(case, "reference", "track", t_dagger=1.0, out=tmp_path / "a", state=state, progress=False, knobs=knobs)
-    stale = a.observed_dir / "images_000003.npz"
-    stale.write_bytes((a.observed_dir / "images_000002.npz").read_bytes())
-    assert RunDir.open(a.path).observed_series().n_chunks == 3     # ignored: frame 3 is not there
-    extend(RunDir.open(a.path), 2.0, progress=False)
-    b = run(case, "reference", "track", t_dagger=2.0, out=tmp_path / "b", state=state, progress=False, knobs=knobs)
-    ra, rb = RunDir.open(a.path), RunDir.open(b.path)
+KNOBS = {"output_dtdagger": 0.5, "vtk": False}
+
+
+@pytest.fixture(scope="module")
+def straight(case, state, tmp_path_factory):
+    """An uninterrupted t-dagger 2 run (5 frames, 33 images)."""
+    from granseg.runner import run
+    b = run(case, "reference", "track", t_dagger=2.0, out=tmp_path_factory.mktemp("straight") / "b", state=state,
+            progress=False, knobs=KNOBS)
+    return RunDir.open(b.path)
+
+
+def _same_as(ra, rb):
+    """Frames and images of ra equal those of rb, bit for bit."""
     assert ra.n_frames == rb.n_frames == 5
     sa, sb = ra.observed_series(), rb.observed_series()
     assert sa.n_chunks == sb.n_chunks == 5 and ra.record["observed"]["n_images"] == sb.n_images == 33
@@ -109,6 +113,45 @@ def test_extend_appends_frames_and_images_exactly(case, state, tmp_path):
         assert ia.t == ib.t and np.array_equal(ia.id, ib.id) and np.array_equal(ia.x, ib.x)
     fa, fb = ra.frame(-1), rb.frame(-1)
     assert np.array_equal(fa.x, fb.x) and np.array_equal(fa.v, fb.v)
+
+
+def test_extend_appends_frames_and_images_exactly(case, state, straight, tmp_path):
+    """t-dagger 1, a stale chunk past the last frame (a kill between writing a chunk and its frame), extend to 2:
+    frames and images equal those of an uninterrupted t-dagger 2 run, bit for bit."""
+    from granseg.runner import extend, run
+    a = run(case, "reference", "track", t_dagger=1.0, out=tmp_path / "a", state=state, progress=False, knobs=KNOBS)
+    stale = a.observed_dir / "images_000003.npz"
+    stale.write_bytes((a.observed_dir / "images_000002.npz").read_bytes())
+    assert RunDir.open(a.path).observed_series().n_chunks == 3     # ignored: frame 3 is not there
+    extend(RunDir.open(a.path), 2.0, progress=False)
+    _same_as(RunDir.open(a.path), straight)
+
+
+def test_interrupted_run_keeps_both_series_consistent_and_extends_exactly(case, state, straight, tmp_path):
+    """Ctrl-C (SIGINT to this process) once frame 1 is on disk: the record says interrupted and how far the images
+    got, every frame has its chunk and no image lies past the last frame; extend then equals the straight run."""
+    import os
+    import signal
+    import threading
+    from granseg.runner import extend, run
+    out = tmp_path / "i"
+
+    def press_ctrl_c():
+        while not (out / "frames" / "frame_000001.npz").exists():
+            time.sleep(0.005)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=press_ctrl_c, daemon=True).start()
+    with pytest.raises(KeyboardInterrupt):
+        run(case, "reference", "track", t_dagger=2.0, out=out, state=state, progress=False, knobs=KNOBS)
+    r = RunDir.open(out)
+    assert r.record["status"] == "interrupted" and 2 <= r.n_frames < 5
+    series = r.observed_series()
+    assert series.n_chunks == r.n_frames == r.record["observed"]["n_chunks"]
+    assert series.t_last == r.record["observed"]["t_last"] <= r.frame(-1).t
+    assert series.n_images == r.record["observed"]["n_images"]
+    extend(r, 2.0, progress=False)
+    _same_as(RunDir.open(out), straight)
 
 
 def test_merged_times_share_a_stop():
