@@ -3,7 +3,7 @@ and of the observed series (the observation region at the camera rate, docs/trac
 spheres per image, and the kernel's extra stops (steps, CPU time) against a run without the series.
 
 Both runs go through `granseg.runner.run` (the adapter, as `granseg run CASE --scene track`) from one initial state
-(`make_initial_state`, seed 1: a cold start), VTK off, frames every output_dtdagger (default 0.5); A with the
+(`make_initial_state`, seed 1: a cold start), VTK off, frames every output_dtdagger (the default, 0.5: frames_bytes_per_tdagger assumes it); A with the
 observed series (the default), B with `observed_interval=0`, interleaved A B A B when --repeats 2. CPU time is this
 process's (time.process_time); the machine may be shared: compare A with B, not with other runs.
 
@@ -82,8 +82,11 @@ def main():
     summary = dict(
         case=args.case, n_spheres=len(state.x), t_dagger=td, initial_state_s=t_state, camera_F_hz=case.F,
         images_per_tdagger=case.F * case.time_scale,
-        observed_bytes_per_tdagger=sum(x["observed_bytes"] for x in a) / len(a) / td,
-        frames_bytes_per_tdagger=sum(x["frames_bytes"] for x in a) / len(a) / td,
+        # per t-dagger of a long run: per image (chunk overheads included) x images per t-dagger; per frame x
+        # frames per t-dagger (a short run's frame and image at t = 0 would count double)
+        observed_bytes_per_image=a[0]["observed_bytes"] / a[0]["n_images"],
+        observed_bytes_per_tdagger=a[0]["observed_bytes"] / a[0]["n_images"] * case.F * case.time_scale,
+        frames_bytes_per_tdagger=a[0]["frame_bytes_each"] / 0.5,
         full_frames_at_camera_rate_bytes_per_tdagger=a[0]["frame_bytes_each"] * case.F * case.time_scale,
         spheres_per_image_mean=a[0]["spheres_per_image_mean"],
         steps_ratio_observed_over_none=sum(x["steps"] for x in a) / sum(x["steps"] for x in b),

@@ -31,6 +31,15 @@ def _status(args):
         kind = "unreadable"
     print(f"{rd.path}: {status}{why}; engine {rec['engine']}, scene {kind}, "
           f"{rd.n_frames} frames, t-dagger {reached:.4g} of {rec.get('t_dagger')}")
+    try:
+        series = rd.observed_series()
+    except RunDirError:
+        series = None
+    if series is not None:   # the camera's images of the observation region (docs/track.md)
+        iv = (rec.get("observed") or {}).get("interval_s")
+        rate = f" every {iv * 1e3:.4g} ms" if iv else ""
+        print(f"observed series: {series.n_images} images{rate} up to t-dagger "
+              f"{(series.t_last or 0.0) / ts:.4g}, one chunk per frame ({series.n_chunks})")
     if rec.get("message"):
         print(f"message: {rec['message'].splitlines()[0]}")
     for k, s in enumerate(rec.get("segments") or []):
