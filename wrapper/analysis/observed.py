@@ -45,12 +45,14 @@ class ObservedFractions:
     drift: np.ndarray
     series: tuple
     notes: list
+    source: str = "frames"     # what was read: "frames" or "observed series" (then n_frames counts images)
 
     def table(self):
         """Lines (str) of a plain-text table."""
         out = [f"{self.run} ({self.engine}, {self.case}): observation region x {self.x_range[0] * 1e3:.4g}.."
                f"{self.x_range[1] * 1e3:.4g} mm, t-dagger {self.t_from_dagger:.4g}..{self.t_to_dagger:.4g} "
-               f"({self.n_frames} frames, {self.n_blocks} blocks)",
+               f"({self.n_frames} {'images' if self.source == 'observed series' else 'frames'}, "
+               f"{self.n_blocks} blocks)",
                "species  nu (box)          nu (free volume)   Fig 6 caption  (nu - caption)/se  drift/se"]
         for k, name in enumerate(("A", "B")):
             out.append(f"{name:7s}  {self.nu[k]:.4f} +- {self.se[k]:.4f}  {self.nu_free[k]:.4f} +- "
@@ -66,7 +68,7 @@ class ObservedFractions:
                 "caption": self.caption.tolist(), "z": self.z.tolist(), "rod_share": self.rod_share,
                 "x_range_m": list(self.x_range), "t_from_dagger": self.t_from_dagger,
                 "t_to_dagger": self.t_to_dagger, "n_frames": self.n_frames, "n_blocks": self.n_blocks,
-                "drift_z": self.drift.tolist(), "notes": list(self.notes)}
+                "drift_z": self.drift.tolist(), "notes": list(self.notes), "source": self.source}
 
 
 def rod_share(scene):
@@ -136,4 +138,5 @@ def observed_fractions(path, t_from_dagger=None, t_to_dagger=None, n_blocks=10, 
                              se=err, nu_free=est_f["nu"], se_free=se_f["nu"], caption=caption, z=z,
                              rod_share=share, x_range=(scene.x1, scene.x2), t_from_dagger=float(rows[0, 0] / ts),
                              t_to_dagger=float(rows[-1, 0] / ts), n_frames=len(rows), n_blocks=nb, drift=drift,
-                             series=(rows[:, 0] / ts, rows[:, 1] / box, rows[:, 2] / box), notes=notes)
+                             series=(rows[:, 0] / ts, rows[:, 1] / box, rows[:, 2] / box), notes=notes,
+                             source=source_name)
