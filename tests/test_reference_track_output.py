@@ -59,10 +59,11 @@ def test_camera_on_the_observed_series_equals_full_frames(case, pair):
     assert ca.meta["source"] == "observed series" and cb.meta["source"] == "frames"
     assert ca.meta["n_images"] == cb.meta["n_images"] == 17
     assert ca.meta["tracked"] == cb.meta["tracked"] > 200 and ca.meta["lost"] == cb.meta["lost"]
-    pd.testing.assert_frame_equal(ca.table, cb.table, rtol=1e-9, atol=1e-12)
+    # the same stops give the same trajectory: the statistics are equal exactly, not just within round-off
+    pd.testing.assert_frame_equal(ca.table, cb.table, check_exact=True)
     fa, fb = observed_fractions(a.path, t_from_dagger=0.0), observed_fractions(b.path, t_from_dagger=0.0)
     assert fa.n_frames == fb.n_frames == 17
-    assert np.allclose(fa.nu, fb.nu, rtol=1e-12) and np.allclose(fa.se, fb.se, rtol=1e-9)
+    assert np.array_equal(fa.nu, fb.nu) and np.array_equal(fa.se, fb.se)
     # A's own frames are too sparse for the camera, and say so
     with pytest.raises(RunDirError, match="observed_interval"):
         run_camera(a.path, t_from_dagger=0.0, source="frames")
