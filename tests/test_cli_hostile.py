@@ -373,6 +373,8 @@ MESSAGES = [
         _user_folder("mydata")),
     Bad("compare-run-and-missing", ["compare", "runs/r", "nosuch", "--out", "fig.png"], ("nosuch",),
         _reference_run("runs/r")),
+    Bad("camera-source-observed-on-a-window-run", ["camera", "runs/r", "--source", "observed"],
+        ("no observed series", "frames"), _reference_run("runs/r")),
     Bad("camera-without-frames-at-1/F", ["camera", "runs/r"], ("output_interval", "500 Hz"),
         _reference_run("runs/r")),
     Bad("development-on-a-window-run", ["development", "runs/r"], ("window", "track"), _reference_run("runs/r")),

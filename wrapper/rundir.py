@@ -476,7 +476,7 @@ class ObservedSeries:
     def times(self):
         """(M,) image times [s], strictly increasing (else RunDirError)."""
         if self._times is None:
-            parts = [self._load(p, ("t",))["t"] for p in self.paths]
+            self._chunk_times = parts = [self._load(p, ("t",))["t"] for p in self.paths]
             t = np.concatenate(parts) if parts else np.zeros(0)
             if np.any(np.diff(t) <= 0):
                 raise RunDirError(f"{self.run.observed_dir}: image times do not increase -- fix: rebuild the run "
@@ -498,7 +498,10 @@ class ObservedSeries:
         order, only those at `times` [s] (rounded to 1e-12 s) when given."""
         want = None if times is None else set(np.round(np.asarray(times, float), 12))
         radii = np.array([s.radius for s in self.run.case.species])
-        for p in self.paths:
+        self.times   # noqa: B018  (the chunks' times: chunks without a wanted image are not read)
+        for p, tc in zip(self.paths, self._chunk_times):
+            if want is not None and not any(round(float(t), 12) in want for t in tc):
+                continue
             z = self._load(p, OBSERVED_KEYS)
             st = z["start"]
             for k, t in enumerate(z["t"]):

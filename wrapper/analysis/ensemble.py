@@ -178,12 +178,13 @@ def ensemble_profiles(path, t_from_dagger=None, n_slices=20, slice_width=None, n
     return _finish(ens, res, notes)
 
 
-def ensemble_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None):
+def ensemble_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t_to_dagger=None, source="auto"):
     """The virtual camera (granseg.analysis.run.run_camera, same arguments) of every replica, combined with
     between-replica errors. The steadiness table is the first replica's (block errors)."""
     from .single import CameraAnalysis
     ens, paths, notes = _replicas_to_read(path)
-    results = [CameraAnalysis(p, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger).run_analysis() for p in paths]
+    results = [CameraAnalysis(p, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger, source).run_analysis()
+               for p in paths]
     res = combine_replicas(results)
     res.steadiness = results[0].steadiness
     return _finish(ens, res, notes)

@@ -51,7 +51,7 @@ def run_camera(path, t_from_dagger=None, n_strips=10, depth=None, n_blocks=10, t
     from ..ensemble import is_ensemble
     if is_ensemble(path):
         from .ensemble import ensemble_camera
-        return ensemble_camera(path, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger)
+        return ensemble_camera(path, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger, source)
     return CameraAnalysis(path, t_from_dagger, n_strips, depth, n_blocks, t_to_dagger, source).run_analysis()
 
 

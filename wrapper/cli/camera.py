@@ -11,6 +11,9 @@ def register(sub):
     p.add_argument("--strips", type=int, default=10, help="strips across the image (default 10, as the paper)")
     p.add_argument("--depth", type=float, default=None, metavar="MM",
                    help="visibility depth from the window [mm] (default r_AB)")
+    p.add_argument("--source", choices=("auto", "observed", "frames"), default="auto",
+                   help="what to read: the run's observed series (the observation region at the camera rate, reference "
+                        "track runs) when it has one, else its frames (auto, default); or force one")
     p.add_argument("--no-interior", action="store_true",
                    help="do not overlay the interior center-averaged profiles on the plots")
     p.set_defaults(func=_camera)
@@ -21,7 +24,7 @@ def _camera(args):
     from ..figures import plot_camera_fluctuations, plot_camera_phi
     depth = None if args.depth is None else args.depth * 1e-3
     res = run_camera(args.run_dir, t_from_dagger=args.t_from, n_strips=args.strips, depth=depth,
-                     n_blocks=args.blocks, t_to_dagger=args.t_to)
+                     n_blocks=args.blocks, t_to_dagger=args.t_to, source=args.source)
     out = analysis_out(args)
     csv, js = write_result(res, out, "camera")
     interior = None

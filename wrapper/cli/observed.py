@@ -13,6 +13,9 @@ def register(sub):
                    help="end of the averaging window in t-dagger (default: the last frame)")
     p.add_argument("--blocks", type=int, default=10, help="time blocks for the error bars (default 10)")
     p.add_argument("--json", action="store_true", help="print the result as JSON instead of a table")
+    p.add_argument("--source", choices=("auto", "observed", "frames"), default="auto",
+                   help="what to read: the run's observed series (the observation region at the camera rate, reference "
+                        "track runs) when it has one, else its frames (auto, default); or force one")
     p.set_defaults(func=_observed)
 
 
@@ -22,7 +25,8 @@ def _observed(args):
     from ..errors import GransegError
     if args.blocks < 2:
         raise GransegError(f"--blocks {args.blocks}: an error needs at least 2 blocks; fix: use --blocks 10")
-    res = observed_fractions(args.run_dir, t_from_dagger=args.t_from, t_to_dagger=args.t_to, n_blocks=args.blocks)
+    res = observed_fractions(args.run_dir, t_from_dagger=args.t_from, t_to_dagger=args.t_to, n_blocks=args.blocks,
+                             source=args.source)
     if args.json:
         print(json.dumps(res.to_dict(), indent=1))
     else:
