@@ -22,7 +22,7 @@ import numpy as np
 from dataclasses import dataclass, field
 
 from ..cases import WALL_KEYS
-from ..errors import EngineError, GransegError, InstabilityError
+from ..errors import EngineError, GransegError, InstabilityError, RunDirError
 from .base import Engine, EngineInput, ImpactOutcome, RunStats
 from .settings import Setting
 
@@ -220,15 +220,14 @@ def merged_times(frames, images, tol):
     taking the frame's time (one stop of the kernel). Returns (times, is_frame, is_image), sorted."""
     frames = np.asarray(frames, float)
     images = np.asarray(images, float)
-    if len(frames):
-        j = np.clip(np.searchsorted(frames, images), 1, len(frames)) if len(images) else np.zeros(0, int)
-        near = np.where(np.abs(frames[j - 1] - images) <= np.abs(frames[np.minimum(j, len(frames) - 1)] - images),
-                        j - 1, np.minimum(j, len(frames) - 1)) if len(images) else j
-        hit = np.abs(frames[near] - images) <= tol if len(images) else np.zeros(0, bool)
-    else:
-        near, hit = np.zeros(len(images), int), np.zeros(len(images), bool)
-    on_frame = np.zeros(len(frames), bool)
-    on_frame[near[hit]] = True
+    hit = np.zeros(len(images), bool)           # the images that fall on a frame
+    on_frame = np.zeros(len(frames), bool)      # the frames that are also images
+    if len(frames) and len(images):
+        j = np.searchsorted(frames, images)
+        for near in (np.clip(j - 1, 0, len(frames) - 1), np.clip(j, 0, len(frames) - 1)):   # both neighbours
+            close = np.abs(frames[near] - images) <= tol
+            on_frame[near[close]] = True
+            hit |= close
     times = np.concatenate([frames, images[~hit]])
     is_frame = np.concatenate([np.ones(len(frames), bool), np.zeros(int((~hit).sum()), bool)])
     is_image = np.concatenate([on_frame, np.ones(int((~hit).sum()), bool)])
@@ -583,7 +582,10 @@ class ReferenceEngine(Engine):
                 if imp_t:
                     write_impacts(run, imp_t, imp_tally, volume)
                 if plan is not None:   # how far the images got (the chunks on disk are the truth; see RunDir)
-                    series = run.observed_series()
+                    try:
+                        series = run.observed_series()
+                    except RunDirError:   # a damaged chunk: the readers name it; do not hide what stopped the run
+                        series = None
                     run.update(observed={**plan, "n_images": 0 if series is None else series.n_images,
                                          "t_last": None if series is None else series.t_last,
                                          "n_chunks": 0 if series is None else series.n_chunks})
