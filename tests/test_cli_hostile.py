@@ -265,6 +265,12 @@ SETTINGS = [
     Bad("side-walls-maybe", _RUN + ["--set", "side_walls=maybe"], ("side_walls", "true/false", "yes/no")),
     Bad("track-side-walls-false", ["run", "test-II", "--engine", "reference", "--scene", "track", "--set",
                                    "side_walls=false"], ("side_walls", "--scene track")),
+    # the observed series (the camera's images of the track's observation region): the track's only; the track's
+    # default engine is the reference DEM (its setting is checked)
+    Bad("observed-series-on-the-window", _RUN + ["--set", "observed_interval=0.002"],
+        ("observed_interval", "--scene track")),
+    Bad("track-default-engine-reference", ["run", "test-II", "--scene", "track", "--set", "observed_margin=-1"],
+        ("'reference'", "observed_margin")),
     Bad("liggghts-vtk-maybe", _LIG + ["--set", "vtk=maybe"], ("vtk", "true/false")),
     Bad("yade-rod-calibration-2", _YADE + ["--set", "rod_calibration=2"], ("rod_calibration", "true/false")),
     Bad("yade-rod-shape-unknown", _YADE + ["--set", "rod_shape=round"], ("rod_shape", "cylinder", "facets")),
@@ -367,6 +373,8 @@ MESSAGES = [
         _user_folder("mydata")),
     Bad("compare-run-and-missing", ["compare", "runs/r", "nosuch", "--out", "fig.png"], ("nosuch",),
         _reference_run("runs/r")),
+    Bad("camera-source-observed-on-a-window-run", ["camera", "runs/r", "--source", "observed"],
+        ("no observed series", "frames"), _reference_run("runs/r")),
     Bad("camera-without-frames-at-1/F", ["camera", "runs/r"], ("output_interval", "500 Hz"),
         _reference_run("runs/r")),
     Bad("development-on-a-window-run", ["development", "runs/r"], ("window", "track"), _reference_run("runs/r")),

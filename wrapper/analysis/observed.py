@@ -45,12 +45,14 @@ class ObservedFractions:
     drift: np.ndarray
     series: tuple
     notes: list
+    source: str = "frames"     # what was read: "frames" or "observed series" (then n_frames counts images)
 
     def table(self):
         """Lines (str) of a plain-text table."""
         out = [f"{self.run} ({self.engine}, {self.case}): observation region x {self.x_range[0] * 1e3:.4g}.."
                f"{self.x_range[1] * 1e3:.4g} mm, t-dagger {self.t_from_dagger:.4g}..{self.t_to_dagger:.4g} "
-               f"({self.n_frames} frames, {self.n_blocks} blocks)",
+               f"({self.n_frames} {'images' if self.source == 'observed series' else 'frames'}, "
+               f"{self.n_blocks} blocks)",
                "species  nu (box)          nu (free volume)   Fig 6 caption  (nu - caption)/se  drift/se"]
         for k, name in enumerate(("A", "B")):
             out.append(f"{name:7s}  {self.nu[k]:.4f} +- {self.se[k]:.4f}  {self.nu_free[k]:.4f} +- "
@@ -66,7 +68,7 @@ class ObservedFractions:
                 "caption": self.caption.tolist(), "z": self.z.tolist(), "rod_share": self.rod_share,
                 "x_range_m": list(self.x_range), "t_from_dagger": self.t_from_dagger,
                 "t_to_dagger": self.t_to_dagger, "n_frames": self.n_frames, "n_blocks": self.n_blocks,
-                "drift_z": self.drift.tolist(), "notes": list(self.notes)}
+                "drift_z": self.drift.tolist(), "notes": list(self.notes), "source": self.source}
 
 
 def rod_share(scene):
@@ -75,11 +77,13 @@ def rod_share(scene):
     return per_len / scene.Y
 
 
-def observed_fractions(path, t_from_dagger=None, t_to_dagger=None, n_blocks=10):
+def observed_fractions(path, t_from_dagger=None, t_to_dagger=None, n_blocks=10, source="auto"):
     """ObservedFractions of the track run at `path` over t-dagger t_from..t_to (default: its second half, as the
-    profiles). RunDirError for a run that is not a track run or has too few frames."""
+    profiles), from its observed series (the region at the camera rate) when it has one, else its frames (source:
+    "auto", "observed" or "frames"; the notes say which). RunDirError for a run that is not a track run or has
+    too few frames."""
     from ..geometry.seed import open_track_run
-    from .single import averaging_times
+    from .single import _frames_at, averaging_times, pick_source
     run = open_track_run(path, option="track run")
     scene, case = run.scene, run.case
     if run.n_frames < 2:
@@ -88,14 +92,15 @@ def observed_fractions(path, t_from_dagger=None, t_to_dagger=None, n_blocks=10):
     notes = []
     if run.status != "complete":
         notes.append(f"run status '{run.status}': averaged over the frames written so far")
-    times, _ = averaging_times(run, t_from_dagger, min_frames=2, t_to_dagger=t_to_dagger)
-    want = set(np.round(times, 12))
+    series, source_name = pick_source(run, source)
+    times, _ = averaging_times(run, t_from_dagger, min_frames=2, t_to_dagger=t_to_dagger,
+                               times=None if series is None else series.times)
+    notes.append(f"read the {source_name}" + ("" if series is None else
+                                              f" ({len(times)} images in the span)"))
     vol = np.array([s.volume for s in case.species])
     box = (scene.x2 - scene.x1) * scene.Y * scene.Z
     rows = []
-    for fr in run.iter_frames(t_min=float(times.min()) - 1e-12):
-        if round(fr.t, 12) not in want:
-            continue
+    for fr in (_frames_at(run, times) if series is None else series.images(times)):
         _, m = scene.to_observation(fr.x)
         yw = scene.to_window_y(fr.x[:, 1])
         m &= (yw > 0) & (yw < scene.Y)
@@ -133,4 +138,5 @@ def observed_fractions(path, t_from_dagger=None, t_to_dagger=None, n_blocks=10):
                              se=err, nu_free=est_f["nu"], se_free=se_f["nu"], caption=caption, z=z,
                              rod_share=share, x_range=(scene.x1, scene.x2), t_from_dagger=float(rows[0, 0] / ts),
                              t_to_dagger=float(rows[-1, 0] / ts), n_frames=len(rows), n_blocks=nb, drift=drift,
-                             series=(rows[:, 0] / ts, rows[:, 1] / box, rows[:, 2] / box), notes=notes)
+                             series=(rows[:, 0] / ts, rows[:, 1] / box, rows[:, 2] / box), notes=notes,
+                             source=source_name)
