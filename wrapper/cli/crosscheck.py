@@ -1,4 +1,4 @@
-"""`granseg crosscheck CASE --engines reference,liggghts[,yade] [--duration TDAGGER]`."""
+"""`granseg crosscheck CASE --engines reference,liggghts[,yade] [--duration TDAGGER] [--scene window|track]`."""
 from __future__ import annotations
 
 import math
@@ -10,15 +10,24 @@ from ._common import add_case_argument, add_execution_arguments, execution_from,
 
 
 def register(sub):
-    p = sub.add_parser("crosscheck", help="run the periodic window in several engines from one initial state and "
-                                          "compare their profiles in units of the combined standard error")
+    p = sub.add_parser("crosscheck", help="run the periodic window (or the whole track) in several engines from "
+                                          "one initial state and compare their profiles in units of the combined "
+                                          "standard error")
     add_case_argument(p)
+    p.add_argument("--scene", default="window", metavar="{window,track}",
+                   help="window (default): the periodic window's profiles; track: the whole race track, comparing "
+                        "the development curve along the loop, the observation region's profiles (x1..x2) and "
+                        "the cost per sphere per t-dagger")
     p.add_argument("--engines", default="reference,liggghts",
                    help="comma-separated engines; the first is the reference of the comparison")
-    p.add_argument("--duration", type=str, default=30.0, help="simulated t-dagger for every engine (default 30)")
+    p.add_argument("--duration", type=str, default=None,
+                   help="simulated t-dagger for every engine (default 30 for the window, 1 for the track: a LIGGGHTS "
+                        "track run of Test II costs minutes per t-dagger)")
     p.add_argument("--from", dest="t_from", type=float, default=None, metavar="TDAGGER",
                    help="start of the averaging window (default: second half of the runs)")
     p.add_argument("--slices", type=int, default=12, help="slices across the gap (default 12)")
+    p.add_argument("--bin-width", type=str, default="0.02", metavar="M",
+                   help="track only: bin length along the loop of the development curve [m] (default 0.02)")
     p.add_argument("--seed", type=str, default=12345)
     p.add_argument("--set", action="append", metavar="ENGINE.KEY=VALUE",
                    help="engine setting, e.g. liggghts.dt_factor=0.02 (repeatable)")
@@ -35,7 +44,11 @@ def _crosscheck(args):
     from ..crosscheck import crosscheck
     from ..engines.settings import check_duration, check_seed
     # parsed here, not by argparse, so a bad value is one line naming the option and the fix
-    args.duration = check_duration(args.duration)
+    if args.scene not in ("window", "track"):
+        raise GransegError(f"--scene = {args.scene!r} is not a cross-check scene; fix: use --scene window or "
+                           "--scene track")
+    track = args.scene == "track"
+    args.duration = check_duration(args.duration if args.duration is not None else (1.0 if track else 30.0))
     args.seed = check_seed(args.seed)
     if args.t_from is not None and not (math.isfinite(args.t_from) and 0 <= args.t_from < args.duration):
         raise GransegError(f"--from = {args.t_from!r} must be a t-dagger in [0, --duration = {args.duration:g}); "
@@ -48,6 +61,16 @@ def _crosscheck(args):
         replicas = 0
     if replicas < 1 or str(args.replicas).strip() != str(replicas):
         raise GransegError(f"--replicas = {args.replicas!r} must be a whole number >= 1; fix: use e.g. --replicas 4")
+    try:
+        bin_width = float(args.bin_width)
+    except ValueError:
+        bin_width = float("nan")
+    if not (math.isfinite(bin_width) and bin_width > 0):
+        raise GransegError(f"--bin-width = {args.bin_width!r} must be a length > 0 in metres; fix: use e.g. "
+                           "--bin-width 0.02")
+    if track and replicas != 1:
+        raise GransegError(f"--replicas {replicas} is for the window; the track cross-check runs one run per "
+                           "engine (block errors); fix: leave --replicas out with --scene track")
     execution = execution_from(args)
     engines = [e.strip() for e in args.engines.split(",") if e.strip()]
     knobs = parse_engine_knobs(args.set)
@@ -57,6 +80,8 @@ def _crosscheck(args):
             raise GransegError(f"--set {eng}.{key}={kv[key]}: engine '{eng}' is not in --engines "
                                f"{','.join(engines)}; fix: use one of {', '.join(f'{e}.{key}' for e in engines)}")
     case = load_case(args.case)
+    if track:
+        return _track(args, case, engines, knobs, bin_width)
     res = crosscheck(case, engines, args.duration, args.out or f"runs/crosscheck-{case.name}", knobs=knobs,
                      seed=args.seed, t_from_dagger=args.t_from, n_slices=args.slices, reuse=not args.no_reuse,
                      replicas=replicas, execution=execution)
@@ -70,6 +95,23 @@ def _crosscheck(args):
         print(f"wrote {res.figure}" + (f" and {res.figure.parent / 'crosscheck_summary.csv'}" if len(res.summary)
                                        else ""))
     if res.failures:   # the engines that finished were compared; exit 1: partly failed
+        print(f"granseg: crosscheck partly failed: {', '.join(res.failures)} failed (see above)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _track(args, case, engines, knobs, bin_width):
+    from ..crosscheck import crosscheck_track
+    res = crosscheck_track(case, engines, args.duration, args.out or f"runs/crosscheck-track-{case.name}",
+                           knobs=knobs, seed=args.seed, t_from_dagger=args.t_from, n_slices=args.slices,
+                           bin_width=bin_width, reuse=not args.no_reuse)
+    for e, rd in res.runs.items():
+        print(f"{e:10s} {rd.path}  wall {rd.record.get('stats', {}).get('wall_time_s', float('nan')):8.1f} s")
+    for line in res.verdict:
+        print(line)
+    for fig in res.figures:
+        print(f"wrote {fig}")
+    if res.failures:
         print(f"granseg: crosscheck partly failed: {', '.join(res.failures)} failed (see above)", file=sys.stderr)
         return 1
     return 0
