@@ -31,7 +31,8 @@ def register(sub):
     p.add_argument("--seed", type=str, default=12345)
     p.add_argument("--set", action="append", metavar="ENGINE.KEY=VALUE",
                    help="engine setting, e.g. liggghts.dt_factor=0.02 (repeatable)")
-    p.add_argument("--out", default=None, help="output folder (default runs/crosscheck-CASE)")
+    p.add_argument("--out", default=None, help="output folder (default runs/crosscheck-CASE, with --scene track "
+                                              "runs/crosscheck-track-CASE)")
     p.add_argument("--no-reuse", action="store_true", help="rerun even if identical finished runs exist")
     p.add_argument("--replicas", type=str, default="1", metavar="N",
                    help="independent replicas per engine (the same N seeds in every engine; default 1): the "
