@@ -10,8 +10,13 @@ and the cost, not the developed flow of t-dagger 250. CPU time: this process plu
 run call (LIGGGHTS: mpirun and its ranks), frames included, packing excluded; the reference DEM's numba kernels are
 loaded by a tiny warm-up run first (not counted).
 
-    .venv/bin/python benchmarks/bench_track_engines.py                      # Test II, t-dagger 1, LIGGGHTS --np 2
-    .venv/bin/python benchmarks/bench_track_engines.py --case test-I --tdagger 0.5
+    .venv/bin/python benchmarks/bench_track_engines.py                  # Test II, t-dagger 0.3, LIGGGHTS serial
+    .venv/bin/python benchmarks/bench_track_engines.py --case test-I --tdagger 0.2
+
+LIGGGHTS serial by default: on a loaded machine two MPI ranks spin while waiting for each other, so their CPU time
+overstates the work (measured: one pitch of Test II on 2 ranks at load ~11 took 803 s wall and ~240 CPU-s, 5x the
+serial CPU per step of docs/track.md). A LIGGGHTS track run ends on a whole pitch (Test II: 0.1103 t-dagger), so it
+runs a little past the duration; the comparison uses the frames both runs have.
 Writes benchmarks/results/track_engines[_<case>].json and the runs under --work.
 """
 import argparse
@@ -28,11 +33,11 @@ RESULTS = Path(__file__).resolve().parent / "results"
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--case", default="test-II")
-    ap.add_argument("--tdagger", type=float, default=1.0, help="span of both runs in t-dagger (default 1)")
-    ap.add_argument("--frame-dtdagger", type=float, default=0.1, help="frame interval in t-dagger (default 0.1)")
-    ap.add_argument("--np", type=int, default=2, help="LIGGGHTS ranks (default 2)")
+    ap.add_argument("--tdagger", type=float, default=0.3, help="span of both runs in t-dagger (default 0.3)")
+    ap.add_argument("--frame-dtdagger", type=float, default=0.02, help="frame interval in t-dagger (default 0.02)")
+    ap.add_argument("--np", type=int, default=1, help="LIGGGHTS ranks (default 1)")
     ap.add_argument("--seed", type=int, default=12345)
-    ap.add_argument("--blocks", type=int, default=5, help="error blocks over the averaging window (default 5)")
+    ap.add_argument("--blocks", type=int, default=4, help="error blocks over the averaging window (default 4)")
     ap.add_argument("--slices", type=int, default=8, help="slices across the gap (default 8)")
     ap.add_argument("--bin-width", type=float, default=0.02, help="development bins along the loop [m] (0.02)")
     ap.add_argument("--work", default="/tmp/granseg_bench_track_engines")
