@@ -451,10 +451,11 @@ def _plot_development_overlay(devs, initial, path):
     fig, ax = plt.subplots(figsize=(10, 4.5))
     for i, (e, res) in enumerate(devs.items()):
         t = res.table
-        ax.errorbar(t.s, t.nu, yerr=np.nan_to_num(t.nu_se), fmt="o" if i == 0 else "s", ms=3, lw=1,
-                    capsize=1.5, label=f"{e}: total")
-        ax.errorbar(t.s, t.nu_B, yerr=np.nan_to_num(t.nu_B_se), fmt="^" if i == 0 else "v", ms=3, lw=1,
-                    capsize=1.5, label=f"{e}: B")
+        style = dict(ms=7, mfc="none", lw=1) if i == 0 else dict(ms=3, lw=1)   # the reference open, around
+        ax.errorbar(t.s, t.nu, yerr=np.nan_to_num(t.nu_se), fmt="o" if i == 0 else "s", capsize=1.5,
+                    label=f"{e}: total", **style)
+        ax.errorbar(t.s, t.nu_B, yerr=np.nan_to_num(t.nu_B_se), fmt="^" if i == 0 else "v", capsize=1.5,
+                    label=f"{e}: B", **style)
     if initial is not None:
         ax.plot(initial.s, initial.nu, "k:", lw=0.8, label="initial state: total")
     t = next(iter(devs.values())).table
