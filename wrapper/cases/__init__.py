@@ -136,6 +136,11 @@ def load_case(name_or_path, overrides=None):
                             f"give a built-in name {[n for n, _ in list_cases()]} or an existing TOML file")
         user = _read_toml(p)
         base = user.pop("base", None)
+        gtab = user.get("gravity")
+        if isinstance(gtab, dict) and isinstance(gtab.get("file"), str) and gtab["file"].strip():
+            # a gravity table file is relative to the case file
+            gtab["file"] = str((p.parent / gtab["file"]).resolve()) if not Path(gtab["file"]).is_absolute() \
+                else gtab["file"]
         if base is None:
             missing = _missing_tables(user)
             if missing:   # report what is absent, not the first number the validator happens to look for

@@ -107,6 +107,14 @@ class Case:
     materials: dict     # name -> dict(kind, density?, source)
     pairs: dict         # "a-b" (sorted names) -> Impact
     sources: dict = field(default_factory=dict)
+    gravity_spec: dict = field(default_factory=dict)   # the canonical [gravity] table ({}: none)
+
+    @property
+    def gravity(self):
+        """The case's gravity history (granseg.cases.gravity.GravityHistory, scene axes, m/s^2) or None (zero
+        gravity, the default)."""
+        from .gravity import from_case_dict
+        return from_case_dict(self.gravity_spec)
 
     # ---- derived numbers (paper notation) ----
     @property
@@ -206,6 +214,8 @@ class Case:
             "materials": {k: dict(v) for k, v in self.materials.items()},
             "pairs": {k: asdict(v) for k, v in self.pairs.items()},
             "sources": dict(self.sources),
+            # only when set, so that the digests of cases without gravity stay as they were
+            **({"gravity": dict(self.gravity_spec)} if self.gravity_spec else {}),
         }
 
     @classmethod
@@ -255,7 +265,7 @@ def _check_keys(d, allowed, where):
 
 def _build(d):
     _check_keys(d, {"name", "description", "experiment", "species", "cell", "walls", "materials", "pairs",
-                    "sources"}, "")
+                    "sources", "gravity"}, "")
     # materials
     materials = {}
     for name, m in d.get("materials", {}).items():
@@ -349,6 +359,12 @@ def _build(d):
             raise CaseError(f"species.A.{label} + species.B.{label}",
                             f"total solid fraction {tot:.3f} is above random close packing ({RANDOM_CLOSE_PACKING})",
                             "lower the volume fractions")
+    gravity_spec = {}
+    if "gravity" in d:
+        from .gravity import check_case_dict
+        gravity_spec = check_case_dict(d["gravity"])
+        if gravity_spec["model"] == "none":
+            gravity_spec = {}
     name = str(d.get("name", "case"))
     # the name becomes part of default output paths (runs/NAME-ENGINE-SCENE): it must not escape them
     if not name.strip() or name.startswith(".") or any(c in name for c in "/\\\0:") or len(name) > 100:
@@ -357,7 +373,7 @@ def _build(d):
                         "give a name like \"test-II-dense\"")
     case = Case(name=name, description=str(d.get("description", "")), U=U, F=F,
                 t_dagger=t_dagger, t0=t0, species=tuple(species), cell=cell, walls=walls,
-                materials=materials, pairs=pairs, sources=dict(d.get("sources", {})))
+                materials=materials, pairs=pairs, sources=dict(d.get("sources", {})), gravity_spec=gravity_spec)
     # every pair an engine needs must exist
     bodies = ["A", "B", *WALL_KEYS]
     for i, a in enumerate(("A", "B")):
