@@ -259,6 +259,54 @@ def _wall_hit(i, v, disp, y0, ux_ref, tau, emax, vmax, hit, hits, nhit):
     return emax, vmax, nhit
 
 
+@njit(cache=True, error_model="numpy")
+def _gravity_at(tab, s):
+    """g [m/s^2] at time s [s] of the table tab (M, 4) of rows (t, gx, gy, gz): piecewise linear between knots,
+    constant outside (binary search)."""
+    M = tab.shape[0]
+    if M == 1 or s <= tab[0, 0]:
+        return tab[0, 1], tab[0, 2], tab[0, 3]
+    if s >= tab[M - 1, 0]:
+        return tab[M - 1, 1], tab[M - 1, 2], tab[M - 1, 3]
+    lo = 0
+    hi = M - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if tab[mid, 0] <= s:
+            lo = mid
+        else:
+            hi = mid
+    f = (s - tab[lo, 0]) / (tab[hi, 0] - tab[lo, 0])
+    return (tab[lo, 1] + f * (tab[hi, 1] - tab[lo, 1]), tab[lo, 2] + f * (tab[hi, 2] - tab[lo, 2]),
+            tab[lo, 3] + f * (tab[hi, 3] - tab[lo, 3]))
+
+
+@njit(cache=True, error_model="numpy")
+def _gravity_step(tab, t, dt):
+    """One step's gravity: dt [s] capped at the next knot after t (one linear piece per step), and g at t + dt/3
+    (for the position) and at t + dt/2 (for the velocity). With g linear over the step these give the exact double
+    and single time integrals: x += v dt + g(t + dt/3) dt^2/2, v += g(t + dt/2) dt. Returns (dt, 6 components)."""
+    M = tab.shape[0]
+    if M > 1 and t < tab[M - 1, 0]:
+        lo = 0
+        hi = M - 1
+        if t < tab[0, 0]:
+            hi = 0
+        else:
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if tab[mid, 0] <= t:
+                    lo = mid
+                else:
+                    hi = mid
+        # a knot within 1e-6 dt ahead counts as passed (t lands a round-off short of the knot after a capped step)
+        if tab[hi, 0] - t > 1e-6 * dt and t + dt > tab[hi, 0]:
+            dt = tab[hi, 0] - t
+    px, py, pz = _gravity_at(tab, t + dt / 3.0)
+    gx, gy, gz = _gravity_at(tab, t + 0.5 * dt)
+    return dt, px, py, pz, gx, gy, gz
+
+
 @njit(cache=True, nogil=True, error_model="numpy")   # nogil: the adapter's VTK writer thread runs meanwhile
 def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
             x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, tol, r_small, skin, disp, y0, pairs, npairs, vmax,
@@ -290,11 +338,12 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     hi1 = lo[1] + L[1]
     hi2 = lo[2] + L[2]
     Uabs = abs(U)
-    gx = gravity[0]
-    gy = gravity[1]
-    gz = gravity[2]
+    # gravity (M, 4): rows (t [s], gx, gy, gz [m/s^2]) evaluated per step (_gravity_step); the bounds use its
+    # largest |g| (a piecewise-linear g peaks at a knot)
     lim2 = speed_limit * speed_limit
-    gnorm = math.sqrt(gx * gx + gy * gy + gz * gz)
+    gnorm = 0.0
+    for q in range(gravity.shape[0]):
+        gnorm = max(gnorm, math.sqrt(gravity[q, 1] ** 2 + gravity[q, 2] ** 2 + gravity[q, 3] ** 2))
     steps = 0
     th_on = thermal[TH_ON] != 0.0
     walls_on = is_window or th_on   # the wall term of approach_bound: the thermal box passes Z = inf, rod_r = 0
@@ -379,6 +428,7 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
                 dt = tol * r_small / gmax
             while 2.0 * ((vmax + Uabs) * dt + gnorm * dt * dt) + shear * dt * span > 0.5 * skin:
                 dt *= 0.5
+        dt, gpx, gpy, gpz, gx, gy, gz = _gravity_step(gravity, t, dt)
         tau += dt
         off = (Ule * (t + dt)) % L[0] if le is not None else 0.0   # image shift at the end of this step [m]
         # ballistic flight; track the largest speed (for the next dt) and displacement (for the list)
@@ -389,12 +439,12 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             for i in range(N):
                 add_flight(tally, 1.0, mass[i], v[i, 0], v[i, 1], v[i, 2], x[i, 1] + v[i, 1] * dt, dt, gam)
         for i in range(N):
-            x[i, 0] += v[i, 0] * dt + gx * hdt2
-            x[i, 1] += v[i, 1] * dt + gy * hdt2
-            x[i, 2] += v[i, 2] * dt + gz * hdt2
-            disp[i, 0] += v[i, 0] * dt + gx * hdt2
-            disp[i, 1] += v[i, 1] * dt + gy * hdt2
-            disp[i, 2] += v[i, 2] * dt + gz * hdt2
+            x[i, 0] += v[i, 0] * dt + gpx * hdt2
+            x[i, 1] += v[i, 1] * dt + gpy * hdt2
+            x[i, 2] += v[i, 2] * dt + gpz * hdt2
+            disp[i, 0] += v[i, 0] * dt + gpx * hdt2
+            disp[i, 1] += v[i, 1] * dt + gpy * hdt2
+            disp[i, 2] += v[i, 2] * dt + gpz * hdt2
             v[i, 0] += gx * dt
             v[i, 1] += gy * dt
             v[i, 2] += gz * dt
@@ -817,6 +867,26 @@ def _check_table(name, tab, shape):
     return tab
 
 
+def gravity_table(gravity):
+    """The kernel's gravity table (M, 4) float64 of rows (t [s], gx, gy, gz [m/s^2]) from a constant (3,), a table
+    (M, 4) (times strictly increasing; piecewise linear, constant outside) or an object with .times (M,) and .g
+    (M, 3) (granseg.cases.gravity.GravityHistory)."""
+    if hasattr(gravity, "times") and hasattr(gravity, "g"):
+        tab = np.column_stack([np.asarray(gravity.times, float), np.asarray(gravity.g, float).reshape(-1, 3)])
+    else:
+        a = np.asarray(gravity, dtype=np.float64)
+        if a.shape == (3,):
+            tab = np.concatenate([[0.0], a])[None, :]
+        elif a.ndim == 2 and a.shape[1] == 4 and len(a) > 0:
+            tab = a
+        else:
+            raise ValueError(f"gravity has shape {a.shape}: give (3,) [m/s^2] or a table (M, 4) of rows t, gx, gy, gz")
+    tab = np.ascontiguousarray(tab, dtype=np.float64)
+    if not np.all(np.isfinite(tab)) or np.any(np.diff(tab[:, 0]) <= 0):
+        raise ValueError("gravity table: finite values and strictly increasing times are required")
+    return tab
+
+
 def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_impact=None, t_end=0.0,
              output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=OVERLAP_TOLERANCE, skin=1.0,
              gravity=(0.0, 0.0, 0.0), overlap_fail_factor=4.0, collapse_rate=0.3, speed_limit=None,
@@ -827,7 +897,9 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     x, v, omega (N, 3) [m, m/s, rad/s] (copied, not modified); radius, mass (N,) [m, kg]; species (N,) int in
     [0, S). geometry: Window or Box. pair_impact (S, S, 3), wall_impact (S, 4, 3) (window only) of
     (e, mu_f, beta_0). overlap_tolerance: largest overlap per step as a fraction of the smallest radius (sets dt).
-    skin: Verlet skin as a fraction of the smallest radius. gravity (3,) [m/s^2], residual, off by default.
+    skin: Verlet skin as a fraction of the smallest radius. gravity [m/s^2], off by default: a constant (3,), or a
+    history (gravity_table: rows t [s], gx, gy, gz, piecewise linear; each step stays within one piece and is
+    integrated exactly, x += v dt + g(t + dt/3) dt^2/2, v += g(t + dt/2) dt).
     overlap_fail_factor: fail when an overlap exceeds this multiple of the tolerance (healthy runs peak at 1-2x
     over t-dagger 250), capped at overlap_limit (default 0.1 of the smaller radius: beyond it the hard-sphere
     model no longer holds).
@@ -945,13 +1017,13 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
         if np.any(bad):
             raise ValueError(f"initial positions: sphere {int(np.flatnonzero(bad)[0])} is not inside the track's "
                              "channel (Rc + r < rho < Rc + Y - r, |z| + r <= Z/2)")
-    gravity = np.ascontiguousarray(gravity, dtype=np.float64).reshape(3)
+    gravity = gravity_table(gravity)
     speeds = np.sqrt(np.sum(v * v, axis=1))
     if speed_limit is None:
         vrms = float(np.sqrt(np.mean(speeds ** 2)))
         if thermal[TH_ON]:   # the walls emit at their temperature: the speed scale of the lighter species
             vrms = max(vrms, math.sqrt(3.0 * max(geometry.T_lo, geometry.T_hi) / float(mass.min())))
-        speed_limit = 20.0 * max(abs(U), vrms, 1e-12) + 5.0 * float(np.linalg.norm(gravity)) * max(t_end - t0, 0)
+        speed_limit = 20.0 * max(abs(U), vrms, 1e-12) + 5.0 * float(np.max(np.linalg.norm(gravity[:, 1:], axis=1))) * max(t_end - t0, 0)
     if not 0 < overlap_limit:
         raise ValueError(f"overlap_limit must be > 0, got {overlap_limit}")
     overlap_fail = min(overlap_fail_factor * overlap_tolerance, overlap_limit)
@@ -980,7 +1052,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     tally = np.zeros(N_TALLY) if tally0 is None else np.array(tally0, dtype=np.float64, copy=True)
     if tally.shape != (N_TALLY,):
         raise ValueError(f"tally has shape {tally.shape}, expected ({N_TALLY},) (reference_dem.tally)")
-    check_energy = geometry.kind == "box" and not np.any(gravity) and not Ule   # shear feeds energy
+    check_energy = geometry.kind == "box" and not np.any(gravity[:, 1:]) and not Ule   # shear feeds energy
     e0 = kinetic_energy(v, w, mass, radius)
     outs = sorted(float(o) for o in output_times if t0 <= o <= t_end)
     t = float(t0)

@@ -387,3 +387,56 @@ def expressions(history, tvar):
                     terms.append(f"{amp[k, c]:.15g}*sin({2 * math.pi * f[k]:.15g}*{tvar}+{ph[k, c]:.15g})")
         out.append("+".join(terms).replace("+-", "-") if terms else "0")
     return out
+
+
+def liggghts_variables(history, dt, chunk=1500):
+    """The `variable` lines of the history for a LIGGGHTS deck with time step dt [s]: time from the step count
+    (t = step dt; LIGGGHTS' 'time' restarts at 0 after read_restart, the step number does not), each component's
+    formula split into pieces of at most `chunk` characters (an input line has a length limit) and summed as
+    v_gx, v_gy, v_gz. Returns a list of (name, formula)."""
+    tvar = f"(step*{dt:.15g})"
+    out = []
+    for c, name in enumerate(("gx", "gy", "gz")):
+        expr = expressions(history, tvar)[c]
+        terms = _split_terms(expr)
+        pieces, cur = [], ""
+        for term in terms:
+            if cur and len(cur) + len(term) > chunk:
+                pieces.append(cur)
+                cur = ""
+            cur += term
+        pieces.append(cur)
+        if len(pieces) == 1:
+            out.append((name, _strip_plus(pieces[0])))
+        else:
+            for j, p in enumerate(pieces):
+                out.append((f"{name}_{j}", _strip_plus(p)))
+            out.append((name, "+".join(f"v_{name}_{j}" for j in range(len(pieces)))))
+    return out
+
+
+def _split_terms(expr):
+    """Top-level '+'/'-' separated terms of a formula, each keeping its sign."""
+    terms, depth, start = [], 0, 0
+    for i, ch in enumerate(expr):
+        if ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth -= 1
+        elif ch in "+-" and depth == 0 and i > start and expr[i - 1] not in "e*(":
+            terms.append(expr[start:i])
+            start = i
+    terms.append(expr[start:])
+    return [t if t[0] in "+-" else "+" + t for t in terms if t]
+
+
+def _strip_plus(s):
+    return s[1:] if s.startswith("+") else s
+
+
+def liggghts_context(history, dt, group):
+    """Template context of templates/liggghts/_gravity.j2: the history (or None: no block) at time step dt [s],
+    acting on the atom group `group`."""
+    if history is None or history.is_zero:
+        return dict(gravity_vars=[], gravity_desc="", gravity_group=group)
+    return dict(gravity_vars=liggghts_variables(history, dt), gravity_desc=history.describe(), gravity_group=group)

@@ -201,6 +201,12 @@ def _processors(p):
     return " ".join(str(int(v)) for v in (p.split() if isinstance(p, str) else p))
 
 
+def _gravity_context(case, dt):
+    """The case's gravity history for the grains (templates/liggghts/_gravity.j2)."""
+    from ..cases.gravity import liggghts_context
+    return liggghts_context(case.gravity, dt, "grains")
+
+
 def render_track_deck(case, scene, state, params, knobs, out_dir):
     """Render the full-track LIGGGHTS deck and its inputs into `out_dir`; return the deck path.
 
@@ -358,7 +364,7 @@ def render_track_deck(case, scene, state, params, knobs, out_dir):
         start_cycle=start_cycle, n_grains=n_grains, n_chain_atoms=nc, spheres_per_rod=m, sphere_dz=dz, ridge=ridge,
         chain_id0=chain_id0, mid_sphere=m // 2, processors=_processors(knobs.get("processors")), data_file=rel(data_file),
         skin=k["skin"] * float(max(s.radius for s in case.species)), T_CHAIN=T_CHAIN, T_CAMERA=T_CAMERA,
-        T_FAR=T_FAR, T_BUMPS=T_BUMPS, Z=Z, residual_accel_mag=gmag,
+        T_FAR=T_FAR, T_BUMPS=T_BUMPS, Z=Z, residual_accel_mag=gmag, **_gravity_context(case, dt),
         residual_accel_dir=(g / gmag if gmag > 0 else g), static_meshes=static_meshes, wall_meshes=wall_meshes,
         chain_mesh=chain_mesh, sections=sections, section_ids=[s["id"] for s in sections],
         slot_lo=[int(v) for v in loop.slot_ranges()[:, 0]], slot_len=[int(v) for v in loop.slot_ranges()[:, 1]],

@@ -222,7 +222,9 @@ class ReferenceInput(EngineInput):
     with; n_spheres; pair_impact (2, 2, 3), wall_impact (2, 4, 3) of (e, mu_f, beta0) in `wall_order`; knobs: the
     resolved settings; time_scale: Y / U [s]; boundary: the reference_dem class of the boundaries ("Window", "Box")
     and geometry its keyword arguments (lengths [m], U [m/s]); U: speed of the moving boundary [m/s] (0: none);
-    t_start [s] and resume_frame (frame whose saved kernel state continues the run bit for bit) of an extension."""
+    t_start [s] and resume_frame (frame whose saved kernel state continues the run bit for bit) of an extension;
+    gravity: GravityHistory.to_record() of the run's g(t) in run time (the case's [gravity] or the constant
+    settings gravity_x/y/z), None without gravity."""
     input: str
     duration_s: float
     output_interval_s: float
@@ -238,6 +240,7 @@ class ReferenceInput(EngineInput):
     U: float = 0.0
     t_start: float = 0.0
     resume_frame: int | None = None
+    gravity: dict | None = None     # the gravity history's record (granseg.cases.gravity), None: zero gravity
 
     @classmethod
     def from_dict(cls, d):
@@ -251,6 +254,20 @@ class ReferenceInput(EngineInput):
     def input_file(self, run):
         """The arrays file (`granseg deck` names it)."""
         return run.local(self.input)
+
+
+def gravity_history(case, knobs):
+    """The run's gravity history: the case's [gravity], or the constant settings gravity_x/y/z, or None. Both at
+    once are refused (which one was meant is not ours to guess)."""
+    from ..cases.gravity import constant
+    g = (knobs["gravity_x"], knobs["gravity_y"], knobs["gravity_z"])
+    h = case.gravity
+    if h is not None and any(g):
+        raise GransegError(f"settings gravity_x/y/z = {g} and the case's [gravity] ({h.model}) both set gravity; "
+                           "fix: drop the --set gravity_* settings or the case's [gravity] table")
+    if h is None and any(g):
+        h = constant(g)
+    return h
 
 
 def _frame_interval(knobs, time_scale):
@@ -277,6 +294,7 @@ class ReferenceEngine(Engine):
         the kernel's measured rate (RATE_PARTICLE_STEPS at mean dt 28 us), dt scaled with tolerance x radius / U."""
         if hasattr(scene, "chain_x0"):   # prepare's rod-row checks, made before any output exists
             window_geometry(scene)
+        gravity_history(case, knobs)     # refuses conflicting gravity before any output exists
         if getattr(scene, "kind", None) == "track" and not knobs["side_walls"]:
             raise GransegError("setting side_walls = false: the track has its side walls (no periodic depth); "
                                "fix: leave side_walls at true for --scene track")
@@ -357,7 +375,8 @@ class ReferenceEngine(Engine):
         times = output_times(duration_s, interval)
         path = run.input_dir / "reference_input.npz"
         np.savez(path, output_times=times, **a)
-        return ReferenceInput(input=str(path), duration_s=duration_s, output_interval_s=interval,
+        gh = gravity_history(case, k)
+        return ReferenceInput(gravity=gh.to_record() if gh is not None else None, input=str(path), duration_s=duration_s, output_interval_s=interval,
                               n_frames=len(times), n_spheres=len(a["x"]), pair_impact=a["pair_impact"].tolist(),
                               wall_impact=a["wall_impact"].tolist(), wall_order=list(wall_order), knobs=dict(k),
                               time_scale=case.time_scale, boundary=boundary, geometry=geometry, U=U)
@@ -449,6 +468,12 @@ class ReferenceEngine(Engine):
                     f"L = {inp.geometry['straight']} m")
             log.write(f"reference DEM: {inp.n_spheres} spheres, {inp.boundary.lower()} {size}, "
                       f"duration {duration} s ({duration / ts:g} t-dagger), knobs {k}\n")
+            gravity = (0.0, 0.0, 0.0)
+            if inp.gravity is not None:
+                from ..cases.gravity import GravityHistory
+                gh = GravityHistory.from_record(inp.gravity)
+                gravity = gh.kernel_table()
+                log.write(f"gravity: {gh.describe()}\n")
             try:
                 res = simulate(a["x"], a["v"], a["omega"], radius, a["mass"], species, geom, a["pair_impact"],
                                a["wall_impact"], t_end=duration, output_times=a["output_times"],
@@ -457,7 +482,7 @@ class ReferenceEngine(Engine):
                                else None,
                                callback=on_output, progress=on_progress if bar is not None else None,
                                overlap_tolerance=k["overlap_tolerance"], skin=k["skin"],
-                               gravity=(k["gravity_x"], k["gravity_y"], k["gravity_z"]),
+                               gravity=gravity,
                                overlap_fail_factor=k["overlap_fail_factor"], collapse_rate=k["collapse_rate"],
                                overlap_limit=k["overlap_limit"],
                                speed_limit=k["speed_limit_U"] * abs(inp.U) if inp.U else None,
