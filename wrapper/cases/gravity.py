@@ -362,24 +362,23 @@ def from_case_dict(d):
 # ---------------------------------------------------------------- LIGGGHTS form
 def expressions(history, tvar):
     """The history as three LAMMPS/LIGGGHTS equal-style formulas of the time expression `tvar` (e.g.
-    '(step*1e-6)'): a sum of ramps 0.5 (x + |x|) through the knots (piecewise linear, constant outside; the
-    parabola's coarse base), plus the parabola's sinusoids (exact). Returns a list of 3 strings ('0' for a component
-    that is zero throughout). A term whose slope change is below 1e-14 m/s^3 is dropped."""
+    '(step*1e-6)'): g at the first knot plus, per linear piece k, its slope times clamp(t - t_k, 0, t_k+1 - t_k)
+    = 0.5 (|t - t_k| - |t - t_k+1| + t_k+1 - t_k) (piecewise linear, constant outside; the parabola's coarse base),
+    plus the parabola's sinusoids (exact). Returns a list of 3 strings ('0' for a component zero throughout)."""
     if history.waves is not None:
         bt, bg = history.base
     else:
         bt, bg = history.times, history.g
     out = []
     for c in range(3):
-        terms = [f"{bg[0, c]:.15g}"] if bg[0, c] != 0 else []
-        slope_prev = 0.0
-        for k in range(len(bt)):
-            slope = (bg[k + 1, c] - bg[k, c]) / (bt[k + 1] - bt[k]) if k + 1 < len(bt) else 0.0
-            ds = slope - slope_prev
-            slope_prev = slope
-            if abs(ds) > 1e-14:
-                x = f"({tvar}{-bt[k]:+.15g})"
-                terms.append(f"{ds:.15g}*0.5*({x}+abs({x}))")
+        terms = [f"{bg[0, c]:.17g}"] if bg[0, c] != 0 else []
+        for k in range(len(bt) - 1):
+            h = bt[k + 1] - bt[k]
+            slope = (bg[k + 1, c] - bg[k, c]) / h
+            if slope != 0:
+                # slope x clamp(t - t_k, 0, h): bounded terms, so late times do not cancel large ramps
+                terms.append(f"{slope:.17g}*0.5*(abs({tvar}{-bt[k]:+.17g})-abs({tvar}{-bt[k + 1]:+.17g})"
+                             f"+{h:.17g})")
         if history.waves is not None:
             amp, f, ph = history.waves
             for k in range(len(f)):
