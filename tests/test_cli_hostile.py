@@ -105,6 +105,13 @@ CASES = [
     Bad("typo-field", ["case", "show", "bad.toml"], ("radiuss",),
         _write("bad.toml", 'base = "test-II"\n[species.A]\nradiuss = 0.0016\n')),
     Bad("toml-syntax", ["case", "show", "bad.toml"], ("bad.toml",), _write("bad.toml", "base = \n")),
+    Bad("gravity-unknown-model", ["case", "show", "bad.toml"], ("gravity.model", "parabola"),
+        _write("bad.toml", 'base = "test-II"\n[gravity]\nmodel = "moon"\n')),
+    Bad("gravity-table-bad-row", ["case", "show", "bad.toml"], ("acc.csv", "line 2", "columns"),
+        lambda d: (_write("bad.toml", 'base = "test-II"\n[gravity]\nmodel = "table"\nfile = "acc.csv"\n')(d),
+                   _write("acc.csv", "0 0 0 0\n1 0 0\n")(d))),
+    Bad("gravity-and-constant-setting", ["run", "g.toml", "--duration", "0.05", "--set", "gravity_y=0.1"],
+        ("gravity_x/y/z", "[gravity]"), _write("g.toml", 'base = "test-II"\n[gravity]\nmodel = "parabola"\n')),
 ]
 
 # ---------------------------------------------------------------- paths and output folders

@@ -42,6 +42,8 @@ def _show(args):
     w = case.walls
     print(f"  walls        camera side (z=+Z/2) {w.camera_side}, far side (z=-Z/2) {w.far_side}, "
           f"bumps {w.bumps}, chain {w.chain}   [{case.sources.get('walls', '')}]")
+    gh = case.gravity
+    print(f"  gravity      {gh.describe() if gh is not None else 'none (zero gravity)'}")
     print("  impacts (Table 1)               e     mu_f  beta0  e_eff(eq 13)")
     from ..cases import BODY_KEYS, SPECIES_KEYS
     bodies = BODY_KEYS
