@@ -344,6 +344,10 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     gnorm = 0.0
     for q in range(gravity.shape[0]):
         gnorm = max(gnorm, math.sqrt(gravity[q, 1] ** 2 + gravity[q, 2] ** 2 + gravity[q, 3] ** 2))
+    g_varies = gravity.shape[0] > 1
+    gx = gpx = gravity[0, 1]     # a one-knot table is a constant: no per-step evaluation
+    gy = gpy = gravity[0, 2]
+    gz = gpz = gravity[0, 3]
     steps = 0
     th_on = thermal[TH_ON] != 0.0
     walls_on = is_window or th_on   # the wall term of approach_bound: the thermal box passes Z = inf, rod_r = 0
@@ -428,7 +432,8 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
                 dt = tol * r_small / gmax
             while 2.0 * ((vmax + Uabs) * dt + gnorm * dt * dt) + shear * dt * span > 0.5 * skin:
                 dt *= 0.5
-        dt, gpx, gpy, gpz, gx, gy, gz = _gravity_step(gravity, t, dt)
+        if g_varies:
+            dt, gpx, gpy, gpz, gx, gy, gz = _gravity_step(gravity, t, dt)
         tau += dt
         off = (Ule * (t + dt)) % L[0] if le is not None else 0.0   # image shift at the end of this step [m]
         # ballistic flight; track the largest speed (for the next dt) and displacement (for the list)

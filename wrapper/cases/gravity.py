@@ -286,9 +286,9 @@ def from_table(path, field="gravity.file"):
 
 
 # ---------------------------------------------------------------- the case file's [gravity] table
-_KEYS = {"none": {"model"}, "constant": {"model", "g"}, "table": {"model", "file"},
+_KEYS = {"none": {"model"}, "constant": {"model", "g"}, "table": {"model", "file", "start"},
          "parabola": {"model", "pull_mag", "pull_dir", "pull_duration", "jitter_pp", "band", "seed", "duration",
-                      "transition"}}
+                      "transition", "start"}}
 
 
 def check_case_dict(d, where="gravity"):
@@ -308,6 +308,12 @@ def check_case_dict(d, where="gravity"):
                         f"remove it or use one of {sorted(_KEYS[model])}")
     out = dict(d)
     out["model"] = model
+    if "start" in d:    # the history's time [s] at the run's t = 0 (e.g. the onset of reduced gravity)
+        st = d["start"]
+        if isinstance(st, bool) or not isinstance(st, (int, float)) or not (math.isfinite(st) and st >= 0):
+            raise CaseError(f"{where}.start", f"must be a time >= 0 in seconds, got {st!r}",
+                            "e.g. start = 21.0 (the run begins 21 s into the history)")
+        out["start"] = float(st)
     try:
         if model == "constant":
             g = d.get("g")
@@ -327,7 +333,7 @@ def check_case_dict(d, where="gravity"):
                 h = from_table(f, f"case field '{where}.file'")
                 out["times"], out["g"] = h.times.tolist(), h.g.tolist()
         elif model == "parabola":
-            kw = {k: v for k, v in d.items() if k != "model"}
+            kw = {k: v for k, v in d.items() if k not in ("model", "start")}
             for k in ("pull_dir", "band"):
                 if k in kw and not (isinstance(kw[k], (list, tuple))):
                     raise CaseError(f"{where}.{k}", f"must be a list, got {kw[k]!r}",
@@ -355,8 +361,10 @@ def from_case_dict(d):
     if m == "constant":
         return constant(d["g"])
     if m == "table":
-        return GravityHistory(d["times"], d["g"], "table", {"file": d.get("file", "")})
-    return parabola(**{k: v for k, v in d.items() if k != "model"})
+        h = GravityHistory(d["times"], d["g"], "table", {"file": d.get("file", "")})
+    else:
+        h = parabola(**{k: v for k, v in d.items() if k not in ("model", "start")})
+    return h.shifted(d["start"]) if d.get("start") else h
 
 
 # ---------------------------------------------------------------- LIGGGHTS form
