@@ -110,6 +110,10 @@ CASES = [
     Bad("gravity-table-bad-row", ["case", "show", "bad.toml"], ("acc.csv", "line 2", "columns"),
         lambda d: (_write("bad.toml", 'base = "test-II"\n[gravity]\nmodel = "table"\nfile = "acc.csv"\n')(d),
                    _write("acc.csv", "0 0 0 0\n1 0 0\n")(d))),
+    Bad("settle-replicas-zero", ["settle", "test-II", "--replicas", "0"], ("--replicas", ">= 1")),
+    Bad("settle-scene-track", ["settle", "test-II", "--scene", "track"], ("--scene", "window")),
+    Bad("settle-not-a-parabola", ["settle", "c.toml"], ("[gravity]", "parabola"),
+        _write("c.toml", 'base = "test-II"\n[gravity]\nmodel = "constant"\ng = [0, -0.1, 0]\n')),
     Bad("gravity-and-constant-setting", ["run", "g.toml", "--duration", "0.05", "--set", "gravity_y=0.1"],
         ("gravity_x/y/z", "[gravity]"), _write("g.toml", 'base = "test-II"\n[gravity]\nmodel = "parabola"\n')),
 ]

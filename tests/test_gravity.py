@@ -283,3 +283,42 @@ def test_reference_run_records_the_case_history_and_the_mean_velocity_follows_it
     f2 = rd2.frame(-1)
     dv2, _ = exact_integrals(hist.times, hist.g, f2.t)
     np.testing.assert_allclose(mean_v(f2) - mean_v(f0), dv2, rtol=0, atol=1e-12)
+
+
+def test_case_gravity_start_shifts_the_history():
+    c = load_case("test-II", {"gravity": {"model": "parabola", "seed": 2, "start": 21.0}})
+    full = load_case("test-II", {"gravity": {"model": "parabola", "seed": 2}}).gravity
+    tt = np.linspace(0, 15, 301)
+    assert np.allclose(c.gravity.at(tt), full.at(tt + 21.0), atol=1e-15) and c.gravity.shift == 21.0
+    with pytest.raises(CaseError, match="gravity.start"):
+        load_case("test-II", {"gravity": {"model": "parabola", "start": -1}})
+
+
+@pytest.mark.liggghts
+def test_short_settle_hands_the_pulled_bed_to_the_reference_dem(tmp_path):
+    """A short settle (pull-up 0.1 t-dagger in LIGGGHTS, chain at rest, 18 m/s^2 along -y; then 0.1 t-dagger in the
+    reference DEM, chain moving, reduced gravity from the onset): the pull moves the bed towards y = 0, the handover
+    keeps ids and removes the soft overlaps, the settle run records the shifted parabola."""
+    from granseg.settle import settle_runs
+    case = load_case("test-II")
+    res = settle_runs(case, tmp_path / "s", engine="reference", replicas=1, t_dagger=0.1, pull_tdagger=0.1,
+                      progress=False, knobs={"vtk": False, "output_dtdagger": 0.05},
+                      pull_knobs={"output_dtdagger": 0.05})
+    r = res[0]
+    pull, settle = r["pull_run"], r["settle_run"]
+    assert pull.status == "complete" and settle.status == "complete"
+    assert pull.record["knobs"]["window_chain"] == "static"
+    f0, f1 = pull.frame(0), pull.frame(-1)
+    dvy = np.mean(f1.v[:, 1] - f0.v[:, 1])
+    assert dvy < -0.5 * 18.0 * (f1.t - f0.t)          # the pull accelerates the bed along -y (walls take some)
+    s0 = settle.frame(0)
+    assert np.array_equal(s0.id, f1.id) and np.allclose(s0.v, f1.v)
+    rel = r["handover"]["relaxation"]
+    assert rel["largest_residual_overlap_m"] < 0.01 * case.species[0].radius
+    assert rel["largest_move_m"] < 0.1 * case.species[0].radius
+    g = settle.record["reference"]["gravity"]
+    assert g["model"] == "parabola" and g["shift_s"] == r["t_on_s"] == 21.0
+    assert settle.record["settle"]["phase"] == "settle"
+    with pytest.raises(GransegError, match="parabola"):
+        settle_runs(load_case("test-II", {"gravity": {"model": "constant", "g": [0, 0, 0.1]}}), tmp_path / "x")
+    assert not (tmp_path / "x").exists()
