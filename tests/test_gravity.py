@@ -155,14 +155,20 @@ def test_reference_free_sphere_follows_the_double_integral_of_g():
 
 
 @pytest.mark.liggghts
-def test_liggghts_free_sphere_follows_the_double_integral_of_g(tmp_path):
-    """The decks' gravity block (templates/liggghts/_gravity.j2) on one free sphere: velocity Verlet with the
-    formulas' g(t) follows the exact form's integrals to O(dt^2)."""
-    from granseg.engines.liggghts_io import read_dump, render_template, run_liggghts, write_data_file
+@pytest.mark.parametrize("mode", ["segments", "formula"])
+def test_liggghts_free_sphere_follows_the_double_integral_of_g(tmp_path, mode):
+    """The decks' gravity blocks (templates/liggghts/_gravity.j2 and _gravity_run.j2) on one free sphere, velocity
+    Verlet: in runs of constant g (the window deck: 4 per knot interval, midpoint values) it follows the table's
+    integrals (velocity exact at run ends, position to g' h^2 T / 12 ~ 1e-9 m), with one formula (the track deck)
+    the parabola's exact form's, to O(dt^2)."""
+    from granseg.engines.liggghts_io import render_template, run_liggghts, write_data_file
     hist = G.parabola(pull_mag=0.3, pull_dir=(0.2, -1, 0.1), pull_duration=0.02, transition=0.01, jitter_pp=0.2,
-                      band=(20, 80), duration=0.08, seed=5)
-    dt, n = 1e-5, 8000
-    block = render_template("_gravity.j2", **G.liggghts_context(hist, dt, "all"))
+                      band=(20, 80), duration=0.06, seed=5)
+    dt, n = 1e-5, 8000                        # 0.08 s: past the last knot
+    ctx = G.liggghts_context(hist, dt, "all", (0, n) if mode == "segments" else None)
+    block = render_template("_gravity.j2", **ctx)
+    runs = render_template("_gravity_run.j2", end_step=n, **ctx)
+    assert ("run 8000 upto" in runs) and (runs.count("run ") > 100) == (mode == "segments")
     x0, v0 = np.array([0.5, 0.5, 0.5]), np.array([0.01, -0.02, 0.03])
     write_data_file(tmp_path / "free.data", "free sphere", (0, 1, 0, 1, 0, 1),
                     [{"id": np.array([1]), "type": np.array([1]), "diameter": np.array([3.2e-3]),
@@ -181,20 +187,23 @@ fix integr all nve/sphere
 {block}
 dump d all custom {n} dump_*.txt id x y z vx vy vz
 dump_modify d sort id format "{fmt}"
-run {n}
+{runs}
 print "GRANSEG_DECK_COMPLETE"
 """)
     run_liggghts(tmp_path / "free.in", tmp_path, tmp_path / "screen.txt", tmp_path / "log.lammps", timeout=120)
     row = np.loadtxt(tmp_path / f"dump_{n}.txt", skiprows=9)
     T = n * dt
-    s = np.linspace(0, T, 160001)
-    g = hist.exact(s)
-    from scipy.integrate import simpson
-    dv = simpson(g, x=s, axis=0)
-    dx = simpson((T - s)[:, None] * g, x=s, axis=0)
-    assert np.max(np.abs(row[4:7] - (v0 + dv))) < 1e-9          # m/s (dv ~ 1e-2 m/s)
-    assert np.max(np.abs(row[1:4] - (x0 + v0 * T + dx))) < 1e-10  # m (dx ~ 1e-4 m)
+    if mode == "segments":      # the table, constant after its last knot (as in the reference DEM)
+        dv, dx = exact_integrals(hist.times, hist.g, T)
+    else:                       # the exact form: base + sinusoids (which go on after the last knot)
+        from scipy.integrate import simpson
+        s = np.linspace(0, T, 160001)
+        g = hist.exact(s)
+        dv = simpson(g, x=s, axis=0)
+        dx = simpson((T - s)[:, None] * g, x=s, axis=0)
     assert np.max(np.abs(dx)) > 1e-5
+    assert np.max(np.abs(row[4:7] - (v0 + dv))) < 1e-9          # m/s (dv ~ 1e-2 m/s)
+    assert np.max(np.abs(row[1:4] - (x0 + v0 * T + dx))) < (1e-8 if mode == "segments" else 1e-10)  # m (dx ~ 1e-4)
 
 
 def test_constant_gravity_between_thermal_walls_gives_the_barometric_profile():

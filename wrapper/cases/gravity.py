@@ -441,9 +441,41 @@ def _strip_plus(s):
     return s[1:] if s.startswith("+") else s
 
 
-def liggghts_context(history, dt, group):
+def liggghts_context(history, dt, group, steps=None):
     """Template context of templates/liggghts/_gravity.j2: the history (or None: no block) at time step dt [s],
-    acting on the atom group `group`."""
+    acting on the atom group `group`. steps = (start_step, end_step): the deck runs in segments
+    (liggghts_segments, the window); None: one formula for the whole history (liggghts_variables, the track's
+    pitch loop)."""
     if history is None or history.is_zero:
-        return dict(gravity_vars=[], gravity_desc="", gravity_group=group)
-    return dict(gravity_vars=liggghts_variables(history, dt), gravity_desc=history.describe(), gravity_group=group)
+        return dict(gravity_vars=[], gravity_segments=[], gravity_desc="", gravity_group=group)
+    if steps is not None:
+        return dict(gravity_vars=[], gravity_segments=liggghts_segments(history, dt, *steps),
+                    gravity_desc=history.describe() + " (the table, in runs of constant g)", gravity_group=group)
+    return dict(gravity_vars=liggghts_variables(history, dt), gravity_segments=[], gravity_desc=history.describe(),
+                gravity_group=group)
+
+
+def liggghts_segments(history, dt, start_step, end_step, n_sub=4):
+    """The history as run segments of a LIGGGHTS deck covering the steps (start_step, end_step]: each linear piece
+    of the table cut into n_sub runs of constant g (`fix gravity`, magnitude [m/s^2] and unit direction), the value
+    at the run's midpoint; before the first knot and after the last g is constant (one run). The velocity gained
+    over a piece is then exact (midpoint rule on a linear g), positions are second order (off by g' h^2 / 24 per
+    sub-run of length h). No formula is evaluated per step: a constant fix costs what no gravity costs, where
+    equal-style formulas of t cost ~30 us (one line per axis) to ~300 us (the whole parabola) per step (measured).
+    Returns [{"end": step, "mag": |g|, "dir": (3,)}]."""
+    t = history.times
+    ks = np.rint(t / dt).astype(np.int64)        # the step nearest each knot
+    bounds = [int(start_step)]
+    for k in range(len(t) - 1):
+        a, b = int(ks[k]), int(ks[k + 1])
+        if b <= a:
+            continue
+        bounds.extend(int(round(a + (b - a) * j / n_sub)) for j in range(n_sub + 1))
+    bounds.append(int(end_step))
+    bounds = np.unique(np.clip(np.array(bounds), start_step, end_step))
+    out = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        g = history.at(0.5 * (a + b) * dt)
+        mag = float(np.linalg.norm(g))
+        out.append({"end": int(b), "mag": mag, "dir": tuple(float(c) for c in (g / mag if mag > 0 else (0, 0, 1)))})
+    return out

@@ -363,26 +363,27 @@ def check_window_knobs(k):
                            "fix: e.g. --set residual_jitter_dir='0 1 0'")
 
 
-def check_gravity(case, knobs, duration_s):
+def check_gravity(case, knobs, duration_s, scene_kind="window"):
     """A case's [gravity] history and the constant knobs residual_accel / residual_jitter are not combined (which
-    was meant is not ours to guess): both at once are refused. A parabola's fluctuations are formulas of t that go
-    on after the history's last knot, where its table (the reference DEM's) stays constant: a run past the end is
-    refused so both engines see the same g(t)."""
+    was meant is not ours to guess): both at once are refused. On the track a parabola's fluctuations are formulas
+    of t that go on after the history's last knot, where its table (the reference DEM's) stays constant: a track run
+    past the end is refused so both engines see the same g(t) (the window follows the table itself)."""
     h = case.gravity
     if h is None:
         return
     if np.any(knobs["residual_accel"]) or knobs["residual_jitter"] > 0:
         raise GransegError(f"settings residual_accel / residual_jitter and the case's [gravity] ({h.model}) both "
                            "set gravity; fix: drop the residual_* settings or the case's [gravity] table")
-    if h.waves is not None and duration_s > h.end * (1 + 1e-9):
+    if scene_kind == "track" and h.waves is not None and duration_s > h.end * (1 + 1e-9):
         raise GransegError(f"the run ({duration_s:g} s) goes past the end of the case's [gravity] history "
                            f"({h.end:g} s); fix: raise [gravity] duration to at least {duration_s:g} s")
 
 
-def gravity_context(case, dt, group):
-    """Context of the decks' gravity block (templates/liggghts/_gravity.j2) for the case's history at step dt [s]."""
+def gravity_context(case, dt, group, steps=None):
+    """Context of the decks' gravity block (templates/liggghts/_gravity.j2) for the case's history at step dt [s];
+    steps (start, end): in run segments (the window deck)."""
     from ..cases.gravity import liggghts_context
-    return liggghts_context(case.gravity, dt, group)
+    return liggghts_context(case.gravity, dt, group, steps)
 
 
 # ---------------------------------------------------------------- periodic window
@@ -478,7 +479,7 @@ def render_window_deck(case, scene, state, params, knobs, out_dir, duration_s, d
         jitter_amp=knobs["residual_jitter"], jitter_period=knobs["residual_jitter_period"],
         jitter_dir=tuple(np.array(knobs["residual_jitter_dir"]) / (np.linalg.norm(knobs["residual_jitter_dir"])
                                                                    or 1.0)),
-        **gravity_context(case, dt, "all"),
+        **gravity_context(case, dt, "all", (start_step, end_step)),
         thermo_every=thermo_every, chain_moving=knobs["window_chain"] == "moving", dump_dir=str(dump_dir),
         vtk_dir=str(vtk_dir), restart_dir=str(restart_dir))
     deck = out_dir / ("window.in" if restart_file is None else f"window_continue_{start_step}.in")
@@ -566,7 +567,7 @@ class LiggghtsEngine(Engine):
         two) at the contact model's dt (granseg.engines.hooke.hooke_parameters, which also checks the contact
         settings against the case now). Memory: about 2 kB/sphere plus 0.3 GB for granseg itself (not measured per
         sphere)."""
-        check_gravity(case, knobs, duration_s)
+        check_gravity(case, knobs, duration_s, getattr(scene, "kind", "window"))
         dt = hooke_parameters(case, knobs).dt
         interval = knobs["output_interval"] or knobs["output_dtdagger"] * case.time_scale
         n_frames = int(math.floor(duration_s / interval * (1 + 1e-12))) + 2
