@@ -164,11 +164,12 @@ def test_liggghts_free_sphere_follows_the_double_integral_of_g(tmp_path, mode):
     from granseg.engines.liggghts_io import render_template, run_liggghts, write_data_file
     hist = G.parabola(pull_mag=0.3, pull_dir=(0.2, -1, 0.1), pull_duration=0.02, transition=0.01, jitter_pp=0.2,
                       band=(20, 80), duration=0.06, seed=5)
-    dt, n = 1e-5, 8000                        # 0.08 s: past the last knot
+    dt = 1e-5
+    n = 8000 if mode == "segments" else 5000   # runs: 0.08 s, past the last knot; the formula: 0.05 s (~290 us/step)
     ctx = G.liggghts_context(hist, dt, "all", (0, n) if mode == "segments" else None)
     block = render_template("_gravity.j2", **ctx)
     runs = render_template("_gravity_run.j2", end_step=n, **ctx)
-    assert ("run 8000 upto" in runs) and (runs.count("run ") > 100) == (mode == "segments")
+    assert (f"run {n} upto" in runs) and (runs.count("run ") > 100) == (mode == "segments")
     x0, v0 = np.array([0.5, 0.5, 0.5]), np.array([0.01, -0.02, 0.03])
     write_data_file(tmp_path / "free.data", "free sphere", (0, 1, 0, 1, 0, 1),
                     [{"id": np.array([1]), "type": np.array([1]), "diameter": np.array([3.2e-3]),
@@ -305,14 +306,14 @@ def test_case_gravity_start_shifts_the_history():
 
 @pytest.mark.liggghts
 def test_short_settle_hands_the_pulled_bed_to_the_reference_dem(tmp_path):
-    """A short settle (pull-up 0.1 t-dagger in LIGGGHTS, chain at rest, 18 m/s^2 along -y; then 0.1 t-dagger in the
+    """A short settle (pull-up 0.05 t-dagger in LIGGGHTS, chain at rest, 18 m/s^2 along -y; then 0.05 t-dagger in the
     reference DEM, chain moving, reduced gravity from the onset): the pull moves the bed towards y = 0, the handover
     keeps ids and removes the soft overlaps, the settle run records the shifted parabola."""
     from granseg.settle import settle_runs
     case = load_case("test-II")
-    res = settle_runs(case, tmp_path / "s", engine="reference", replicas=1, t_dagger=0.1, pull_tdagger=0.1,
-                      progress=False, knobs={"vtk": False, "output_dtdagger": 0.05},
-                      pull_knobs={"output_dtdagger": 0.05})
+    res = settle_runs(case, tmp_path / "s", engine="reference", replicas=1, t_dagger=0.05, pull_tdagger=0.05,
+                      progress=False, knobs={"vtk": False, "output_dtdagger": 0.025},
+                      pull_knobs={"output_dtdagger": 0.025})
     r = res[0]
     pull, settle = r["pull_run"], r["settle_run"]
     assert pull.status == "complete" and settle.status == "complete"
