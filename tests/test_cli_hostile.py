@@ -114,6 +114,8 @@ CASES = [
     Bad("settle-scene-track", ["settle", "test-II", "--scene", "track"], ("--scene", "window")),
     Bad("settle-not-a-parabola", ["settle", "c.toml"], ("[gravity]", "parabola"),
         _write("c.toml", 'base = "test-II"\n[gravity]\nmodel = "constant"\ng = [0, -0.1, 0]\n')),
+    Bad("gravity-in-yade", ["run", "g.toml", "--engine", "yade", "--duration", "0.05"], ("[gravity]", "YADE"),
+        _write("g.toml", 'base = "test-II"\n[gravity]\nmodel = "parabola"\n'), marks=(pytest.mark.yade,)),
     Bad("gravity-and-constant-setting", ["run", "g.toml", "--duration", "0.05", "--set", "gravity_y=0.1"],
         ("gravity_x/y/z", "[gravity]"), _write("g.toml", 'base = "test-II"\n[gravity]\nmodel = "parabola"\n')),
 ]

@@ -585,6 +585,9 @@ class YadeEngine(Engine):
         frame file ~100 B/sphere, a VTK file 100 B/sphere; time at the measured 2.7e6 particle-steps/s (README,
         one thread) and the contact model's dt (which also checks the contact settings against the case now);
         memory about 3 kB/sphere plus 0.3 GB (not measured per sphere)."""
+        if case.gravity is not None:   # the YADE scripts run at zero gravity: refuse rather than drop it
+            raise GransegError(f"case {case.name} has a [gravity] history ({case.gravity.model}), which the YADE "
+                               "engine does not take; fix: use --engine reference or --engine liggghts")
         dt = _contact.hooke_parameters(case, knobs).dt
         if knobs["output_interval"]:
             n_frames = int(duration_s / knobs["output_interval"]) + 2
