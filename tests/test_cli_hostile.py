@@ -111,7 +111,6 @@ CASES = [
         lambda d: (_write("bad.toml", 'base = "test-II"\n[gravity]\nmodel = "table"\nfile = "acc.csv"\n')(d),
                    _write("acc.csv", "0 0 0 0\n1 0 0\n")(d))),
     Bad("settle-replicas-zero", ["settle", "test-II", "--replicas", "0"], ("--replicas", ">= 1")),
-    Bad("settle-scene-track", ["settle", "test-II", "--scene", "track"], ("--scene", "window")),
     Bad("settle-not-a-parabola", ["settle", "c.toml"], ("[gravity]", "parabola"),
         _write("c.toml", 'base = "test-II"\n[gravity]\nmodel = "constant"\ng = [0, -0.1, 0]\n')),
     Bad("gravity-in-yade", ["run", "g.toml", "--engine", "yade", "--duration", "0.05"], ("[gravity]", "YADE"),

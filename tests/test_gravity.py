@@ -2,6 +2,7 @@
 integral of g(t) in the reference DEM and in LIGGGHTS; a constant gravity between two thermal walls gives the
 barometric profile of a dilute elastic gas; a case's [gravity] table reaches the run record."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -332,3 +333,34 @@ def test_short_settle_hands_the_pulled_bed_to_the_reference_dem(tmp_path):
     with pytest.raises(GransegError, match="parabola"):
         settle_runs(load_case("test-II", {"gravity": {"model": "constant", "g": [0, 0, 0.1]}}), tmp_path / "x")
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.liggghts
+def test_liggghts_track_grains_in_free_flight_gain_the_integral_of_g(tmp_path):
+    """The track deck's gravity formula (2 pitches, the sparse bed of the track tests; ~18 s, so slow): every grain
+    that touched nothing gained int g (to the dump's 7 digits); they are most of them (85 % measured)."""
+    import re
+    from granseg.engines import liggghts_track as lt
+    from granseg.engines.liggghts_io import read_dump, run_liggghts
+    from granseg.geometry import track_scene
+    from granseg.geometry.chain import chain_loop
+    from test_liggghts_track import _small_state
+    case = load_case("test-II", {"gravity": {"model": "table", "times": [0.0, 0.004, 0.008],
+                                             "g": [[0, 0, 0], [3.0, -2.0, 0], [0, 0, 1.0]]}})
+    scene = track_scene(case)
+    loop = chain_loop(case, scene)
+    state = _small_state(case, scene)
+    knobs = {"chain": "spheres", "duration_s": 2 * loop.tau, "steps_per_contact": 5, "vtk": False,
+             "output_interval": loop.tau, "chain_dump_interval": loop.tau}
+    deck = lt.render_track_deck(case, scene, state, None, knobs, tmp_path / "input")
+    assert "fix gravity_history grains addforce" in deck.read_text()
+    run_liggghts(deck, tmp_path / "input", tmp_path / "screen.txt", tmp_path / "log.lammps")
+    info = lt.track_deck_info(tmp_path / "input")
+    dumps = sorted(Path(info["dump_dir"]).glob("grains_*.dump"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+    (s0, c0), (s1, c1) = read_dump(dumps[0]), read_dump(dumps[-1])
+    dv = np.column_stack([c1[k] - c0[k] for k in ("vx", "vy", "vz")])
+    want, _ = exact_integrals(case.gravity.times, case.gravity.g, (s1 - s0) * info["dt"])
+    free = np.all(np.abs(dv - want) < 1e-6, axis=1)
+    assert s0 == 0 and free.mean() > 0.6, free.mean()
+    assert np.allclose(np.median(dv, axis=0), want, rtol=0, atol=1e-7)
