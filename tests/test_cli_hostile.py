@@ -105,6 +105,18 @@ CASES = [
     Bad("typo-field", ["case", "show", "bad.toml"], ("radiuss",),
         _write("bad.toml", 'base = "test-II"\n[species.A]\nradiuss = 0.0016\n')),
     Bad("toml-syntax", ["case", "show", "bad.toml"], ("bad.toml",), _write("bad.toml", "base = \n")),
+    Bad("gravity-unknown-model", ["case", "show", "bad.toml"], ("gravity.model", "parabola"),
+        _write("bad.toml", 'base = "test-II"\n[gravity]\nmodel = "moon"\n')),
+    Bad("gravity-table-bad-row", ["case", "show", "bad.toml"], ("acc.csv", "line 2", "columns"),
+        lambda d: (_write("bad.toml", 'base = "test-II"\n[gravity]\nmodel = "table"\nfile = "acc.csv"\n')(d),
+                   _write("acc.csv", "0 0 0 0\n1 0 0\n")(d))),
+    Bad("settle-replicas-zero", ["settle", "test-II", "--replicas", "0"], ("--replicas", ">= 1")),
+    Bad("settle-not-a-parabola", ["settle", "c.toml"], ("[gravity]", "parabola"),
+        _write("c.toml", 'base = "test-II"\n[gravity]\nmodel = "constant"\ng = [0, -0.1, 0]\n')),
+    Bad("gravity-in-yade", ["run", "g.toml", "--engine", "yade", "--duration", "0.05"], ("[gravity]", "YADE"),
+        _write("g.toml", 'base = "test-II"\n[gravity]\nmodel = "parabola"\n'), marks=(pytest.mark.yade,)),
+    Bad("gravity-and-constant-setting", ["run", "g.toml", "--duration", "0.05", "--set", "gravity_y=0.1"],
+        ("gravity_x/y/z", "[gravity]"), _write("g.toml", 'base = "test-II"\n[gravity]\nmodel = "parabola"\n')),
 ]
 
 # ---------------------------------------------------------------- paths and output folders
