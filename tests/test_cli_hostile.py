@@ -226,6 +226,11 @@ RUNDIRS = [
                                     '[{"name": "replica-000", "seed": 1}, {"name": "replica-001", "seed": 2}]}')),
     Bad("profiles-ensemble-foreign-format", ["profiles", "ens"], ("ensemble.json", "format"),
         _write("ens/ensemble.json", '{"format": "x"}')),
+    # the settling analysis: a run too short for blocks and a late part, options checked before any run is read
+    Bad("settling-too-short", ["settling", "r"], ("too short", "late-time part", "--block"), _granseg_run("r")),
+    Bad("settling-several-without-out-dir", ["settling", "a", "b"], ("2 run directories", "--out-dir")),
+    Bad("settling-tol-not-a-number", ["settling", "r", "--tol", "phi=abc"], ("--tol", "'abc'", "not a number")),
+    Bad("settling-unknown-quantity", ["settling", "r", "--check", "phi,temperature"], ("--check", "temperature")),
 ]
 
 # ---------------------------------------------------------------- engine settings and run sizes
