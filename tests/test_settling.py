@@ -183,4 +183,5 @@ def test_steady_profiles_tell_strong_residual_gravity_apart(windows, tmp_path, c
                  "--out-dir", str(tmp_path / "c")]) == 0
     out = capsys.readouterr().out
     assert "nu[mixture]" in out and "verdict: the two sets differ beyond their errors" in out
+    assert "(gravity: none;" in out and "(gravity: constant g = (0, -2, 0) m/s^2;" in out
     assert (tmp_path / "c" / "settling_compare.csv").exists()

@@ -121,6 +121,26 @@ class _History:
         return (c.name, self.scene_kind, round(c.U, 12), round(c.cell.Y, 12))
 
 
+def gravity_label(run):
+    """What body force a run felt, for tables and legends: the case's gravity history (its describe()), the
+    engine's constant gravity settings, or "none"."""
+    try:
+        hist = getattr(run.case, "gravity", None)
+    except Exception:   # noqa: BLE001 -- a label must not stop an analysis
+        hist = None
+    if hist is not None:
+        return hist.describe()
+    knobs = run.record.get("knobs") or {}
+    g = [float(knobs.get(k, 0.0) or 0.0) for k in ("gravity_x", "gravity_y", "gravity_z")]
+    if any(g):
+        return "constant g = ({:g}, {:g}, {:g}) m/s^2".format(*g)
+    accel = knobs.get("residual_accel")
+    if accel and any(float(a) for a in str(accel).split()):
+        return f"residual_accel {accel} m/s^2" + (f", jitter {knobs['residual_jitter']}"
+                                                  if knobs.get("residual_jitter") else "")
+    return "none"
+
+
 def _deviation(q, late, tolerances, norm):
     """Deviation of block quantities q from the late ones per checked quantity (dict name -> float)."""
     out = {}
@@ -298,6 +318,7 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
     meta = {
         "runs": [str(h.path) for h in hists], "case": case.name, "scene": hists[0].scene_kind,
         "engine": hists[0].run.record.get("engine"), "n_replicas": n,
+        "gravity": sorted({gravity_label(h.run) for h in hists}),
         "t_settle_dagger": t_mean, "t_settle_dagger_se": t_se, "error": err,
         "t_settle_dagger_bootstrap_se": boot_se,
         "t_settle_s": t_mean * case.time_scale, "t_settle_s_se": t_se * case.time_scale,
@@ -387,16 +408,19 @@ def steady_profiles(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0, n
     from .ensemble import combine_replicas
     from .single import ProfilesAnalysis, open_single_run
     run_paths, _ = expand_runs(paths)
-    results = []
+    results, gravity = [], set()
     for p in run_paths:
         run, _ = open_single_run(p)
+        gravity.add(gravity_label(run))
         t_end = float(run.times.max()) / run.case.time_scale
         t_late = late_start(t_end, block, late_from, late_fraction)
         if t_late >= t_end:
             raise RunDirError(f"{p} spans t-dagger {t_end:.4g}, which leaves no late-time part from t-dagger "
                               f"{t_late:.4g} -- fix: run longer, or pass a smaller --late-from")
         results.append(ProfilesAnalysis(p, t_from_dagger=t_late, n_slices=n_slices).run_analysis())
-    return results[0] if len(results) == 1 else combine_replicas(results)
+    res = results[0] if len(results) == 1 else combine_replicas(results)
+    res.meta["gravity"] = sorted(gravity)
+    return res
 
 
 def compare_steady(paths_a, paths_b, block=1.0, late_from=None, late_fraction=1.0 / 3.0, n_slices=10,
@@ -425,10 +449,9 @@ def compare_steady(paths_a, paths_b, block=1.0, late_from=None, late_fraction=1.
             notes.append(f"the {name} set is one run: its errors are block (time) errors, which understate the "
                          "scatter of slowly relaxing quantities (phi of a minority species above all); give "
                          "replicas for honest errors")
-    meta = {"a": {"runs": a.meta.get("replicas") or [a.run], "error": a.meta.get("error"),
-                  "t_from_dagger": a.meta.get("t_from_dagger")},
-            "b": {"runs": b.meta.get("replicas") or [b.run], "error": b.meta.get("error"),
-                  "t_from_dagger": b.meta.get("t_from_dagger")},
-            "distinguishable": bool((~summary.agree).any()),
-            "material": bool(summary.exceeds_tolerance.any()), "n_slices": int(n_slices), "notes": notes}
+    meta = {name: {"runs": r.meta.get("replicas") or [r.run], "error": r.meta.get("error"),
+                   "t_from_dagger": r.meta.get("t_from_dagger"), "gravity": r.meta["gravity"]}
+            for name, r in (("a", a), ("b", b))}
+    meta.update({"distinguishable": bool((~summary.agree).any()), "material": bool(summary.exceeds_tolerance.any()),
+                 "n_slices": int(n_slices), "notes": notes})
     return cmp, summary, meta

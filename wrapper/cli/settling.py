@@ -148,8 +148,9 @@ def _compare(args, tol):
     js.write_text(json.dumps(meta, indent=1, default=lambda o: o.item() if hasattr(o, "item") else str(o)))
     note_written(csv)
     note_written(js)
-    print(f"steady profiles, {len(meta['a']['runs'])} run(s) (errors: {meta['a']['error']}) against "
-          f"{len(meta['b']['runs'])} run(s) (errors: {meta['b']['error']}):")
+    a, b = meta["a"], meta["b"]
+    print(f"steady profiles, {len(a['runs'])} run(s) (gravity: {'; '.join(a['gravity'])}; errors: {a['error']}) "
+          f"against {len(b['runs'])} run(s) (gravity: {'; '.join(b['gravity'])}; errors: {b['error']}):")
     for r in summary.itertuples():
         print(f"  {r.quantity}[{r.species}]: rms diff {r.rms_diff:.3g} (tolerance {r.tolerance:g}), rms z = "
               f"{r.rms_z:.2f}, max |z| = {r.max_abs_z:.2f} -> {'agree' if r.agree else 'DIFFER'}"
