@@ -93,6 +93,23 @@ def test_settling_time_of_a_known_relaxation_per_run_and_averaged(tmp_path, caps
     assert (runs[0] / "settling.json").exists() and (runs[0] / "settling_curve.png").exists()
 
 
+def test_noise_near_the_tolerance_delays_settling_unless_subtracted(tmp_path):
+    # one block's noise in u/U about 0.8 of the tolerance: the plain criterion waits for quiet blocks (late, or
+    # never); with the noise subtracted in quadrature the settling time is the noise-free one within a block
+    runs = [write_relaxing_run(tmp_path / f"n{i}", seed=i, sigma=0.15).path for i in range(3)]
+    want = expected_settling(1.0, 24.0, 16.0, 0.02)
+    raw = settling_analysis(runs, block=1.0, tolerances=U_ONLY)
+    assert 0.5 * 0.02 < raw.meta["noise_floor"]["u_over_U"] < 0.02
+    assert not raw.t_dagger <= want + 1.0             # NaN (a run not settled) or late
+    sub = settling_analysis(runs, block=1.0, tolerances=U_ONLY, subtract_noise=True)
+    assert sub.meta["criterion"]["subtract_noise"] and abs(sub.t_dagger - want) <= 1.0
+    assert {"dev_raw_u_over_U", "dev_u_over_U"} <= set(sub.curve.columns)
+    d = sub.curve[sub.curve.replica == "n0"]
+    assert (d.dev_u_over_U <= d.dev_raw_u_over_U).all()
+    with pytest.raises(GransegError, match="rms norm"):
+        settling_analysis(runs, block=1.0, tolerances=U_ONLY, subtract_noise=True, norm="max")
+
+
 def test_bad_settings_are_refused(tmp_path):
     rd = write_relaxing_run(tmp_path / "r", seed=0, t_end=6.0, n=20)
     with pytest.raises(GransegError, match="unknown settling quantity 'temperature'"):

@@ -177,19 +177,44 @@ def _settle_time(within, lo, n_pre):
     return float(lo[k])
 
 
-def _evaluate(hist, groups, late_idx, tolerances, norm):
-    """Per block: quantities, deviations, within, separation; returns (list of q, DataFrame)."""
+def _evaluate(hist, groups, late_idx, tolerances, norm, noise=None):
+    """Per block: quantities, deviations, within, separation; returns (list of q, late q, DataFrame).
+
+    noise: None, or dict quantity -> the expected RMS deviation of a block from the late profile by noise alone;
+    it is then subtracted in quadrature (dev_<q> the estimate of the noise-free deviation, dev_raw_<q> as
+    measured) before the criterion."""
     late = hist.quantities(late_idx)
     yc = 0.5 * (hist.edges[:-1] + hist.edges[1:])
     qs, rows = [], []
     for k, idx in enumerate(groups):
         q = hist.quantities(idx)
         dev = _deviation(q, late, tolerances, norm)
+        row = {"block": k}
+        if noise is not None:
+            row.update({f"dev_raw_{n}": v for n, v in dev.items()})
+            dev = {n: float(np.sqrt(max(v ** 2 - noise[n] ** 2, 0.0))) if np.isfinite(v) else v
+                   for n, v in dev.items()}
         within = all(np.isfinite(v) and v <= tolerances[n] for n, v in dev.items())
         qs.append(q)
-        rows.append({"block": k, **{f"dev_{n}": v for n, v in dev.items()}, "within": within,
-                     "seg": _separation(q, yc, hist.edges[-1])})
+        row.update({**{f"dev_{n}": v for n, v in dev.items()}, "within": within,
+                    "seg": _separation(q, yc, hist.edges[-1])})
+        rows.append(row)
     return qs, late, pd.DataFrame(rows)
+
+
+def _block_noise(df, n_pre, tolerances):
+    """Expected RMS deviation of one block from the late profile by noise alone, from the late blocks (which
+    deviate from their own mean by noise, reduced by (n-1)/n; a block before the late part deviates by its noise
+    and the late profile's, a factor (n+1)/n): dict quantity -> value (NaN with fewer than 2 late blocks)."""
+    late = df[df.block >= n_pre]
+    n = len(late)
+    out = {}
+    for q in tolerances:
+        col = f"dev_raw_{q}" if f"dev_raw_{q}" in late else f"dev_{q}"
+        v = late[col].to_numpy(dtype=float)
+        v = v[np.isfinite(v)]
+        out[q] = float(np.sqrt(np.mean(v ** 2) * (n + 1) / (n - 1))) if n >= 2 and v.size else float("nan")
+    return out
 
 
 def late_start(t_end, block, late_from=None, late_fraction=1.0 / 3.0):
@@ -200,14 +225,16 @@ def late_start(t_end, block, late_from=None, late_fraction=1.0 / 3.0):
 
 
 def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0, tolerances=None, n_slices=10,
-                      norm="rms", n_boot=100, seed=0):
+                      norm="rms", n_boot=100, seed=0, subtract_noise=False):
     """Settling time of one or several runs (replicas of one case and scene).
 
     paths: run directories (or ensemble directories, expanded to their replicas). block: block width in t-dagger.
     late_from: start of the late part in t-dagger (default: the last late_fraction of the shortest run),
     rounded up to a block boundary. tolerances: dict quantity -> tolerance in its units (keys of
     DEFAULT_TOLERANCES; default all of them); norm: "rms" or "max" over the slices. n_boot: bootstrap samples of
-    the one-run error. Returns SettlingResult. Raises AnalysisError / RunDirError naming the setting or run.
+    the one-run error. subtract_noise: subtract one block's noise (estimated from the run's late blocks) from each
+    deviation in quadrature before the criterion (rms norm only), so that the criterion tests the noise-free
+    deviation and noisy quantities (phi in a small box) can settle. Returns SettlingResult. Raises AnalysisError / RunDirError naming the setting or run.
     """
     tol = dict(DEFAULT_TOLERANCES if tolerances is None else tolerances)
     for k, v in tol.items():
@@ -220,6 +247,9 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
         raise AnalysisError("no quantity to check -- fix: give at least one tolerance, e.g. phi=0.05")
     if norm not in NORMS:
         raise AnalysisError(f"norm {norm!r} -- fix: use one of {', '.join(NORMS)}")
+    if subtract_noise and norm != "rms":
+        raise AnalysisError("subtracting the noise needs the rms norm (noise adds in quadrature to an RMS, not to a "
+                            "maximum) -- fix: drop --norm max or --subtract-noise")
     if not np.isfinite(block) or block <= 0:
         raise AnalysisError(f"block width {block} t-dagger must be positive -- fix: pass e.g. --block 1")
     if not 0.0 < late_fraction < 1.0:
@@ -258,9 +288,15 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
             groups.append(idx)
         late_idx = np.flatnonzero((t >= t_late - tol_t) & (t <= t_end + tol_t))
         qs, late, df = _evaluate(h, groups, late_idx, tol, norm)
+        noise = _block_noise(df, n_pre, tol)
+        if subtract_noise:
+            if n_blocks - n_pre < 2:
+                raise RunDirError(f"{h.path}: subtracting the noise needs at least 2 blocks in the late part (from "
+                                  f"t-dagger {t_late:.4g}) -- fix: pass a smaller --block or an earlier --late-from")
+            qs, late, df = _evaluate(h, groups, late_idx, tol, norm, noise)
         ts = _settle_time(df.within.values, lo, n_pre)
         per_run.append(ts)
-        evals.append((h, groups, late_idx, qs, late, df))
+        evals.append((h, groups, late_idx, qs, late, df, noise))
 
     n = len(hists)
     settled = np.isfinite(per_run)
@@ -279,7 +315,7 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
                          f"{100 / np.sqrt(2 * (n - 1)):.0f} %")
     else:
         t_mean = float(per_run[0])
-        boot = _bootstrap(evals[0], lo, n_pre, tol, norm, n_boot, seed)
+        boot = _bootstrap(evals[0], lo, n_pre, tol, norm, n_boot, seed, subtract_noise)
         boot_se = float(np.nanstd(boot, ddof=1)) if np.isfinite(boot).sum() > 1 else 0.0
         t_se = float(np.hypot(boot_se, block / np.sqrt(12.0)))
         err = "bootstrap"
@@ -289,30 +325,42 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
     curve, profiles = _tables(evals, lo, block, n_pre, tol, norm, hists)
     # the late part must itself be steady: its halves compared with the same norm (a still-developing run gives a
     # settling time that only tracks where the late part starts)
+    # by noise alone the halves differ by about one block's noise x sqrt(2 / blocks per half)
     drift = {q: [] for q in tol}
-    for h, _, late_idx, _, _, _ in evals:
+    for h, _, late_idx, _, _, _, _ in evals:
         half = late_idx.size // 2
         if half >= 1:
             d = _deviation(h.quantities(late_idx[:half]), h.quantities(late_idx[half:]), tol, norm)
             for q in tol:
                 drift[q].append(d[q])
     drift = {q: float(np.nanmean(v)) if v else np.nan for q, v in drift.items()}
-    drifting = [q for q in tol if np.isfinite(drift[q]) and drift[q] > tol[q]]
+    half_blocks = max(0.5 * (n_blocks - n_pre), 1.0)
+    drift_noise = {q: float(np.nanmean([ev[6][q] for ev in evals])) * np.sqrt(2.0 / half_blocks) for q in tol}
+    over = [q for q in tol if np.isfinite(drift[q]) and drift[q] > tol[q]]
+    drifting = [q for q in over if not drift[q] <= 2.0 * drift_noise[q]]
     if drifting:
         notes.append("the late part is itself drifting (" + ", ".join(
-            f"{q}: halves differ by {drift[q]:.3g} > {tol[q]:g}" for q in drifting) + "): the late profile is not "
-            "steady and the settling time is a lower bound -- run longer")
+            f"{q}: halves differ by {drift[q]:.3g} > {tol[q]:g}, noise alone ~{drift_noise[q]:.2g}"
+            for q in drifting) + "): the late profile is not steady and the settling time is a lower bound -- "
+            "run longer")
+    unsure = [q for q in over if q not in drifting]
+    if unsure:
+        notes.append("the halves of the late part differ by more than the tolerance, but within their noise (" +
+                     ", ".join(f"{q}: {drift[q]:.3g}, noise alone ~{drift_noise[q]:.2g}" for q in unsure) +
+                     "): too noisy to tell whether the late part is steady -- use a longer late part")
     if settled.all() and np.all(np.asarray(per_run) >= t_late - block - 1e-9):
         notes.append(f"every run settles only in the last block before the late part (t-dagger {t_late:.4g}): the "
                      "profiles may still be approaching it -- check with a longer run or a later --late-from")
-    # the late blocks' deviation from their own mean is the noise of one block: the floor of the criterion
-    late_curve = curve[(curve.replica != "mean") & curve.late]
-    floor = {q: float(late_curve[f"dev_{q}"].median()) for q in tol}
+    # the late blocks' deviation from their own mean gives the noise of one block: the floor of the criterion
+    floor = {q: float(np.nanmean([ev[6][q] for ev in evals])) for q in tol}
     for q, f in floor.items():
-        if f > 0.7 * tol[q]:
-            notes.append(f"{q}: one block's noise ({f:.3g}, the late blocks' deviation from the late profile) is "
-                         f"near or above its tolerance {tol[q]:g}, so the criterion measures noise -- use wider "
-                         "blocks (--block), a larger box, or a looser tolerance")
+        if not subtract_noise and f > 0.7 * tol[q]:
+            notes.append(f"{q}: one block's noise ({f:.3g}, from the late blocks' deviation from the late profile) "
+                         f"is near or above its tolerance {tol[q]:g}, so the criterion measures noise -- use wider "
+                         "blocks (--block), --subtract-noise, a larger box, or a looser tolerance")
+        elif subtract_noise and f > 2.0 * tol[q]:
+            notes.append(f"{q}: the subtracted noise of one block ({f:.3g}) is over twice its tolerance {tol[q]:g}, "
+                         "so the noise-free deviation is uncertain -- use wider blocks (--block)")
     late_rows = curve[(curve.replica == "mean") & curve.late]
     case = hists[0].case
     meta = {
@@ -326,10 +374,10 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
         "per_replica_t_dagger": [float(x) for x in per_run],
         "criterion": {"tolerances": tol, "norm": norm, "rows": {k: [ROW_LABELS[i] for i in CHECK_ROWS[k]]
                                                                    for k in tol},
-                      "applied": "per replica, then averaged"},
+                      "applied": "per replica, then averaged", "subtract_noise": bool(subtract_noise)},
         "block_dagger": float(block), "n_blocks": int(n_blocks), "late_from_dagger": t_late,
         "t_end_dagger": t_end, "n_slices": int(n_slices), "noise_floor": floor,
-        "late_drift": drift, "late_steady": not drifting,
+        "late_drift": drift, "late_drift_noise": drift_noise, "late_steady": not drifting,
         "seg_late": float(late_rows.seg.mean()), "seg_late_se": _late_seg_se(evals, n),
         "species": [{"name": s.name, "material": s.material, "radius": s.radius} for s in case.species],
         "notes": notes,
@@ -341,7 +389,7 @@ def _late_seg_se(evals, n):
     """Error of the late-time separation: between replicas, or over the late blocks of one run."""
     yc = 0.5 * (evals[0][0].edges[:-1] + evals[0][0].edges[1:])
     Y = evals[0][0].edges[-1]
-    vals = [_separation(late, yc, Y) for (_, _, _, _, late, _) in evals]
+    vals = [_separation(ev[4], yc, Y) for ev in evals]
     if n > 1:
         return float(np.std(vals, ddof=1) / np.sqrt(n))
     h, groups, late_idx = evals[0][0], evals[0][1], evals[0][2]
@@ -349,15 +397,16 @@ def _late_seg_se(evals, n):
     return float(np.std(seg, ddof=1) / np.sqrt(len(seg))) if len(seg) > 1 else float("nan")
 
 
-def _bootstrap(ev, lo, n_pre, tol, norm, n_boot, seed):
-    """Settling times of one run with the frames of every block (and of the late part) resampled."""
-    h, groups, late_idx = ev[0], ev[1], ev[2]
+def _bootstrap(ev, lo, n_pre, tol, norm, n_boot, seed, subtract_noise=False):
+    """Settling times of one run with the frames of every block (and of the late part) resampled (the noise
+    estimate, when subtracted, kept at the run's)."""
+    h, groups, late_idx, noise = ev[0], ev[1], ev[2], ev[6]
     rng = np.random.default_rng(seed)
     out = np.empty(int(n_boot))
     for b in range(int(n_boot)):
         g = [rng.choice(idx, idx.size) for idx in groups[:n_pre]]
         li = rng.choice(late_idx, late_idx.size)
-        _, _, df = _evaluate(h, g, li, tol, norm)
+        _, _, df = _evaluate(h, g, li, tol, norm, noise if subtract_noise else None)
         out[b] = _settle_time(df.within.values, lo, n_pre)
     return out
 
@@ -365,7 +414,7 @@ def _bootstrap(ev, lo, n_pre, tol, norm, n_boot, seed):
 def _tables(evals, lo, block, n_pre, tol, norm, hists):
     """The curve (per replica and their mean) and the mean block profiles."""
     parts = []
-    for h, _, _, _, _, df in evals:
+    for h, _, _, _, _, df, _ in evals:
         d = df.copy()
         d.insert(0, "replica", h.path.name)
         parts.append(d)

@@ -29,6 +29,9 @@ def register(sub):
                    help=f"check only these quantities (default all: {','.join(DEFAULT_TOLERANCES)})")
     p.add_argument("--norm", choices=NORMS, default="rms",
                    help="deviation over the slices: rms (default) or max")
+    p.add_argument("--subtract-noise", action="store_true",
+                   help="subtract one block's noise (from the late blocks) from every deviation in quadrature, so "
+                        "the criterion tests the noise-free deviation (rms norm only)")
     p.add_argument("--slices", type=int, default=10, help="slices across the gap (default 10)")
     p.add_argument("--bootstrap", type=int, default=100, metavar="N",
                    help="bootstrap samples for the error of a single run (default 100)")
@@ -95,7 +98,7 @@ def _settling(args):
     from ..figures_settling import plot_settling_curve, plot_settling_heatmap
     res = settling_analysis(args.run_dirs, block=args.block, late_from=args.late_from,
                             late_fraction=args.late_fraction, tolerances=tol, n_slices=args.slices, norm=args.norm,
-                            n_boot=args.bootstrap)
+                            n_boot=args.bootstrap, subtract_noise=args.subtract_noise)
     out = _out_dir(args)
     paths = _write(res, out)
     paths.append(plot_settling_heatmap(res.profiles, res.meta, out / "settling_phi.png"))
@@ -104,8 +107,8 @@ def _settling(args):
     crit = ", ".join(f"{q} <= {v:g} ({'/'.join(m['criterion']['rows'][q])})" for q, v in tol.items())
     print(f"{m['n_replicas']} run(s) of {m['case']} ({m['engine']} {m['scene']}), t-dagger 0-{m['t_end_dagger']:.4g} "
           f"in {m['n_blocks']} blocks of {m['block_dagger']:g}; late part from t-dagger {m['late_from_dagger']:.4g}")
-    print(f"criterion ({m['criterion']['norm']} over {m['n_slices']} slices, per run then "
-          f"averaged): {crit}")
+    sub = ", noise subtracted" if m["criterion"]["subtract_noise"] else ""
+    print(f"criterion ({m['criterion']['norm']} over {m['n_slices']} slices{sub}, per run then averaged): {crit}")
     per = ", ".join(f"{t:.4g}" for t in m["per_replica_t_dagger"])
     if math.isfinite(m["t_settle_dagger"]):
         print(f"settling t-dagger = {m['t_settle_dagger']:.4g} +- {m['t_settle_dagger_se']:.2g} ({m['error']} error; "
