@@ -72,7 +72,8 @@ def test_settling_time_of_a_known_relaxation_per_run_and_averaged(tmp_path, caps
     # stands for its replicas)
     two = settling_analysis([ens.path], block=1.0, tolerances=U_ONLY)
     assert two.meta["n_replicas"] == 2 and two.meta["per_replica_t_dagger"] == [want] * 2
-    assert two.t_dagger == want and two.meta["error"] == "replica" and two.t_dagger_se == 0.0
+    assert two.t_dagger == want and two.meta["error"] == "replica" and two.meta["t_settle_dagger_replica_se"] == 0.0
+    assert two.t_dagger_se == pytest.approx(1.0 / np.sqrt(12.0))     # the block resolution remains
     assert two.meta["t_settle_s"] == pytest.approx(want * CASE.cell.Y / CASE.U)
     assert two.meta["late_steady"]
     c = two.curve
@@ -153,7 +154,8 @@ def test_the_window_settles_from_its_initial_state(windows, tmp_path, capsys):
     assert np.isfinite(res.t_dagger) and 2.0 <= res.t_dagger < 20.0 and res.meta["error"] == "replica"
     per = res.meta["per_replica_t_dagger"]
     assert len(per) == 2 and res.t_dagger == pytest.approx(np.mean(per))
-    assert res.t_dagger_se == pytest.approx(np.std(per, ddof=1) / np.sqrt(2))
+    assert res.meta["t_settle_dagger_replica_se"] == pytest.approx(np.std(per, ddof=1) / np.sqrt(2))
+    assert res.t_dagger_se == pytest.approx(np.hypot(np.std(per, ddof=1) / np.sqrt(2), 2.0 / np.sqrt(12.0)))
     mean = res.curve[res.curve.replica == "mean"].set_index("block")
     # the initial state is far from the developed flow: the first block is off by several tolerances
     assert mean.dev_u_over_U[0] > 2 * tol["u_over_U"]

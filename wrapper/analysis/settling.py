@@ -13,9 +13,10 @@ Why per replica, then averaged: the criterion compares one block's profile with 
 noise counts in that difference. Applied to the mean of N replicas, the noise shrinks as 1/sqrt(N) and the
 settling time found would change with N. Applied to each replica (the same noise whatever N) and then averaged,
 the expected settling time does not depend on N; only its error shrinks. The error of the mean is the
-between-replica standard error. With one run it is a bootstrap over the frames of each block and of the late part
-(frames are correlated in time, so this understates the error, as block errors do; replicas are honest),
-combined in quadrature with the block resolution w / sqrt(12).
+between-replica standard error; with one run it is a bootstrap over the frames of each block and of the late part
+(frames are correlated in time, so this understates the error, as block errors do; replicas are honest). Either is
+combined in quadrature with the block resolution w / sqrt(12) (every settling time is a block start, and replicas
+that settle alike share that rounding).
 
 The scalar segregation measure of the settling curve is the separation of the species across the gap,
 dy/Y = (<y>_B - <y>_A) / Y, with <y>_alpha the number-density-weighted mean slice centre of species alpha.
@@ -234,7 +235,8 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
     DEFAULT_TOLERANCES; default all of them); norm: "rms" or "max" over the slices. n_boot: bootstrap samples of
     the one-run error. subtract_noise: subtract one block's noise (estimated from the run's late blocks) from each
     deviation in quadrature before the criterion (rms norm only), so that the criterion tests the noise-free
-    deviation and noisy quantities (phi in a small box) can settle. Returns SettlingResult. Raises AnalysisError / RunDirError naming the setting or run.
+    deviation and noisy quantities (phi in a small box) can settle. Returns SettlingResult. Raises AnalysisError /
+    RunDirError naming the setting or run.
     """
     tol = dict(DEFAULT_TOLERANCES if tolerances is None else tolerances)
     for k, v in tol.items():
@@ -300,7 +302,8 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
 
     n = len(hists)
     settled = np.isfinite(per_run)
-    boot_se = np.nan
+    boot_se = rep_se = np.nan
+    resolution = block / np.sqrt(12.0)     # every time is a block start: common to replicas settling alike
     if not settled.all():
         who = [hists[i].path.name for i in np.flatnonzero(~settled)]
         notes.append(f"{len(who)} of {n} run(s) not settled before the late part from t-dagger {t_late:.4g} "
@@ -308,7 +311,8 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
         t_mean, t_se, err = np.nan, np.nan, "none"
     elif n > 1:
         t_mean = float(np.mean(per_run))
-        t_se = float(np.std(per_run, ddof=1) / np.sqrt(n))
+        rep_se = float(np.std(per_run, ddof=1) / np.sqrt(n))
+        t_se = float(np.hypot(rep_se, resolution))
         err = "replica"
         if n < 4:
             notes.append(f"only {n} replicas: the between-replica error is itself uncertain by about "
@@ -317,7 +321,7 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
         t_mean = float(per_run[0])
         boot = _bootstrap(evals[0], lo, n_pre, tol, norm, n_boot, seed, subtract_noise)
         boot_se = float(np.nanstd(boot, ddof=1)) if np.isfinite(boot).sum() > 1 else 0.0
-        t_se = float(np.hypot(boot_se, block / np.sqrt(12.0)))
+        t_se = float(np.hypot(boot_se, resolution))
         err = "bootstrap"
         notes.append("one run: the error is a bootstrap over frames within blocks plus the block resolution; "
                      "frames are correlated in time, so it understates the error (replicas give honest ones)")
@@ -368,7 +372,8 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
         "engine": hists[0].run.record.get("engine"), "n_replicas": n,
         "gravity": sorted({gravity_label(h.run) for h in hists}),
         "t_settle_dagger": t_mean, "t_settle_dagger_se": t_se, "error": err,
-        "t_settle_dagger_bootstrap_se": boot_se,
+        "t_settle_dagger_bootstrap_se": boot_se, "t_settle_dagger_replica_se": rep_se,
+        "t_settle_dagger_resolution": float(resolution),
         "t_settle_s": t_mean * case.time_scale, "t_settle_s_se": t_se * case.time_scale,
         "time_scale_s": case.time_scale, "U": case.U, "Y": case.cell.Y,
         "per_replica_t_dagger": [float(x) for x in per_run],
