@@ -136,7 +136,8 @@ FRAMES = {"output_dtdagger": 0.5, "vtk": False}
 @pytest.fixture(scope="module")
 def windows(tmp_path_factory):
     """Two replicas of the Test II window (2 rod periods) from their initial states, t-dagger 30, and one under a
-    strong residual gravity across the gap (2 m/s^2 towards the stationary wall; 10 m/s^2 jams the hard-sphere bed), t-dagger 20."""
+    strong residual gravity across the gap (2 m/s^2 towards the stationary wall; 10 m/s^2 jams the hard-sphere
+    bed), t-dagger 20."""
     d = tmp_path_factory.mktemp("settle")
     reps = [run(CASE, "reference", "window", t_dagger=30.0, out=d / f"w{s}", n_periods=2, seed=s, knobs=FRAMES,
                 progress=False).path for s in (1, 2)]
