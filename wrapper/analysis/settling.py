@@ -142,12 +142,21 @@ def gravity_label(run):
     return "none"
 
 
-def _deviation(q, late, tolerances, norm):
-    """Deviation of block quantities q from the late ones per checked quantity (dict name -> float)."""
+def _sampled(qs, tolerances):
+    """Per checked quantity, the (slice, row) entries finite in every one of the quantity dicts qs: the slices
+    compared. A slice sampled in some blocks only (near a wall, a few centres) would otherwise enter some
+    deviations and not others, with a large and noisy difference each time it does."""
+    return {name: np.all([np.isfinite(q[name][:, CHECK_ROWS[name]]) for q in qs], axis=0) for name in tolerances}
+
+
+def _deviation(q, late, tolerances, norm, mask=None):
+    """Deviation of block quantities q from the late ones per checked quantity (dict name -> float); mask (from
+    _sampled) restricts the slices compared."""
     out = {}
     for name in tolerances:
         rows = CHECK_ROWS[name]
-        d = (q[name][:, rows] - late[name][:, rows]).ravel()
+        d = q[name][:, rows] - late[name][:, rows]
+        d = d[mask[name]] if mask is not None else d.ravel()
         d = d[np.isfinite(d)]
         if not d.size:
             out[name] = np.nan
@@ -178,18 +187,21 @@ def _settle_time(within, lo, n_pre):
     return float(lo[k])
 
 
-def _evaluate(hist, groups, late_idx, tolerances, norm, noise=None):
+def _evaluate(hist, groups, late_idx, tolerances, norm, noise=None, mask=None):
     """Per block: quantities, deviations, within, separation; returns (list of q, late q, DataFrame).
 
     noise: None, or dict quantity -> the expected RMS deviation of a block from the late profile by noise alone;
     it is then subtracted in quadrature (dev_<q> the estimate of the noise-free deviation, dev_raw_<q> as
-    measured) before the criterion."""
+    measured) before the criterion. mask: the slices compared (default: those sampled in every block and in the
+    late part)."""
     late = hist.quantities(late_idx)
     yc = 0.5 * (hist.edges[:-1] + hist.edges[1:])
+    blocks = [hist.quantities(idx) for idx in groups]
+    if mask is None:
+        mask = _sampled(blocks + [late], tolerances)
     qs, rows = [], []
-    for k, idx in enumerate(groups):
-        q = hist.quantities(idx)
-        dev = _deviation(q, late, tolerances, norm)
+    for k, q in enumerate(blocks):
+        dev = _deviation(q, late, tolerances, norm, mask)
         row = {"block": k}
         if noise is not None:
             row.update({f"dev_raw_{n}": v for n, v in dev.items()})
@@ -200,7 +212,7 @@ def _evaluate(hist, groups, late_idx, tolerances, norm, noise=None):
         row.update({**{f"dev_{n}": v for n, v in dev.items()}, "within": within,
                     "seg": _separation(q, yc, hist.edges[-1])})
         rows.append(row)
-    return qs, late, pd.DataFrame(rows)
+    return qs, late, pd.DataFrame(rows), mask
 
 
 def _block_noise(df, n_pre, tolerances):
@@ -289,16 +301,16 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
                                   "pass a wider --block or write frames more often (output_dtdagger)")
             groups.append(idx)
         late_idx = np.flatnonzero((t >= t_late - tol_t) & (t <= t_end + tol_t))
-        qs, late, df = _evaluate(h, groups, late_idx, tol, norm)
+        qs, late, df, mask = _evaluate(h, groups, late_idx, tol, norm)
         noise = _block_noise(df, n_pre, tol)
         if subtract_noise:
             if n_blocks - n_pre < 2:
                 raise RunDirError(f"{h.path}: subtracting the noise needs at least 2 blocks in the late part (from "
                                   f"t-dagger {t_late:.4g}) -- fix: pass a smaller --block or an earlier --late-from")
-            qs, late, df = _evaluate(h, groups, late_idx, tol, norm, noise)
+            qs, late, df, mask = _evaluate(h, groups, late_idx, tol, norm, noise, mask)
         ts = _settle_time(df.within.values, lo, n_pre)
         per_run.append(ts)
-        evals.append((h, groups, late_idx, qs, late, df, noise))
+        evals.append((h, groups, late_idx, qs, late, df, noise, mask))
 
     n = len(hists)
     settled = np.isfinite(per_run)
@@ -331,10 +343,12 @@ def settling_analysis(paths, block=1.0, late_from=None, late_fraction=1.0 / 3.0,
     # settling time that only tracks where the late part starts)
     # by noise alone the halves differ by about one block's noise x sqrt(2 / blocks per half)
     drift = {q: [] for q in tol}
-    for h, _, late_idx, _, _, _, _ in evals:
+    for h, _, late_idx, _, _, _, _, mask in evals:
         half = late_idx.size // 2
         if half >= 1:
-            d = _deviation(h.quantities(late_idx[:half]), h.quantities(late_idx[half:]), tol, norm)
+            a, b = h.quantities(late_idx[:half]), h.quantities(late_idx[half:])
+            both = {k: m & _sampled([a, b], tol)[k] for k, m in mask.items()}
+            d = _deviation(a, b, tol, norm, both)
             for q in tol:
                 drift[q].append(d[q])
     drift = {q: float(np.nanmean(v)) if v else np.nan for q, v in drift.items()}
@@ -405,13 +419,14 @@ def _late_seg_se(evals, n):
 def _bootstrap(ev, lo, n_pre, tol, norm, n_boot, seed, subtract_noise=False):
     """Settling times of one run with the frames of every block (and of the late part) resampled (the noise
     estimate, when subtracted, kept at the run's)."""
-    h, groups, late_idx, noise = ev[0], ev[1], ev[2], ev[6]
+    h, groups, late_idx, noise, mask = ev[0], ev[1], ev[2], ev[6], ev[7]
     rng = np.random.default_rng(seed)
     out = np.empty(int(n_boot))
     for b in range(int(n_boot)):
         g = [rng.choice(idx, idx.size) for idx in groups[:n_pre]]
         li = rng.choice(late_idx, late_idx.size)
-        _, _, df = _evaluate(h, g, li, tol, norm, noise if subtract_noise else None)
+        # the run's slices (one left unsampled by the resampling drops out of that block's deviation)
+        _, _, df, _ = _evaluate(h, g, li, tol, norm, noise if subtract_noise else None, mask)
         out[b] = _settle_time(df.within.values, lo, n_pre)
     return out
 
@@ -419,7 +434,7 @@ def _bootstrap(ev, lo, n_pre, tol, norm, n_boot, seed, subtract_noise=False):
 def _tables(evals, lo, block, n_pre, tol, norm, hists):
     """The curve (per replica and their mean) and the mean block profiles."""
     parts = []
-    for h, _, _, _, _, df, _ in evals:
+    for h, _, _, _, _, df, _, _ in evals:
         d = df.copy()
         d.insert(0, "replica", h.path.name)
         parts.append(d)
@@ -433,8 +448,9 @@ def _tables(evals, lo, block, n_pre, tol, norm, hists):
     yc = 0.5 * (hists[0].edges[:-1] + hists[0].edges[1:])
     Y = hists[0].edges[-1]
     rows = []
+    mask = _sampled(mean_q + [mean_late], tol)
     for b in range(nb):
-        dev = _deviation(mean_q[b], mean_late, tol, norm)
+        dev = _deviation(mean_q[b], mean_late, tol, norm, mask)
         segs = [r.seg.values[b] for r in parts]
         rows.append({"replica": "mean", "block": b, **{f"dev_{n}": v for n, v in dev.items()},
                      "within": all(np.isfinite(v) and v <= tol[n] for n, v in dev.items()),
