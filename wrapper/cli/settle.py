@@ -1,5 +1,6 @@
 """`granseg settle CASE [--engine reference|liggghts] [--replicas N] [--duration TDAGGER]`: the pull-up, then the
-chain's start at the onset of reduced gravity, per replica (granseg.settle)."""
+chain's start at the onset of reduced gravity, per replica (granseg.settle), and the settling time of the
+replicas (granseg settling) in OUT/settling."""
 from __future__ import annotations
 
 from ..cases import load_case
@@ -10,7 +11,7 @@ from ._common import add_case_argument, parse_engine_knobs
 def register(sub):
     p = sub.add_parser("settle", help="pull-up (LIGGGHTS, chain at rest, the parabola's pull) then the settle "
                                       "(chain moving, reduced gravity with the fluctuations) in the window, per "
-                                      "replica; analyse with `granseg settling`")
+                                      "replica, and the settling time of the replicas (granseg settling)")
     add_case_argument(p)
     p.add_argument("--engine", default="reference", choices=("reference", "liggghts"),
                    help="engine of the settle (the pull-up is always LIGGGHTS; default reference)")
@@ -57,6 +58,18 @@ def _settle(args):
         print(f"replica {r['replica']} (seed {r['seed']}): pull-up {r['pull_run'].path} "
               f"(rms speed at the handover {h['speed_rms_m_s']:.3g} m/s{extra}); settle {r['settle_run'].path}, "
               f"from t_on = {r['t_on_s']:g} s into the parabola")
-    runs = " ".join(str(r["settle_run"].path) for r in res)
-    print(f"settling analysis: granseg settling {runs}")
+    # the settling time of these replicas (granseg settling's defaults; blocks of 1/25 of the settle, >= 1 t-dagger)
+    from pathlib import Path
+
+    from ..analysis.settling import DEFAULT_TOLERANCES
+    from .settling import analyse
+    runs = [r["settle_run"].path for r in res]
+    t_settle = float(case.t_dagger if duration is None else duration)
+    again = f"granseg settling {' '.join(str(p) for p in runs)} --out-dir DIR"
+    try:
+        analyse(runs, Path(out) / "settling", dict(DEFAULT_TOLERANCES), block=max(t_settle / 25, 1.0))
+    except GransegError as exc:   # e.g. a settle too short for a late part: the runs stay, analyse them later
+        print(f"no settling time from these runs: {exc}\nthe runs are kept; analyse them with: {again}")
+        return 0
+    print(f"with other options: {again}")
     return 0

@@ -83,7 +83,6 @@ def _out_dir(args):
 
 
 def _settling(args):
-    import math
     tol = tolerances_from(args.tol, args.check)
     if len(args.run_dirs) > 1 and not args.out_dir:
         raise GransegError(f"{len(args.run_dirs)} run directories given but no --out-dir: the results belong to "
@@ -94,12 +93,19 @@ def _settling(args):
         raise GransegError(f"--bootstrap {args.bootstrap} must be >= 2 -- fix: e.g. --bootstrap 100")
     if args.compare_to:
         return _compare(args, tol)
+    return analyse(args.run_dirs, _out_dir(args), tol, block=args.block, late_from=args.late_from,
+                   late_fraction=args.late_fraction, n_slices=args.slices, norm=args.norm, n_boot=args.bootstrap,
+                   subtract_noise=args.subtract_noise)
+
+
+def analyse(run_dirs, out, tol, **opts):
+    """Settling analysis of run_dirs (granseg.analysis.settling) written to out (settling.csv, _profiles.csv,
+    .json, the phi heat map and the settling curve) and printed; opts as settling_analysis. Returns 0."""
+    import math
+
     from ..analysis.settling import settling_analysis
     from ..figures_settling import plot_settling_curve, plot_settling_heatmap
-    res = settling_analysis(args.run_dirs, block=args.block, late_from=args.late_from,
-                            late_fraction=args.late_fraction, tolerances=tol, n_slices=args.slices, norm=args.norm,
-                            n_boot=args.bootstrap, subtract_noise=args.subtract_noise)
-    out = _out_dir(args)
+    res = settling_analysis(run_dirs, tolerances=tol, **opts)
     paths = _write(res, out)
     paths.append(plot_settling_heatmap(res.profiles, res.meta, out / "settling_phi.png"))
     paths.append(plot_settling_curve(res.curve, res.meta, out / "settling_curve.png"))
@@ -119,6 +125,8 @@ def _settling(args):
         print(f"note: {n}")
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0
+
+
 
 
 def _write(res, out):
