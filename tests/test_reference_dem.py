@@ -391,3 +391,49 @@ def test_residual_gravity_is_ballistic_and_off_by_default():
     np.testing.assert_allclose(res.v, v0 + g * T, rtol=0, atol=1e-12)
     res = simulate(x0, v0, np.zeros((1, 3)), r, m, np.zeros(1, int), box, tab, t_end=T)
     np.testing.assert_allclose(res.v, v0, rtol=0, atol=0)
+
+
+def test_gap_aware_step_reaches_contact_in_one_step_at_half_the_tolerance():
+    """Two spheres closing head-on from a gap of 0.4 r: the gap-aware step (gap + GAP_BUDGET tol r) / speed takes
+    them to contact in ONE step, detected at exactly GAP_BUDGET x the tolerance (the plain step tol r / |v_i - v_j|
+    would need ~40 steps); the impact then follows Walton's operator as before."""
+    from reference_dem.simulate import GAP_BUDGET
+    r = 1.6e-3
+    radius = np.array([r, r])
+    mass = np.array([sphere_mass(r), sphere_mass(r)])
+    L = 0.05
+    gap = 0.4 * r
+    x = np.array([[0.5 * L, 0.5 * L, 0.5 * L], [0.5 * L + 2 * r + gap, 0.5 * L, 0.5 * L]])
+    v = np.array([[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]])
+    pair = np.tile([0.9, 0.0, 0.35], (1, 1, 1))
+    tol = 0.01
+    t_touch = gap / 1.0
+    res = simulate(x, v, np.zeros((2, 3)), radius, mass, np.zeros(2, int), Box(L, L, L), pair,
+                   t_end=t_touch + 2e-5, overlap_tolerance=tol)
+    assert res.ok, res.message
+    assert res.stats["collisions"] == 1
+    assert res.stats["max_overlap"] == pytest.approx(GAP_BUDGET * tol, rel=1e-6)
+    assert res.stats["steps"] <= 3
+    np.testing.assert_allclose(res.v[:, 0], [-0.45, 0.45], rtol=1e-12)     # e = 0.9, head-on
+
+
+def test_gap_aware_step_against_a_side_wall_under_gravity():
+    """A sphere falling onto the window's camera wall (gravity along +z, towards it) from a gap of 0.3 r: the wall
+    term of the step accounts for the acceleration, so the overlap at detection stays below GAP_BUDGET x the
+    tolerance, and the gap is crossed in a few steps, not the ~30 of the plain bound."""
+    from reference_dem.simulate import GAP_BUDGET
+    r = 1.6e-3
+    w = Window(Lx=0.0384, Y=0.03, Z=0.02, d=3.2e-3, U=0.0, chain_pitch=0.0096, stationary_pitch=0.0048)
+    x = np.array([[0.01, 0.015, 0.01 - r - 0.3 * r]])
+    v = np.array([[0.0, 0.0, 0.2]])
+    g = 200.0          # strong, so that its term matters over the step
+    pair = np.tile([0.9, 0.0, 0.35], (1, 1, 1))
+    wall = np.tile([0.8, 0.0, 0.35], (1, 4, 1))
+    tol = 0.01
+    t_touch = (-0.2 + math.sqrt(0.04 + 2 * g * 0.3 * r)) / g
+    res = simulate(x, v, np.zeros((1, 3)), np.array([r]), np.array([sphere_mass(r)]), np.zeros(1, int), w, pair,
+                   wall, t_end=t_touch + 2e-5, overlap_tolerance=tol, gravity=(0.0, 0.0, g))
+    assert res.ok, res.message
+    assert res.stats["collisions_wall"] == 1
+    assert 0 < res.stats["max_overlap"] <= GAP_BUDGET * tol * (1 + 1e-9)
+    assert res.stats["steps"] <= 6
