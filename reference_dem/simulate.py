@@ -1,10 +1,9 @@
 """Hopkins & Louge (1991) time-stepped hard spheres: the stepping kernel and a small Python API.
 
 Each step (paper, section 3):
-1. dt from the overlap tolerance and the gaps: dt = min over the Verlet pairs and the spheres near a boundary of
-   (max(gap, 0) + tol r_small) / (largest approach speed) (_dt_of, wall_dt, track.track_wall_dt), so that no
-   contact can close by more than tol r_small in one step and no impact is missed (the plain bound
-   tol r_small / max|v_i - v_j|, approach_bound, holds the same guarantee with 2-5x shorter steps);
+1. dt from the overlap tolerance and the fastest possible approach speed: dt = tol r_small / g_max, with
+   g_max the largest relative speed over the Verlet pairs and over the spheres near a wall (approach_bound),
+   so that no contact can close by more than tol r_small in one step and no impact is missed;
 2. ballistic flight of every sphere (plus an optional residual gravity), periodic wrap;
 3. every pair of the Verlet list that overlaps and approaches collides with Walton's operator
    (collision.py); then every sphere against the walls and rods (walls.py). Pairs and walls are visited in a
@@ -34,8 +33,8 @@ from .collision import collide_pair_full
 from .grid import build_pairs, min_image
 from .tally import N_TALLY, add_flight, add_virial, record
 from .thermal import N_THERMAL, TH_E_HI, TH_E_LO, TH_N_HI, TH_N_LO, TH_ON, ThermalBox, thermal_walls  # noqa: F401
-from .track import track_bound, track_wall_dt, track_walls  # noqa: F401
-from .walls import gap_dt, window_walls
+from .track import track_bound, track_walls
+from .walls import window_walls
 
 # Kernels in reference_dem/ use error_model="numpy": divisions carry no zero-division branch (IEEE results, identical
 # for every nonzero divisor; a 0/0 would end as the non-finite failure instead of a ZeroDivisionError). ~1.5 % faster.
@@ -55,12 +54,6 @@ OVERLAP_TOLERANCE = 0.01   # default largest overlap per step / smaller radius (
                            # every recorded run used 0.01)
 OVERLAP_LIMIT = 0.1   # default absolute cap of the failure threshold, overlap / smaller radius: past a few % the
                       # spheres are no longer hard (enduring multi-contacts), whatever the tolerance
-# Share of the tolerance a gap may close by in one step (the gap-aware step): half, the other half is left to
-# the event-driven position corrections of sequential impacts in the same step, which move a sphere that already
-# collided by up to ~2x its own overlap and so deepen its other contacts (measured: with 1.0 the dense elastic
-# box reached 1.8 tol, with 0.5 0.92 tol; the plain step 0.95 tol).
-GAP_BUDGET = 0.5
-_MIN_CLOSE = 0.1   # closing per step [c = tol r_small] still allowed to a contact already overlapping by ~c
 _COLLAPSE_BLOCK = 2000  # steps over which the collision rate is averaged for the collapse test
 
 
@@ -105,143 +98,6 @@ def approach_bound(x, v, radius, pairs, npairs, is_window, Y, Z, rod_r, U, skin)
 
 
 @njit(cache=True, error_model="numpy")
-def _rod_dt(px_, py_, qx, qy, rc, c, gn, best):
-    """min(best, gap_dt) for a rod (axis along z) at xy offset (px_, py_) [m] from the sphere's centre (sphere -
-    axis), relative xy velocity (qx, qy) [m/s] of the sphere, contact distance rc [m]. The axis distance
-    |p + q s| is convex in s, so it closes at most at its rate at s = 0, -p.q / |p| (0 when receding)."""
-    dist = math.sqrt(px_ * px_ + py_ * py_)
-    w = -(px_ * qx + py_ * qy) / dist if dist > 0.0 else math.sqrt(qx * qx + qy * qy)
-    d = gap_dt(dist - rc, w if w > 0.0 else 0.0, c, gn)
-    return d if d < best else best
-
-
-@njit(cache=True, error_model="numpy")
-def wall_dt(x, v, radius, Y, Z, rod_r, p_s, x0_s, p_c, x0c, U, skin, c, gn, gap_on):
-    """Wall term of the step [s] for the window (and the thermal box: Z = inf, rod_r = 0): the smallest gap_dt
-    over the spheres within skin of a boundary, gn the gravity [m/s^2]. gap_on 1: the true gap to each of the
-    three nearest rods of a side (chain rods' axes at x0c + k p_c [m] now, moving at U) closing at its normal
-    speed (_rod_dt), to the base planes at -v_y / v_y and to the side walls at +-v_z (planes: exact; 0 when
-    receding). gap_on 0: the plain bound, gap 0 closing at |v - u_wall| in xy (rods and base) or |v_z| (a side
-    wall), approach_bound's. Spheres farther than skin cannot reach a boundary in one step (a step moves none by
-    more than skin / 2)."""
-    best = math.inf
-    zw = 0.5 * Z
-    for i in range(x.shape[0]):
-        ri = radius[i]
-        reach = ri + rod_r + skin
-        y = x[i, 1]
-        rc = ri + rod_r
-        if y < reach:
-            if gap_on:
-                d = gap_dt(y - ri, -v[i, 1] if v[i, 1] < 0.0 else 0.0, c, gn)
-                best = d if d < best else best
-                if rod_r > 0.0:
-                    k = math.floor((x[i, 0] - x0_s) / p_s + 0.5)
-                    for dk in (-1.0, 0.0, 1.0):
-                        best = _rod_dt(x[i, 0] - (x0_s + (k + dk) * p_s), y, v[i, 0], v[i, 1], rc, c, gn, best)
-            else:
-                d = gap_dt(0.0, math.sqrt(v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]), c, gn)
-                best = d if d < best else best
-        if Y - y < reach:
-            a0 = v[i, 0] - U
-            if gap_on:
-                d = gap_dt(Y - y - ri, v[i, 1] if v[i, 1] > 0.0 else 0.0, c, gn)
-                best = d if d < best else best
-                if rod_r > 0.0:
-                    k = math.floor((x[i, 0] - x0c) / p_c + 0.5)
-                    for dk in (-1.0, 0.0, 1.0):
-                        best = _rod_dt(x[i, 0] - (x0c + (k + dk) * p_c), y - Y, a0, v[i, 1], rc, c, gn, best)
-            else:
-                d = gap_dt(0.0, math.sqrt(a0 * a0 + v[i, 1] * v[i, 1]), c, gn)
-                best = d if d < best else best
-        z = x[i, 2]
-        vz = v[i, 2]
-        if zw - z < ri + skin:
-            d = gap_dt(gap_on * (zw - z - ri), (vz if vz > 0.0 else 0.0) if gap_on else abs(vz), c, gn)
-            best = d if d < best else best
-        if z + zw < ri + skin:
-            d = gap_dt(gap_on * (z + zw - ri), (-vz if vz < 0.0 else 0.0) if gap_on else abs(vz), c, gn)
-            best = d if d < best else best
-    return best
-
-
-@njit(cache=True, error_model="numpy")
-def _sep(x, v, i, j, L, px, py, pz, le_on, off, Ule):
-    """Separation d = x_i - x_j' [m] (minimum image; in a Lees-Edwards box j' is the image of j nearest to i,
-    shifted by off [m] along x) and cu, the x velocity [m/s] of that image relative to j. Returns (d0, d1, d2, cu)."""
-    d0 = x[i, 0] - x[j, 0]
-    d1 = x[i, 1] - x[j, 1]
-    d2 = x[i, 2] - x[j, 2]
-    cu = 0.0
-    if le_on:
-        Ly = L[1]
-        if d1 > 0.5 * Ly:
-            d1 -= Ly
-            d0 -= off
-            if d0 < -0.5 * L[0]:    # d0 in (-2 Lx, Lx): one period back first
-                d0 += L[0]
-            cu = Ule
-        elif d1 < -0.5 * Ly:
-            d1 += Ly
-            d0 += off
-            if d0 > 0.5 * L[0]:
-                d0 -= L[0]
-            cu = -Ule
-    if px:
-        d0 = min_image(d0, L[0], True)
-    if py:
-        d1 = min_image(d1, L[1], True)
-    if pz:
-        d2 = min_image(d2, L[2], True)
-    return d0, d1, d2, cu
-
-
-@njit(cache=True, error_model="numpy")
-def _dt_of(dd, b, a, rs, c, gap_on):
-    """Gap-aware step [s] of one pair at squared distance dd [m^2], d.u = b [m^2/s] (u = v_i - v_j), contact
-    distance rs [m]: a receding pair (b >= 0) keeps receding during a ballistic step (|d + u s| is convex in s
-    and grows at s = 0): inf. An approaching one closes at most at its normal speed -b / |d| (convexity:
-    |d + u s| >= |d| + s b / |d|), so its overlap stays below c [m] for s <= (|d| - rs + c) |d| / -b. A pair
-    already overlapping by more than (1 - _MIN_CLOSE) c and approaching (a sequential impact of one of its spheres
-    turned it back) may close by _MIN_CLOSE c per step.
-    Uniform gravity leaves u unchanged, so no gravity term. gap_on 0 (used without backtracking, whose impact
-    geometry is exact only for small overlaps at detection): the plain c / |u|, a = |u|^2 [m^2/s^2], any pair."""
-    if not gap_on:
-        return c / math.sqrt(a) if a > 0.0 else math.inf
-    if b >= 0.0:
-        return math.inf
-    dist = math.sqrt(dd)
-    hh = dist - rs + c      # closing allowed [m]: the overlap at the next detection stays below c
-    if hh < _MIN_CLOSE * c:
-        hh = _MIN_CLOSE * c
-    return hh * dist / (-b)
-
-
-@njit(cache=True, error_model="numpy")
-def _pair_dt(x, v, radius, i, j, L, px, py, pz, le_on, off, Ule, c, gap_on):
-    """_dt_of of the listed pair (i, j) at the current state."""
-    d0, d1, d2, cu = _sep(x, v, i, j, L, px, py, pz, le_on, off, Ule)
-    u0 = v[i, 0] - v[j, 0] - cu
-    u1 = v[i, 1] - v[j, 1]
-    u2 = v[i, 2] - v[j, 2]
-    rs = radius[i] + radius[j]
-    return _dt_of(d0 * d0 + d1 * d1 + d2 * d2, u0 * d0 + u1 * d1 + u2 * d2, u0 * u0 + u1 * u1 + u2 * u2, rs, c,
-                  gap_on)
-
-
-@njit(cache=True, error_model="numpy")
-def _all_pair_dt(x, v, radius, pairs, npairs, pdt, L, px, py, pz, le_on, off, Ule, c, gap_on):
-    """Fill pdt[k] with every listed pair's _pair_dt; return the smallest (inf if none)."""
-    best = math.inf
-    for k in range(npairs):
-        q = _pair_dt(x, v, radius, pairs[k, 0], pairs[k, 1], L, px, py, pz, le_on, off, Ule, c, gap_on)
-        pdt[k] = q
-        if q < best:
-            best = q
-    return best
-
-
-@njit(cache=True, error_model="numpy")
 def _pair_table(pairs, npairs, N, start, index):
     """Sphere -> pair incidence of the Verlet list in CSR form (in place): the pairs of sphere i are
     index[start[i]:start[i + 1]]. start (N + 1,) int64, index (>= 2 npairs,) int64."""
@@ -257,6 +113,58 @@ def _pair_table(pairs, npairs, N, start, index):
         for q in (pairs[k, 0], pairs[k, 1]):
             index[fill[q]] = k
             fill[q] += 1
+
+
+@njit(cache=True, error_model="numpy")
+def _pair_g2(v, i, j):
+    """|v_i - v_j|^2 [m^2/s^2], the pair term of approach_bound."""
+    d0 = v[i, 0] - v[j, 0]
+    d1 = v[i, 1] - v[j, 1]
+    d2 = v[i, 2] - v[j, 2]
+    return d0 * d0 + d1 * d1 + d2 * d2
+
+
+@njit(cache=True, error_model="numpy")
+def _all_pair_g2(v, pairs, npairs, pg2):
+    """Fill pg2[k] = |v_i - v_j|^2 for every listed pair; return (max, index of the max) (0, -1 if none)."""
+    g2 = 0.0
+    kmax = -1
+    for k in range(npairs):
+        q = _pair_g2(v, pairs[k, 0], pairs[k, 1])
+        pg2[k] = q
+        if q > g2:
+            g2 = q
+            kmax = k
+    return g2, kmax
+
+
+@njit(cache=True, error_model="numpy")
+def _pair_g2_le(x, v, i, j, Ly, Ule):
+    """|v_i - v_j'|^2 [m^2/s^2] with j' the image of j nearest to i in a Lees-Edwards box (the image above moves
+    at +Ule = gamma Ly along x)."""
+    d0 = v[i, 0] - v[j, 0]
+    d = x[i, 1] - x[j, 1]
+    if d > 0.5 * Ly:
+        d0 -= Ule
+    elif d < -0.5 * Ly:
+        d0 += Ule
+    d1 = v[i, 1] - v[j, 1]
+    d2 = v[i, 2] - v[j, 2]
+    return d0 * d0 + d1 * d1 + d2 * d2
+
+
+@njit(cache=True, error_model="numpy")
+def _all_pair_g2_le(x, v, pairs, npairs, pg2, Ly, Ule):
+    """_all_pair_g2 in a Lees-Edwards box."""
+    g2 = 0.0
+    kmax = -1
+    for k in range(npairs):
+        q = _pair_g2_le(x, v, pairs[k, 0], pairs[k, 1], Ly, Ule)
+        pg2[k] = q
+        if q > g2:
+            g2 = q
+            kmax = k
+    return g2, kmax
 
 
 @njit(cache=True, error_model="numpy")
@@ -389,7 +297,7 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     gnorm = math.sqrt(gx * gx + gy * gy + gz * gz)
     steps = 0
     th_on = thermal[TH_ON] != 0.0
-    walls_on = is_window or th_on   # the wall term of the step (wall_dt): the thermal box passes Z = inf, rod_r = 0
+    walls_on = is_window or th_on   # the wall term of approach_bound: the thermal box passes Z = inf, rod_r = 0
     # List validity. At the build every unlisted pair was >= r_i + r_j + skin apart. Split each displacement
     # since the build into the reference shear U y0 tau / Y (along x) plus a remainder e; the reference part
     # moves two spheres apart by at most lam = |U| tau / Y times their separation, so no unlisted pair can
@@ -413,40 +321,30 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     span = 2.0 * rmax + skin
     tau = stats[S_TAU]
     emax = _max_remainder(disp, y0, ux_ref, tau)
-    # Gap-aware step: dt = min over the listed pairs of (max(gap, 0) + c) / (normal approach speed) (_dt_of) and
-    # the same over the spheres near a boundary (wall_dt, track_wall_dt), c = tol r_small: no approaching pair
-    # or boundary contact closes by more than c in one step, as with dt = c / max|v_i - v_j|, but the fast pairs
-    # far from touching no longer set the step. The pair term (pdt, per pair) is computed in the impact pass from
-    # the post-flight state; the pairs of spheres whose velocity or position changed in an impact are redone
-    # (CSR table) and the minimum is taken over pdt: the same value as a full pass over the state (bit for bit,
-    # so a resumed run steps alike).
-    c_tol = tol * r_small
-    c_gap = GAP_BUDGET * c_tol if backtrack else c_tol
-    gap_on = 1.0 if backtrack else 0.0   # without backtracking: the plain bound (see _dt_of)
-    le_on = le is not None
-    off = (Ule * t) % L[0] if le_on else 0.0
-    pdt = np.empty(pairs.shape[0])
+    # The pair term of approach_bound is kept up to date instead of recomputed each step (same value, bit for
+    # bit): a pair's |v_i - v_j|^2 (pg2) only changes when one of its spheres collides (without gravity, which
+    # adds g dt to every v and so changes the round-off of every difference). The pairs of a collided sphere
+    # come from a CSR table; the wall term (a cheap pass over the spheres) is still computed each step.
+    pg2 = np.empty(pairs.shape[0])
     pstart = np.empty(N + 1, np.int64)
     pindex = np.empty(2 * pairs.shape[0], np.int64)
     hit = np.zeros(N, np.bool_)
     hits = np.empty(N, np.int64)
     nhit = 0
     _pair_table(pairs, npairs, N, pstart, pindex)
-    pair_dt = _all_pair_dt(x, v, radius, pairs, npairs, pdt, L, px, py, pz, le_on, off, Ule, c_gap, gap_on)
+    if le is not None:
+        pair_g2, kmax = _all_pair_g2_le(x, v, pairs, npairs, pg2, Ly, Ule)
+    else:
+        pair_g2, kmax = _all_pair_g2(v, pairs, npairs, pg2)
     while t < t_stop and steps < max_steps:
+        # = approach_bound(x, v, radius, pairs, npairs, ...); npairs = 0 gives its wall term alone
         if track is not None:
-            w_dt = track_wall_dt(x, v, radius, track[0], track[1], track[2], track[3], t, skin, c_gap, gnorm,
-                                 gap_on)
-        elif walls_on:
-            w_dt = wall_dt(x, v, radius, Y, Z, rod_r, p_s, x0_s, p_c, (x0_c + U * t) % p_c, U, skin, c_gap, gnorm,
-                           gap_on)
+            gmax = max(math.sqrt(pair_g2), track_bound(x, v, radius, track[0], skin))
         else:
-            w_dt = math.inf
+            gmax = max(math.sqrt(pair_g2), approach_bound(x, v, radius, pairs, 0, walls_on, Y, Z, rod_r, U, skin))
         dt = t_stop - t
-        if pair_dt < dt:
-            dt = pair_dt
-        if w_dt < dt:
-            dt = w_dt
+        if gmax > 0.0 and tol * r_small / gmax < dt:
+            dt = tol * r_small / gmax
         # no sphere may cross more than half the skin in one step (walls are checked for spheres within skin)
         if vmax > 0.0 and (vmax * dt + gnorm * dt * dt) > 0.5 * skin:
             dt = 0.5 * skin / (vmax + math.sqrt(gnorm * 0.5 * skin))
@@ -463,16 +361,22 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             tau = 0.0
             emax = 0.0
             stats[S_REBUILDS] += 1.0
-            if pdt.shape[0] < pairs.shape[0]:   # build_pairs grew the list
-                pdt = np.empty(pairs.shape[0])
+            if pg2.shape[0] < pairs.shape[0]:   # build_pairs grew the list
+                pg2 = np.empty(pairs.shape[0])
                 pindex = np.empty(2 * pairs.shape[0], np.int64)
             _pair_table(pairs, npairs, N, pstart, pindex)
-            pair_dt = _all_pair_dt(x, v, radius, pairs, npairs, pdt, L, px, py, pz, le_on, off, Ule, c_gap, gap_on)
+            if le is not None:
+                pair_g2, kmax = _all_pair_g2_le(x, v, pairs, npairs, pg2, Ly, Ule)
+            else:
+                pair_g2, kmax = _all_pair_g2(v, pairs, npairs, pg2)
+            if track is not None:
+                gmax = max(math.sqrt(pair_g2), track_bound(x, v, radius, track[0], skin))
+            else:
+                gmax = max(math.sqrt(pair_g2), approach_bound(x, v, radius, pairs, 0, walls_on, Y, Z, rod_r, U,
+                                                              skin))
             dt = t_stop - t
-            if pair_dt < dt:
-                dt = pair_dt
-            if w_dt < dt:
-                dt = w_dt
+            if gmax > 0.0 and tol * r_small / gmax < dt:
+                dt = tol * r_small / gmax
             while 2.0 * ((vmax + Uabs) * dt + gnorm * dt * dt) + shear * dt * span > 0.5 * skin:
                 dt *= 0.5
         tau += dt
@@ -532,16 +436,38 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
         for k in range(npairs):
             i = pairs[k, 0]
             j = pairs[k, 1]
-            # cu: Lees-Edwards x-velocity of j's image nearest to i, relative to j [m/s]
-            d0, d1, d2, cu = _sep(x, v, i, j, L, px, py, pz, le_on, off, Ule)
+            d0 = x[i, 0] - x[j, 0]
+            d1 = x[i, 1] - x[j, 1]
+            d2 = x[i, 2] - x[j, 2]
+            cu = 0.0            # Lees-Edwards: x-velocity of j's image nearest to i, relative to j [m/s]
+            if le is not None:
+                if d1 > 0.5 * Ly:
+                    d1 -= Ly
+                    d0 -= off
+                    if d0 < -0.5 * L[0]:    # d0 in (-2 Lx, Lx): one period back first
+                        d0 += L[0]
+                    cu = Ule
+                elif d1 < -0.5 * Ly:
+                    d1 += Ly
+                    d0 += off
+                    if d0 > 0.5 * L[0]:
+                        d0 -= L[0]
+                    cu = -Ule
+            if px:
+                d0 = min_image(d0, L[0], True)
+            if py:
+                d1 = min_image(d1, L[1], True)
+            if pz:
+                d2 = min_image(d2, L[2], True)
             rs = radius[i] + radius[j]
             dd = d0 * d0 + d1 * d1 + d2 * d2
+            if dd >= rs * rs:
+                continue
             u0 = v[i, 0] - v[j, 0] - cu
             u1 = v[i, 1] - v[j, 1]
             u2 = v[i, 2] - v[j, 2]
             b = u0 * d0 + u1 * d1 + u2 * d2
-            if dd >= rs * rs or b >= 0.0:    # apart, or not approaching: its step term (_pair_dt's value)
-                pdt[k] = _dt_of(dd, b, u0 * u0 + u1 * u1 + u2 * u2, rs, c_gap, gap_on)
+            if b >= 0.0:                 # not approaching
                 continue
             dist = math.sqrt(dd)
             rmin = radius[i] if radius[i] < radius[j] else radius[j]
@@ -666,19 +592,36 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
                     emax, vmax, nhit = _wall_hit(i, v, disp, y0, ux_ref, tau, emax, vmax, hit, hits, nhit)
             if stats[S_OVL_MAX] > overlap_fail:
                 return t, vmax, pairs, npairs, FAIL_OVERLAP, -1, stats[S_OVL_MAX]
-        # pair term of the next step: redo the pairs of spheres that changed in an impact, then the minimum
-        for h in range(nhit):
-            q = hits[h]
-            hit[q] = False
-            for m in range(pstart[q], pstart[q + 1]):
-                k = pindex[m]
-                pdt[k] = _pair_dt(x, v, radius, pairs[k, 0], pairs[k, 1], L, px, py, pz, le_on, off, Ule, c_gap,
-                                   gap_on)
+        # pair term of the next step's bound: only the pairs of spheres whose velocity changed
+        if gnorm > 0.0 and le is None:
+            pair_g2, kmax = _all_pair_g2(v, pairs, npairs, pg2)
+            for h in range(nhit):
+                hit[hits[h]] = False
+        else:
+            rescan = False
+            for h in range(nhit):
+                q = hits[h]
+                hit[q] = False
+                for m in range(pstart[q], pstart[q + 1]):
+                    k = pindex[m]
+                    if le is not None:
+                        g2k = _pair_g2_le(x, v, pairs[k, 0], pairs[k, 1], Ly, Ule)
+                    else:
+                        g2k = _pair_g2(v, pairs[k, 0], pairs[k, 1])
+                    if k == kmax and g2k < pg2[k]:
+                        rescan = True            # the maximum itself went down
+                    pg2[k] = g2k
+                    if g2k > pair_g2:
+                        pair_g2 = g2k
+                        kmax = k
+            if rescan:
+                pair_g2 = 0.0
+                kmax = -1
+                for k in range(npairs):
+                    if pg2[k] > pair_g2:
+                        pair_g2 = pg2[k]
+                        kmax = k
         nhit = 0
-        pair_dt = math.inf
-        for k in range(npairs):
-            if pdt[k] < pair_dt:
-                pair_dt = pdt[k]
         stats[S_STEPS] += 1.0
         stats[S_BLK_COLL] += ncoll
         stats[S_BLK_STEPS] += 1.0

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from .walls import gap_dt, impact
+from .walls import impact
 
 # tp (track parameters) layout, float64
 T_L, T_RC, T_RO, T_Z, T_ROD, T_U, T_PC, T_NC, T_BIN, T_NBIN, T_RMAX = range(11)
@@ -224,103 +224,6 @@ def track_bound(x, v, radius, tp, skin):
             if q > g2:
                 g2 = q
     return math.sqrt(g2)
-
-
-@njit(cache=True, error_model="numpy")
-def _axis_dt(px_, py_, qx, qy, rc, c, gn, best):
-    """min(best, gap_dt) for a fixed or translating rod at xy offset (px_, py_) [m] (sphere - axis), relative
-    velocity (qx, qy) [m/s]: |p + q s| is convex, so it closes at most at -p.q / |p| (0 when receding)."""
-    dist = math.sqrt(px_ * px_ + py_ * py_)
-    w = -(px_ * qx + py_ * qy) / dist if dist > 0.0 else math.sqrt(qx * qx + qy * qy)
-    d = gap_dt(dist - rc, w if w > 0.0 else 0.0, c, gn)
-    return d if d < best else best
-
-
-@njit(cache=True, error_model="numpy")
-def track_wall_dt(x, v, radius, tp, st_xy, bstart, brods, t, skin, c, gn, gap_on):
-    """Wall term of the step [s] for the track (simulate.wall_dt's): the smallest walls.gap_dt over the spheres
-    within skin of a boundary at time t [s], gn the gravity [m/s^2].
-
-    gap_on 1, true gaps: the chain base (rho - Rc - r; rho, the distance from the spine segment, is convex along a
-    straight path, so it closes at most at -v.e), each chain rod near the sphere (on a straight away from the joins
-    it translates: normal speed of the convex |p + q s|; else |v - U t_k| + (U / Rc) span, track_bound's turn
-    term), each stationary rod of the sphere's bin (fixed: normal speed), the outer base (Ro - rho - r is concave:
-    closing at most at v.e plus a curvature acceleration |v_xy|^2 / Rc) and the side walls (+-v_z).
-    gap_on 0: the plain bound, gap 0 closing at track_bound's speeds."""
-    Ls = tp[T_L]
-    Rc = tp[T_RC]
-    Ro = tp[T_RO]
-    zw = 0.5 * tp[T_Z]
-    rod = tp[T_ROD]
-    U = tp[T_U]
-    pc = tp[T_PC]
-    P = tp[T_NC] * pc
-    nb = int(tp[T_NBIN])
-    hb = tp[T_BIN]
-    om = abs(U) / Rc
-    best = math.inf
-    for i in range(x.shape[0]):
-        ri = radius[i]
-        reach = ri + rod + skin
-        rc = ri + rod
-        xi = x[i, 0]
-        yi = x[i, 1]
-        rho, ex, ey = spine(xi, yi, Ls)
-        vn = v[i, 0] * ex + v[i, 1] * ey
-        vxy2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
-        span = 2.0 * (rod + ri) + skin
-        near_turn = xi < span or xi > Ls - span   # in a curve, or near a join: a rod within reach may turn
-        if rho - Rc < reach:
-            if gap_on:
-                d = gap_dt(rho - Rc - ri, -vn if vn < 0.0 else 0.0, c, gn)
-                best = d if d < best else best
-                ssph = arclength(xi, yi, Ls, Rc)
-                k0 = math.floor((ssph - U * t) / pc)
-                K = int(1.2 * rc / pc) + 1
-                for dk in range(-K, K + 1):
-                    sk = ((k0 + dk + 0.5) * pc + U * t) % P
-                    ax, ay, tx, ty, cx, cv = loop_point(sk, Ls, Rc)
-                    qx = v[i, 0] - U * tx
-                    qy = v[i, 1] - U * ty
-                    if near_turn or cv == 1:
-                        dx = xi - ax
-                        dy = yi - ay
-                        d = gap_dt(math.sqrt(dx * dx + dy * dy) - rc, math.sqrt(qx * qx + qy * qy) + om * span, c,
-                                   gn)
-                        best = d if d < best else best
-                    else:
-                        best = _axis_dt(xi - ax, yi - ay, qx, qy, rc, c, gn, best)
-            else:
-                a0 = v[i, 0] + U * ey      # v - U t, t = z x e = (-ey, ex)
-                a1 = v[i, 1] - U * ex
-                q = math.sqrt(a0 * a0 + a1 * a1)
-                if near_turn:
-                    q += om * span
-                d = gap_dt(0.0, q, c, gn)
-                best = d if d < best else best
-        if Ro - rho < reach:
-            if gap_on:
-                d = gap_dt(Ro - rho - ri, vn if vn > 0.0 else 0.0, c, gn + vxy2 / Rc)
-                best = d if d < best else best
-                so = arclength(xi, yi, Ls, Ro)
-                b = int(so / hb)
-                if b >= nb:
-                    b = nb - 1
-                for m in range(bstart[b], bstart[b + 1]):
-                    k = brods[m]
-                    best = _axis_dt(xi - st_xy[k, 0], yi - st_xy[k, 1], v[i, 0], v[i, 1], rc, c, gn, best)
-            else:
-                d = gap_dt(0.0, math.sqrt(vxy2), c, gn)
-                best = d if d < best else best
-        z = x[i, 2]
-        vz = v[i, 2]
-        if zw - z < ri + skin:
-            d = gap_dt(gap_on * (zw - z - ri), (vz if vz > 0.0 else 0.0) if gap_on else abs(vz), c, gn)
-            best = d if d < best else best
-        if z + zw < ri + skin:
-            d = gap_dt(gap_on * (z + zw - ri), (-vz if vz < 0.0 else 0.0) if gap_on else abs(vz), c, gn)
-            best = d if d < best else best
-    return best
 
 
 # ------------------------------------------------------------------------------------------ impacts

@@ -33,20 +33,6 @@ WALL_KEYS = ("stationary", "chain", "camera", "far")
 
 
 @njit(cache=True, error_model="numpy")
-def gap_dt(h, q, c, gn):
-    """Longest step [s] over which a gap h [m] closing at speed <= q [m/s] with an extra relative acceleration
-    <= gn [m/s^2] ends with an overlap <= c [m]: the root of q s + gn s^2 / 2 = h + c, h + c floored at 0.1 c (a
-    contact already overlapping by ~c, as simulate._MIN_CLOSE); inf if nothing closes."""
-    hh = h + c
-    if hh < 0.1 * c:     # already overlapping by ~c (turned back by a sequential impact): a small closing
-        hh = 0.1 * c
-    den = q + math.sqrt(q * q + 2.0 * gn * hh)
-    if den > 0.0:
-        return 2.0 * hh / den
-    return math.inf
-
-
-@njit(cache=True, error_model="numpy")
 def impact(i, nx, ny, nz, ux, uy, s_back, x, v, w, disp, radius, mass, inertia, e, mu, beta0, Lx, stats, overlap,
            tally, key):
     """Walton impact of sphere i with wall `key` of surface velocity (ux, uy, 0) [m/s] and normal n (wall -> sphere),
