@@ -391,3 +391,47 @@ def test_residual_gravity_is_ballistic_and_off_by_default():
     np.testing.assert_allclose(res.v, v0 + g * T, rtol=0, atol=1e-12)
     res = simulate(x0, v0, np.zeros((1, 3)), r, m, np.zeros(1, int), box, tab, t_end=T)
     np.testing.assert_allclose(res.v, v0, rtol=0, atol=0)
+
+
+def test_track_chain_bound_covers_the_rods_true_closing_in_the_curves():
+    """The chain term of track.track_bound (each nearby rod's own axis velocity plus the turn allowance) bounds
+    the true closing of every chain rod within reach over a step dt = tol r_small / bound: spheres near the chain
+    in a curve and across a join, random velocities, the rods moved along the loop (arcs included)."""
+    from granseg.cases import load_case
+    from granseg.geometry import track_scene
+    from reference_dem import Track
+    from reference_dem.track import loop_point, track_bound
+    case = load_case("test-II", {"cell": {"L": 0.1, "Z": 0.012, "x1": 0.06, "x2": 0.088, "image_width": 0.02}})
+    sc = track_scene(case)
+    tr = Track(straight=sc.L, Y=sc.Y, Z=sc.Z, d=sc.d, U=sc.U, Rc=sc.Rc, chain_pitch=sc.chain_pitch,
+               n_chain=sc.n_chain, stationary_xy=sc.stationary_xy, stationary_s=sc.stationary_s)
+    r = 1.6e-3
+    rod = 0.5 * sc.d
+    skin = r
+    tol_r = 0.01 * r
+    tp = tr.kernel_arrays(r)[0]
+    P = sc.n_chain * sc.chain_pitch
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for n in range(300):
+        t = rng.uniform(0, 0.1)
+        rho = sc.Rc + rng.uniform(r, r + rod + skin)
+        if n % 3 == 0:      # the straight near the join at x = L, below the spine
+            px, py = sc.L - rng.uniform(0, 0.01), -rho
+        else:               # in the curve round the sprocket at (L, 0)
+            phi = rng.uniform(-0.5 * math.pi, 0.5 * math.pi)
+            px, py = sc.L + rho * math.cos(phi), rho * math.sin(phi)
+        x = np.array([[px, py, 0.0]])
+        v = np.array([rng.normal(0, 0.6, 3)])
+        b = track_bound(x, v, np.array([r]), tp, skin, t, tol_r)
+        dt = tol_r / b
+        for k in range(sc.n_chain):
+            ax, ay = loop_point(((k + 0.5) * sc.chain_pitch + sc.U * t) % P, sc.L, sc.Rc)[:2]
+            d0 = math.hypot(px - ax, py - ay)
+            if d0 > r + rod + skin:
+                continue
+            for s in np.linspace(0, dt, 41)[1:]:
+                bx, by = loop_point(((k + 0.5) * sc.chain_pitch + sc.U * (t + s)) % P, sc.L, sc.Rc)[:2]
+                closing = d0 - math.hypot(px + v[0, 0] * s - bx, py + v[0, 1] * s - by)
+                worst = max(worst, closing / tol_r)
+    assert 0.3 < worst <= 1.0 + 1e-9       # tight (the bound is met closely by some) and never exceeded
