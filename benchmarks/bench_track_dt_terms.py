@@ -66,7 +66,7 @@ def main(argv=None):
                chain_curve_max_without_turn_term=float(q[chain & turn].max()),
                turn_term_max=float((U / Rc * span).max()), outer_max=float(np.hypot(v[outer, 0], v[outer, 1]).max()),
                side_max=float(np.abs(v[side, 2]).max()), track_bound=float(track_bound(x, v, r, g.kernel_arrays(
-                   float(r.max()))[0], skin, t, 0.01 * float(r.min()))), vmax=float(np.sqrt((v ** 2).sum(1)).max()))
+                   float(r.max()))[0], skin)), vmax=float(np.sqrt((v ** 2).sum(1)).max()))
     for k, val in out.items():
         print(f"{k:36s} {val}")
     path = Path(__file__).parent / "results" / f"track_dt_terms_{case.name}.json"

@@ -339,7 +339,7 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     while t < t_stop and steps < max_steps:
         # = approach_bound(x, v, radius, pairs, npairs, ...); npairs = 0 gives its wall term alone
         if track is not None:
-            gmax = max(math.sqrt(pair_g2), track_bound(x, v, radius, track[0], skin, t, tol * r_small))
+            gmax = max(math.sqrt(pair_g2), track_bound(x, v, radius, track[0], skin))
         else:
             gmax = max(math.sqrt(pair_g2), approach_bound(x, v, radius, pairs, 0, walls_on, Y, Z, rod_r, U, skin))
         dt = t_stop - t
@@ -370,7 +370,7 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             else:
                 pair_g2, kmax = _all_pair_g2(v, pairs, npairs, pg2)
             if track is not None:
-                gmax = max(math.sqrt(pair_g2), track_bound(x, v, radius, track[0], skin, t, tol * r_small))
+                gmax = max(math.sqrt(pair_g2), track_bound(x, v, radius, track[0], skin))
             else:
                 gmax = max(math.sqrt(pair_g2), approach_bound(x, v, radius, pairs, 0, walls_on, Y, Z, rod_r, U,
                                                               skin))

@@ -189,26 +189,18 @@ def loop_point(s, Ls, R):
 
 
 @njit(cache=True, error_model="numpy")
-def track_bound(x, v, radius, tp, skin, t, tol_r):
-    """Wall term of the approach bound [m/s] (simulate.approach_bound's for the track) at time t [s], for a step
-    that lets contacts close by tol_r [m] (= tol r_small): the outer side at |v_xy|, a side wall at |v_z|; a sphere
-    within reach of the chain side approaches its base at most at |v_xy - U t| (t the loop tangent at its
-    projection; the base moves in itself) and a chain rod k at |v_xy - U t_k| + sqrt(U^2 tol_r / (2 Rc)), t_k the
-    tangent at the rod's axis now: the axis moves at U t_k and the rigid turn adds nothing along the normal; t_k
-    turns at most at U / Rc, so over a step dt <= tol_r / bound the closing exceeds |v - U t_k| dt by at most
-    U^2 dt^2 / (2 Rc), which the added speed a covers (a^2 = U^2 tol_r / (2 Rc): q dt + a^2 dt^2 / tol_r <= tol_r
-    when (q + a) dt <= tol_r). On a straight away from the joins every rod's t_k is t: the rods are not visited.
-    The rods visited (by index from the sphere's arclength, as _chain_rods) span more than r + d/2 + skin of
-    arclength on either side."""
+def track_bound(x, v, radius, tp, skin):
+    """Wall term of the approach bound [m/s] (simulate.approach_bound's for the track): spheres within reach of the
+    chain side approach it at most at |v_xy - U t| + (U / Rc) (2 (d/2 + r) + skin) in a curve or within that
+    span of a join (a rod's rigid turn and its axis direction differ from U t by at most that over the contact
+    region), else |v_xy - U t|; the outer side at |v_xy|, a side wall at |v_z|."""
     Ls = tp[T_L]
     Rc = tp[T_RC]
     Ro = tp[T_RO]
     zw = 0.5 * tp[T_Z]
     rod = tp[T_ROD]
     U = tp[T_U]
-    p = tp[T_PC]
-    P = tp[T_NC] * p
-    a_turn = math.sqrt(U * U * tol_r / (2.0 * Rc))
+    om = abs(U) / Rc
     g2 = 0.0
     for i in range(x.shape[0]):
         ri = radius[i]
@@ -217,22 +209,12 @@ def track_bound(x, v, radius, tp, skin, t, tol_r):
         if rho - Rc < reach:
             a0 = v[i, 0] + U * ey      # v - U t, t = z x e = (-ey, ex)
             a1 = v[i, 1] - U * ex
-            q2 = a0 * a0 + a1 * a1
+            q = math.sqrt(a0 * a0 + a1 * a1)
             span = 2.0 * (rod + ri) + skin
-            if x[i, 0] < span or x[i, 0] > Ls - span:   # in a curve, or near a join: the rods' tangents differ
-                ssph = arclength(x[i, 0], x[i, 1], Ls, Rc)
-                k0 = math.floor((ssph - U * t) / p)
-                K = int(reach / p + 0.5) + 1
-                for dk in range(-K, K + 1):
-                    sk = ((k0 + dk + 0.5) * p + U * t) % P
-                    ax, ay, tx, ty, cx, cv = loop_point(sk, Ls, Rc)
-                    b0 = v[i, 0] - U * tx
-                    b1 = v[i, 1] - U * ty
-                    qk = math.sqrt(b0 * b0 + b1 * b1) + a_turn
-                    if qk * qk > q2:
-                        q2 = qk * qk
-            if q2 > g2:
-                g2 = q2
+            if x[i, 0] < span or x[i, 0] > Ls - span:   # in a curve, or near a join: a rod within reach may turn
+                q += om * span
+            if q * q > g2:
+                g2 = q * q
         if Ro - rho < reach:
             q = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
             if q > g2:
