@@ -1,5 +1,10 @@
-"""The main job end to end on real engines (reference DEM + LIGGGHTS), with tiny durations, and its reuse; and the
-demo degrading when steps fail for real (an engine command that exits non-zero, a run that stops at run time)."""
+"""The main job end to end on real engines (reference DEM on a short track, then the window and the cross-check with
+LIGGGHTS), with tiny durations, and its reuse; and the demo degrading when steps fail for real (an engine command
+that exits non-zero, a run that stops at run time, a run too short for its profiles).
+
+The track of these tests is Test II's with a 0.1 m straight and a sparse bed (SMALL_TRACK: ~2,500 spheres instead
+of 27,341), so that its run, the camera span and their analyses take seconds; the window and the cross-check are
+Test II's own."""
 import os
 import signal
 import subprocess
@@ -7,12 +12,57 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
-from granseg.demo import demo
+from granseg.demo import DURATIONS, demo, resolve_durations, whole_pitches
 from granseg.errors import GransegError
 from granseg.cli import main
+
+#: a short, sparse track (its observation region and camera image moved onto the 0.1 m straight)
+SMALL_TRACK = """base = "test-II"
+description = "Test II on a 0.1 m straight with a sparse bed (the demo tests' track)"
+[cell]
+L = 0.1
+x1 = 0.06
+x2 = 0.088
+image_width = 0.02
+[species.A]
+nu = 0.05
+[species.B]
+nu = 0.01
+"""
+#: CLI durations of the demo tests: track (rounded up to 1.103), camera span, window, cross-check
+SHORT = ["--track-duration", "1", "--camera-duration", "0.3", "--duration", "2", "--crosscheck-duration", "0.6"]
+
+
+def small_case(folder):
+    """Path of the SMALL_TRACK case file, written into `folder`."""
+    p = Path(folder) / "small-track.toml"
+    p.write_text(SMALL_TRACK)
+    return p
+
+
+def test_durations_resolve_and_the_camera_span_starts_with_every_rod_in_place():
+    """Durations are one table per mode; a bad one is refused naming its option; the track's is rounded up to whole
+    chain pitches, so the chain rods at its end are exactly where a new run's start (the camera span's start)."""
+    from granseg.cases import load_case
+    from granseg.geometry import track_scene
+    assert resolve_durations(True) == DURATIONS["quick"] and resolve_durations(False) == DURATIONS["full"]
+    assert resolve_durations(True, {"window": 7})["window"] == 7.0
+    with pytest.raises(GransegError, match="--track-duration"):
+        resolve_durations(False, {"track": -1})
+    with pytest.raises(GransegError, match="unknown"):
+        resolve_durations(False, {"tracks": 1})
+    case = load_case("test-II")
+    sc = track_scene(case)
+    for t in (DURATIONS["full"]["track"], DURATIONS["quick"]["track"], 1.0, 0.2):
+        tw = whole_pitches(t, sc)
+        assert t <= tw < t + sc.chain_pitch / sc.Y + 1e-12
+        shift = np.mod(sc.chain_s(tw * case.time_scale) - sc.chain_s0 + 0.5 * sc.chain_pitch, sc.chain_pitch)
+        assert np.max(np.abs(shift - 0.5 * sc.chain_pitch)) < 1e-9 * sc.chain_pitch
+    assert whole_pitches(DURATIONS["full"]["track"], sc) == pytest.approx(DURATIONS["full"]["track"], rel=1e-12)
 
 
 def test_crosscheck_needs_two_engines_and_checks_before_running(tmp_path):
@@ -32,13 +82,15 @@ def _links(report):
 @pytest.mark.liggghts
 @pytest.mark.yade
 def test_demo_degrades_when_one_engine_fails_then_reuses_what_finished(tmp_path, monkeypatch, capsys):
-    """YADE's command exits non-zero (a real failure path: the documented command override): the demo still
-    compares LIGGGHTS with the reference, shows the YADE failure with its run directory and message, exits 1.
-    A second demo without YADE reuses every finished run (records not rewritten) and reports no failure."""
+    """The paper's workflow from one track run, with YADE's command exiting non-zero (a real failure path: the
+    documented command override): Figs 3-6, the observed fractions and the window seeded from the track are made;
+    the cross-check still compares LIGGGHTS with the reference, shows the YADE failure with its run directory and
+    message, exits 1. A second demo without YADE reuses every finished run (records not rewritten) and reports no
+    failure."""
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("GRANSEG_YADE_COMMAND", "false")
-    status = main(["demo", "--engines", "reference,liggghts,yade", "--duration", "2", "--crosscheck-duration", "0.6",
-                   "--out", "d"])
+    case = small_case(tmp_path)
+    status = main(["demo", "--case", str(case), "--engines", "reference,liggghts,yade", *SHORT, "--out", "d"])
     err = capsys.readouterr().err
     assert status == 1
     summary = [ln for ln in err.splitlines() if ln.startswith("granseg: demo partly failed")]
@@ -50,25 +102,45 @@ def test_demo_degrades_when_one_engine_fails_then_reuses_what_finished(tmp_path,
     assert 'href="crosscheck/yade"' in html or 'href="crosscheck/yade/log.txt"' in html
     assert "liggghts agrees with reference" in html or "liggghts vs reference" in html
     assert "yade failed (run), not compared" in html
-    for token in ("Resolved case", "Kinetic theory overlay", "Speed of each engine", "render_liggghts.png"):
-        assert token in html
+    for token in ("Resolved case", "Fig 3: development", "Figs 4 and 5", "Fig 6 caption", "seeded from the track",
+                  "Fig 6: the window against the kinetic theory", "Speed of each engine", "render_liggghts.png",
+                  "fig3_development.png", "fig4_camera_fluctuations.png", "fig5_camera_phi.png", "fig6_overlay.png",
+                  # the commands that made the figures, as a user runs them from the demo folder
+                  "granseg development reference-track", "granseg camera reference-track-camera",
+                  "granseg observed reference-track", "--from-track reference-track",
+                  "granseg compare reference-window --theory"):
+        assert token in html, token
     for u in _links(report):
         assert (report.parent / u).exists(), u
     summ = pd.read_csv(tmp_path / "d" / "crosscheck" / "crosscheck_summary.csv")
     assert set(summ.engine) == {"liggghts"}
 
-    monkeypatch.delenv("GRANSEG_YADE_COMMAND")
+    from granseg.rundir import RunDir
     out = Path("d")   # relative, as a user gives it
-    records = [out / "reference-window" / "record.json", out / "crosscheck" / "liggghts" / "record.json"]
+    trk, cam, win = (RunDir.open(out / n) for n in ("reference-track", "reference-track-camera", "reference-window"))
+    # the camera span starts from the track's last frame, every sphere with its id, and writes every 1/F
+    last, first = trk.frame(-1), cam.frame(0)
+    assert np.array_equal(last.id, first.id) and np.array_equal(last.x, first.x) and np.array_equal(last.v, first.v)
+    assert np.allclose(np.diff(cam.times), 1 / trk.case.F, rtol=1e-9)
+    assert cam.record["continues"]["t_dagger"] == pytest.approx(trk.times[-1] / trk.case.time_scale)
+    # the window is the track's sample: its record says where it came from
+    assert win.record["from_track"]["track_run"] == str(trk.path)
+    assert win.record["from_track"]["t_track_dagger"] == pytest.approx(trk.times[-1] / trk.case.time_scale)
+    assert (out / "reference-track" / "development.csv").is_file() and (out / "reference-track-camera" /
+                                                                         "camera.csv").is_file()
+
+    monkeypatch.delenv("GRANSEG_YADE_COMMAND")
+    records = [out / n / "record.json" for n in ("reference-track", "reference-track-camera", "reference-window",
+                                                  "crosscheck/liggghts")]
     before = [os.stat(p).st_mtime_ns for p in records]
-    res = demo("test-II", out, engines=["reference", "liggghts"], durations=(2.0, 0.6))
+    res = demo(case, out, engines=["reference", "liggghts"],
+               durations=dict(track=1.0, camera=0.3, window=2.0, crosscheck=0.6))
     assert [os.stat(p).st_mtime_ns for p in records] == before
-    assert res.failures == [] and res.timings["reference run"] < 2.0
+    assert res.failures == [] and res.timings["track run"] < 5.0 and res.timings["window run"] < 5.0
     html = res.report.read_text()
     assert "FAILED" not in html and "yade" not in html
-    for token in ("Resolved case", "Kinetic theory overlay", "Engines cross-check", "Speed of each engine",
-                  "overlay_fig6.png", "crosscheck.png"):
-        assert token in html
+    assert set(res.figures) >= {"fig3", "fig4", "fig5", "fig6"}
+    assert res.observed is not None and np.all(res.observed.se > 0)
     summary = pd.read_csv(out / "crosscheck" / "crosscheck_summary.csv")
     assert set(summary.engine) == {"liggghts"} and set(summary.reference) == {"reference"}
     assert {"u_over_U", "nu", "phi"} <= set(summary.quantity)
@@ -81,25 +153,28 @@ def test_demo_degrades_when_one_engine_fails_then_reuses_what_finished(tmp_path,
 @pytest.mark.liggghts
 def test_demo_report_when_nothing_but_the_theory_succeeds(tmp_path, monkeypatch, capsys):
     """The reference DEM stops at run time (a speed limit below the initial speeds) and LIGGGHTS' command exits
-    non-zero: fewer than two engines finish, so nothing is compared; the report still holds the case and the
-    theory (at the paper's volume fractions, said so) and every failure; exit 1."""
+    non-zero: no track, so no figure of the track and no seeded window; fewer than two engines finish, so nothing is
+    compared; the report still holds the case and the theory (at the paper's volume fractions, said so) and every
+    failure; exit 1."""
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("GRANSEG_LIGGGHTS_COMMAND", "false")
-    status = main(["demo", "--engines", "reference,liggghts", "--duration", "2", "--crosscheck-duration", "0.6",
+    status = main(["demo", "--case", str(small_case(tmp_path)), "--engines", "reference,liggghts", *SHORT,
                    "--set", "reference.speed_limit_U=0.05", "--out", "d"])
     capsys.readouterr()
     assert status == 1
     report = tmp_path / "d" / "report.html"
     html = report.read_text()
-    for what in ("reference DEM run", "cross-check: reference run", "cross-check: liggghts run"):
+    for what in ("reference track run", "cross-check: reference run", "cross-check: liggghts run"):
         assert f"FAILED: {what}" in html
-    assert "speed_limit" in html and 'href="reference-window/log.txt"' in html
+    assert "speed_limit" in html and 'href="reference-track/log.txt"' in html
+    assert "no Fig 3" in html and "no Figs 4 and 5" in html and "no fractions" in html
     assert "nothing compared: fewer than two engines finished" in html
     assert "the paper&#x27;s volume fractions" in html and (tmp_path / "d" / "theory.csv").is_file()
     assert "Resolved case" in html
     for u in _links(report):
         assert (report.parent / u).exists(), u
     assert not (tmp_path / "d" / "crosscheck" / "crosscheck_summary.csv").exists()
+    assert not (tmp_path / "d" / "reference-window").exists()
 
 
 @pytest.mark.liggghts
@@ -107,12 +182,14 @@ def test_ctrl_c_still_interrupts_the_demo(tmp_path):
     """SIGINT during the cross-check's LIGGGHTS run stops the demo (exit 130, run marked interrupted, no report):
     degrading on failures must not swallow an interrupt."""
     env = dict(os.environ)
-    cmd = [sys.executable, "-c", "import sys; from granseg.cli import main; sys.exit(main())", "demo", "--engines",
-           "reference,liggghts", "--duration", "1", "--crosscheck-duration", "20", "--out", "d"]
+    case = small_case(tmp_path)
+    cmd = [sys.executable, "-c", "import sys; from granseg.cli import main; sys.exit(main())", "demo", "--case",
+           str(case), "--engines", "reference,liggghts", "--track-duration", "0.2", "--camera-duration", "0.2",
+           "--duration", "1", "--crosscheck-duration", "20", "--out", "d"]
     p = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     log = tmp_path / "d" / "crosscheck" / "liggghts" / "log.txt"
     t0 = time.time()
-    while not (log.is_file() and log.stat().st_size) and p.poll() is None and time.time() - t0 < 120:
+    while not (log.is_file() and log.stat().st_size) and p.poll() is None and time.time() - t0 < 180:
         time.sleep(0.2)
     assert p.poll() is None, p.stderr.read()[-3000:]
     time.sleep(1.0)
@@ -142,20 +219,24 @@ def test_crosscheck_cli_keeps_going_when_an_engine_fails(tmp_path, monkeypatch, 
 
 
 @pytest.mark.liggghts
-def test_demo_goes_on_when_the_reference_profiles_fail(tmp_path, monkeypatch, capsys):
-    """A reference run too short for its profiles (t-dagger 0.4: one frame in the averaging window) fails the
-    profiles step for real; the render of that run, the theory and the cross-check still run (LIGGGHTS' command
-    exits non-zero, so the cross-check has one engine and compares nothing); each failure is in the report."""
+def test_demo_goes_on_when_the_window_profiles_fail(tmp_path, monkeypatch, capsys):
+    """A window run too short for its profiles (t-dagger 0.4: one frame in the averaging window) fails the
+    profiles step for real; the track's figures, the render of the window, the theory and the cross-check still run
+    (LIGGGHTS' command exits non-zero, so the cross-check has one engine and compares nothing); each failure is in
+    the report."""
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("GRANSEG_LIGGGHTS_COMMAND", "false")
-    status = main(["demo", "--engines", "reference,liggghts", "--duration", "0.4", "--crosscheck-duration", "0.6",
-                   "--out", "d"])
+    status = main(["demo", "--case", str(small_case(tmp_path)), "--engines", "reference,liggghts",
+                   "--track-duration", "0.5", "--camera-duration", "0.2", "--duration", "0.4",
+                   "--crosscheck-duration", "0.6", "--out", "d"])
     capsys.readouterr()
     assert status == 1
     report = tmp_path / "d" / "report.html"
     html = report.read_text()
-    assert "FAILED: profiles of the reference run" in html and "at least 2 are needed" in html
-    assert "FAILED: reference DEM run" not in html and "FAILED: cross-check: liggghts run" in html
-    assert "render_reference.png" in html and "Theory summary" in html and "no overlay" in html
+    assert "FAILED: profiles of the window run" in html and "at least 2 are needed" in html
+    assert "FAILED: reference track run" not in html and "FAILED: window run" not in html
+    assert "FAILED: cross-check: liggghts run" in html
+    assert "render_reference_window.png" in html and "Theory summary" in html and "no overlay" in html
+    assert "fig3_development.png" in html and "fig5_camera_phi.png" in html
     for u in _links(report):
         assert (report.parent / u).exists(), u

@@ -52,9 +52,10 @@ SHORT_EXTEND = 2 * SHORT_DURATION["reference"]
 #: the gradient box (reference DEM, a few hundred spheres): enough frames for its block errors
 SHORT_GRADIENT = 20.0
 #: the quick demo (`make demo-quick`), shortened the same way; the cross-check on reference and LIGGGHTS (YADE's
-#: cross-check from a relative path runs in the README's crosscheck line above)
-DEMO_ARGS = ["demo", "--quick", "--engines", "reference,liggghts", "--duration", "2", "--crosscheck-duration", "0.6",
-             "--out", "granseg-demo-quick"]
+#: cross-check from a relative path runs in the README's crosscheck line above). The track is Test II's whole bed
+#: (27,341 spheres): 0.6 t-dagger (0.66 on whole chain pitches) gives the 2 late frames Fig 3 needs
+DEMO_ARGS = ["demo", "--quick", "--engines", "reference,liggghts", "--track-duration", "0.6", "--camera-duration",
+             "0.2", "--duration", "2", "--crosscheck-duration", "0.6", "--out", "granseg-demo-quick"]
 
 
 def readme_lines():
@@ -204,13 +205,14 @@ def test_quick_demo_from_a_fresh_cwd_with_a_relative_out(tmp_path):
     report = cwd / "granseg-demo-quick" / "report.html"
     assert report.is_file()
     text = report.read_text()
-    for token in ("Resolved case", "Kinetic theory overlay", "Engines cross-check", "Speed of each engine",
+    for token in ("Resolved case", "Fig 3: development", "Figs 4 and 5", "Fig 6 caption",
+                  "Fig 6: the window against the kinetic theory", "Engines cross-check", "Speed of each engine",
                   "Rendered frames"):
         assert token in text, token
     assert "FAILED" not in text
     links = report_links(report)
     imgs = [u for u in links if u.endswith(".png")]
-    assert len(imgs) >= 5, links
+    assert len(imgs) >= 8, links
     for u in links:
         assert not os.path.isabs(u), f"report links an absolute path {u}: it breaks when the folder moves"
         assert (report.parent / u).exists(), f"report links a missing file: {u}"

@@ -1,14 +1,21 @@
-"""The main job on built-in defaults: case -> runs -> profiles -> theory -> figures -> report.
+"""The main job: the paper's workflow from one reference-DEM track run (Test II by default).
 
-1. the Test II periodic window with the reference DEM, long enough for converged profiles;
-2. its center-averaged profiles and the kinetic theory at the window's measured volume fractions (Fig 6 overlay);
-3. the engines cross-check: reference DEM, LIGGGHTS (and YADE where installed) from one initial state;
-4. off-screen renders of the last frames; 5. one HTML page with figures, numbers, each engine's speed and the case.
+1. the whole race track with the reference DEM (Hopkins & Louge hard spheres), t-dagger T_track;
+2. Fig 3: the development of the solid fraction along the cell (granseg.analysis.run.run_development);
+3. Figs 4 and 5: the virtual camera at the observation window (run_camera), on a camera span that continues the
+   track run from its last frame with frames at the camera rate 1/F (full frames of the whole bed at 1/F over the
+   whole run would be gigabytes);
+4. the observation region's species fractions, with block errors, against the Fig 6 caption (observed_fractions);
+5. the periodic window seeded with the track's sample of that region (granseg.geometry.seed, as
+   `granseg run --scene window --from-track`), its center-averaged profiles and the kinetic theory at its measured
+   fractions (Fig 6, granseg.workflow);
+6. the engines cross-check on the window from one initial state (granseg.crosscheck), the soft engines side by side
+   on the two cores; 7. off-screen renders; 8. one HTML page with every figure and the command that made it.
 
-Finished runs are reused when their inputs are identical (granseg.runner.run_key), so a second `granseg demo` only
-redoes what changed.
+Finished runs are reused when their inputs are identical (granseg.runner.run_key), so a second `granseg demo` (or
+one after a kill) only redoes what changed or did not finish.
 
-The demo degrades, it does not die: a step that fails (an engine, the profiles, the theory, a render; a user error or
+The demo degrades, it does not die: a step that fails (an engine, an analysis, the theory, a render; a user error or
 a bug) is recorded with its message and log, the steps that do not need it go on, and the report shows what
 succeeded and what failed (DemoResult.failures). Bad input is refused before anything is written; Ctrl-C stops.
 """
@@ -16,18 +23,62 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import pandas as pd
-
 from .errors import GransegError
 from .report import Failure
 
-#: (reference t-dagger, cross-check t-dagger) for the full and the quick demo
-DURATIONS = {"full": (250.0, 20.0), "quick": (40.0, 4.0)}
+#: simulated t-dagger (t U / Y) of each run of the full and the quick demo:
+#:   track      the reference DEM on the whole track (27,341 spheres for Test II);
+#:   camera     the camera span: the track continued from its last frame, full frames every 1/F;
+#:   window     the periodic window seeded from the track (708-800 spheres);
+#:   crosscheck every engine of the cross-check on the window, from one initial state.
+#: Measured on the 2-core machine shared with other jobs (load 2-4), one thread: the Test II track ran at 8.5 s
+#: wall per t-dagger (cold start; 3.1e-4 CPU-s per sphere per t-dagger), plus ~50 s once to compile its kernels and
+#: 5.5 s to pack its bed; the camera span writes 16 frames of 2.4 MB per t-dagger; the window costs ~0.1-0.2 s per
+#: t-dagger; LIGGGHTS ~15 s and YADE ~30 s per t-dagger of the window, run side by side. Full: ~9 min track, ~4 min
+#: cross-check (YADE sets it), the rest ~3 min; quick: ~1.5 min of runs after the compile. The track reaches its
+#: developed flow around t-dagger 125-250 (docs/track.md): raise `track` as the reference kernel gets faster.
+DURATIONS = {"full": {"track": 64.0, "camera": 3.2, "window": 250.0, "crosscheck": 8.0},
+             "quick": {"track": 3.2, "camera": 1.0, "window": 40.0, "crosscheck": 2.0}}
+#: what each duration is, for messages (the CLI option that sets it)
+DURATION_OPTIONS = {"track": "--track-duration", "camera": "--camera-duration", "window": "--duration",
+                    "crosscheck": "--crosscheck-duration"}
+
+
+def resolve_durations(quick=False, durations=None):
+    """{track, camera, window, crosscheck: t-dagger} of the mode, with `durations` ({key: t-dagger}) replacing
+    any of them. GransegError naming the option for a value that is not a finite t-dagger > 0."""
+    out = dict(DURATIONS["quick" if quick else "full"])
+    for k, t in (durations or {}).items():
+        if k not in out:
+            raise GransegError(f"demo duration '{k}' is unknown; fix: use one of {', '.join(out)}")
+        if t is None:
+            continue
+        if isinstance(t, bool) or not (isinstance(t, (int, float)) and math.isfinite(t) and t > 0):
+            raise GransegError(f"demo {DURATION_OPTIONS[k]} must be a finite t-dagger > 0, got {t!r}; give e.g. 2")
+        out[k] = float(t)
+    return out
+
+
+def whole_pitches(t_dagger, scene):
+    """t-dagger [t U / Y] rounded up to a whole number of chain-rod pitches travelled (U t = k p_c): a track state at
+    that time has its chain rods where a new run's rods start (s_k = (k + 1/2) p_c), so the camera span can start a
+    new run from it with every rod in place."""
+    per = scene.chain_pitch / scene.Y          # t-dagger per pitch travelled
+    k = math.ceil(t_dagger / per - 1e-9)
+    return k * per
+
+
+def whole_images(t_dagger, case):
+    """t-dagger rounded up to a whole number of camera periods 1/F, so that every frame of the camera span is an
+    image (the span's last frame is its end time)."""
+    per = 1.0 / (case.F * case.time_scale)     # t-dagger per camera image
+    return math.ceil(t_dagger / per - 1e-9) * per
 
 
 @dataclass
@@ -38,6 +89,8 @@ class DemoResult:
     render: Path | None
     timings: dict
     failures: list = field(default_factory=list)   # report.Failure of every step that failed, in order
+    figures: dict = field(default_factory=dict)    # "fig3", "fig4", "fig5", "fig6", ... -> PNG written
+    observed: object = None     # granseg.analysis.observed.ObservedFractions of the track run, or None
 
     def summary(self):
         """One line: what the report holds and which steps failed."""
@@ -77,40 +130,92 @@ def _engines(engines):
     return out, notes
 
 
+def _frame_state(rd, index=-1):
+    """granseg.initial.State of frame `index` of run `rd` (positions, velocities, spins, species, radii, ids)."""
+    from .initial import State
+    fr = rd.frame(index)
+    return State(x=fr.x.copy(), v=fr.v.copy(), omega=fr.omega.copy(), species=fr.species.copy(),
+                 radius=fr.radius.copy(), id=fr.id.copy(),
+                 meta={"method": f"frame {index} of run {rd.path} (granseg demo: the camera span)",
+                       "t_source_s": float(fr.t)})
+
+
+def _side_by_side(case, engines, t_cross, cc_dir, knobs, reuse):
+    """Run the cross-check's external engines (every engine but the reference) at once, one per core, into the
+    folders `granseg.crosscheck` uses, with the same inputs, so the cross-check then reuses them. The first runs in
+    this thread (Ctrl-C interrupts it as usual), the others in daemon threads (their engines get the terminal's
+    Ctrl-C, and die with the process). A failed run is left to the cross-check, which runs it again and records
+    its failure. Returns {engine: wall s}."""
+    from .workflow import RunSpec
+    ext = [e for e in engines if e != "reference"]
+    walls, errors = {}, {}
+
+    def go(e):
+        t0 = time.perf_counter()
+        try:
+            RunSpec(case, e, "window", t_cross, cc_dir / e, knobs.get(e), reuse=reuse, progress=False).run()
+        except Exception as exc:     # recorded by the cross-check's own run of it
+            errors[e] = exc
+        walls[e] = time.perf_counter() - t0
+        print(f"[demo] cross-check {e} run {'failed' if e in errors else 'done'} in {walls[e]:.0f} s", flush=True)
+
+    threads = [threading.Thread(target=go, args=(e,), daemon=True, name=f"demo-{e}") for e in ext[1:]]
+    for th in threads:
+        th.start()
+    if ext:
+        go(ext[0])
+    for th in threads:
+        th.join()
+    return walls
+
+
 def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None, reuse=True, durations=None,
          knobs=None):
-    """Run the demo and write out_dir/report.html. engines: cross-check engines (default reference and each
-    installed external engine); durations: (reference t-dagger, cross-check t-dagger), default DURATIONS;
-    knobs: {engine: {setting: value}} for every run of that engine.
+    """Run the demo and write out_dir/report.html. case_name: a built-in case, a case file or a Case;
+    engines: cross-check engines (default reference and each installed external engine); durations:
+    {track, camera, window, crosscheck: t-dagger} replacing those of DURATIONS (the track's is rounded up to a
+    whole number of chain pitches, see whole_pitches); knobs: {engine: {setting: value}} for every run of that
+    engine (the reference's: the track, the camera span, the window and its cross-check run).
 
     Returns a DemoResult; its `failures` lists the steps that failed (the report shows them and everything else).
     Raises GransegError, before anything is written, for bad input."""
-    from .analysis.run import write_result
+    import pandas as pd
+
+    from .analysis.run import run_camera, run_development, run_profiles, write_result
     from .cases import BODY_KEYS, load_case
     from .crosscheck import crosscheck
     from .engines import get_engine
-    from .figures import plot_profiles
+    from .figures import plot_camera_fluctuations, plot_camera_phi, plot_development, plot_profiles
+    from .geometry import track_scene, window_scene
     from .report import Report
+    from .runner import preflight, run as run_engine
+    from .workflow import RunSpec, run_workflow
 
-    t_ref, t_cross = durations or DURATIONS["quick" if quick else "full"]
-    for flag, t in (("--duration (reference run)", t_ref), ("--crosscheck-duration", t_cross)):
-        if isinstance(t, bool) or not (isinstance(t, (int, float)) and math.isfinite(t) and t > 0):
-            raise GransegError(f"demo {flag} must be a finite t-dagger > 0, got {t!r}; give e.g. 2")
-    case = load_case(case_name)
+    dur = resolve_durations(quick, durations)
+    case = case_name if hasattr(case_name, "species") else load_case(case_name)
     engines, engine_notes = _engines(engines)
     knobs = {e: dict(k) for e, k in (knobs or {}).items()}
     for e, k in knobs.items():
         get_engine(e).resolve_knobs(k)   # an unknown engine or setting is refused before anything is written
-        if e not in engines and e != "reference":   # the reference DEM always runs (step 1)
+        if e not in engines and e != "reference":   # the reference DEM always runs (steps 1-5)
             raise GransegError(f"--set {e}.{next(iter(k), 'KEY')}=...: engine '{e}' does not run in this demo "
                                f"(engines {','.join(engines)}); fix: add it to --engines or remove the setting")
+    tscene = track_scene(case)
+    dur["track"] = whole_pitches(dur["track"], tscene)
+    dur["camera"] = whole_images(dur["camera"], case)
+    ref_knobs = knobs.get("reference") or {}
+    cam_knobs = {**ref_knobs, "output_interval": 1.0 / case.F, "vtk": False}
+    # the sizes, settings and durations of the big runs before anything is written
+    preflight(case, "reference", "track", dur["track"], ref_knobs, progress=False)
+    preflight(case, "reference", "track", dur["camera"], cam_knobs, progress=False)
+    preflight(case, "reference", "window", dur["window"], ref_knobs, progress=False)
     from .outdir import claim
     # a new folder, or a demo folder granseg wrote (its finished runs are reused); never a folder of the user's
     out = claim(out_dir, "demo")
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
-    timings, failures = {}, []
-    n = 6
+    timings, failures, figs, commands = {}, [], {}, {}
+    n = 8
 
     @contextmanager
     def step(what, run_dir=None):
@@ -123,74 +228,156 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
             failures.append(f)
             print(f"[demo] FAILED: {f.line()}", file=sys.stderr, flush=True)
 
+    @contextmanager
+    def timed(name):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
+
+    cname = case_name if isinstance(case_name, (str, Path)) else case.name   # as the user gave it, for commands
+    trk = cam = dev = cam_res = obs = sample = win = None
     ref = prof = prof_fig = th = overlay = rms = cc = None
-    from .workflow import RunSpec, run_workflow
-    stages = {"run": (1, f"reference DEM, {case.name} periodic window, t-dagger = {t_ref:g}", "reference DEM run"),
-              "profiles": (2, "center-averaged profiles (section 3) of the reference run",
-                           "profiles of the reference run"),
-              "theory": (3, "kinetic theory at the window's measured volume fractions, and the Fig 6 overlay",
-                         "kinetic theory"),
-              "comparison": (None, None, "Fig 6 overlay"), "figure": (None, None, "Fig 6 overlay")}
+
+    # 1. the whole track
+    _say(1, n, f"reference DEM, {case.name} whole track, t-dagger = {dur['track']:.4g}")
+    trk_dir = out / "reference-track"
+    with timed("track run"), step("reference track run", trk_dir):
+        trk = RunSpec(case, "reference", "track", dur["track"], trk_dir, knobs=ref_knobs or None, reuse=reuse,
+                      progress=True).run()
+    commands["track"] = (f"granseg run {cname} --engine reference --scene track --duration {dur['track']:.6g} "
+                         f"--out {trk_dir.name}")
+
+    # 2. Fig 3
+    _say(2, n, "Fig 3: development of the solid fraction along the cell")
+    if trk is not None:
+        with timed("development (Fig 3)"), step("development (Fig 3)", trk.path):
+            dev = run_development(trk.path)
+            write_result(dev, trk.path, "development")
+            figs["fig3"] = plot_development(dev.table, dev.meta, fig_dir / "fig3_development.png")
+    commands["fig3"] = f"granseg development {trk_dir.name}"
+
+    # 3. Figs 4 and 5: the camera span continues the track from its last frame at 1/F
+    _say(3, n, f"Figs 4 and 5: virtual camera over a camera span of t-dagger {dur['camera']:.4g} at F = "
+               f"{case.F:g} Hz")
+    cam_dir = out / "reference-track-camera"
+    if trk is not None:
+        with timed("camera span run"), step("camera span run", cam_dir):
+            start = _frame_state(trk, -1)
+            cam = run_engine(case, "reference", "track", t_dagger=dur["camera"], out=cam_dir, knobs=cam_knobs,
+                             state=start, reuse=reuse, progress=True,
+                             record_extra={"continues": {"run": str(trk.path), "frame": trk.n_frames - 1,
+                                                         "t_dagger": float(trk.times[-1] / case.time_scale)}})
+    if cam is not None:
+        with timed("camera (Figs 4, 5)"), step("virtual camera (Figs 4, 5)", cam.path):
+            cam_res = run_camera(cam.path, t_from_dagger=0.0)
+            write_result(cam_res, cam.path, "camera")
+            interior = run_profiles(cam.path, t_from_dagger=0.0).table
+            figs["fig4"] = plot_camera_fluctuations(cam_res.table, cam_res.meta, fig_dir / "fig4_camera_fluctuations.png",
+                                                    interior=interior)
+            figs["fig5"] = plot_camera_phi(cam_res.table, cam_res.meta, fig_dir / "fig5_camera_phi.png",
+                                           interior=interior)
+    commands["fig45"] = f"granseg camera {cam_dir.name} --from 0"
+
+    # 4. the observation region's fractions against the Fig 6 caption
+    _say(4, n, "observation region's species fractions against the Fig 6 caption")
+    if trk is not None:
+        with timed("observed fractions"), step("observed fractions", trk.path):
+            from .analysis.observed import observed_fractions
+            obs = observed_fractions(trk.path)
+    commands["observed"] = f"granseg observed {trk_dir.name}"
+
+    # 5. the window seeded from the track, its profiles, the theory at its fractions, Fig 6
+    _say(5, n, f"periodic window seeded from the track's observation region, t-dagger = {dur['window']:g}; "
+               "profiles and the kinetic theory at its fractions (Fig 6)")
+    win_dir = out / "reference-window"
+    if trk is not None:
+        with timed("window run"), step("window run (seeded from the track)", win_dir):
+            from .geometry.seed import describe, seed_window_from_track
+            sample = seed_window_from_track(trk, window_scene(case))
+            print(describe(sample.info), flush=True)
+            win = run_engine(case, "reference", "window", t_dagger=dur["window"], out=win_dir,
+                             knobs=ref_knobs or None, state=sample.state, scene=sample.scene, reuse=reuse,
+                             progress=True, record_extra={"from_track": sample.info})
+    commands["window"] = (f"granseg run {cname} --scene window --from-track {trk_dir.name} --duration "
+                          f"{dur['window']:g} --out {win_dir.name}")
+    commands["fig6"] = f"granseg compare {win_dir.name} --theory --out fig6.png"
+    stages = {"profiles": "profiles of the window run", "theory": "kinetic theory", "comparison": "Fig 6 overlay",
+              "figure": "Fig 6 overlay", "run": "window run"}
 
     def stage(name, label):
-        k, say, what = stages[name]
-        if say:
-            _say(k, n, say)
-        return step(what, out / "reference-window" if name in ("run", "profiles") else None)
+        return step(stages[name], win_dir if name == "profiles" else None)
 
-    # runs -> profiles -> theory at the measured fractions -> comparison -> Fig 6 overlay (granseg.workflow)
-    wf = run_workflow({"reference": RunSpec(case, "reference", "window", t_ref, out / "reference-window",
-                                            knobs=knobs.get("reference"), reuse=reuse, progress=True)},
-                      t_from_dagger=0.2 * t_ref, n_slices=20, theory=True, figure=fig_dir / "overlay_fig6.png",
-                      step=stage)
-    timings["reference run"] = wf.timings.get(("run", "reference"), 0.0)
+    # profiles -> theory at the window's measured fractions (the paper's when there is no window) -> Fig 6
+    t0 = time.perf_counter()
+    wf = run_workflow({"reference": win} if win is not None else {}, t_from_dagger=0.2 * dur["window"],
+                      n_slices=20, theory=True, case=case, figure=fig_dir / "fig6_overlay.png", step=stage)
     ref, prof = wf.runs.get("reference"), wf.profiles.get("reference")
     if prof is not None:
-        with step("profiles of the reference run", ref.path):
+        with step("profiles of the window run", ref.path):
             write_result(prof, ref.path, "profiles")
         with step("profiles figure"):
-            prof_fig = plot_profiles(prof.table, prof.meta, fig_dir / "profiles_reference.png")
-    t0 = time.perf_counter()
+            prof_fig = plot_profiles(prof.table, prof.meta, fig_dir / "profiles_window.png")
     if wf.theory is not None:
         with step("kinetic theory"):
             wf.theory.result.to_csv(out / "theory.csv")
             th = wf.theory.result
-    timings["theory"] = wf.timings.get(("theory", None), 0.0) + time.perf_counter() - t0
     nu_th = wf.theory.nu if wf.theory is not None else (case.species[0].nu_window, case.species[1].nu_window)
     nu = nu_th if wf.theory is not None and wf.theory.source == "measured" else None
     if th is not None and wf.figure is not None and "reference" in wf.vs_theory:
         with step("Fig 6 overlay"):
             overlay, rms = wf.figure, wf.vs_theory["reference"]
+            figs["fig6"] = overlay
             rms.to_csv(out / "overlay_rms.csv", index=False, float_format="%.5g")
+    timings["window profiles, theory, Fig 6"] = time.perf_counter() - t0
 
-    _say(4, n, f"engines cross-check ({', '.join(engines)}), t-dagger = {t_cross:g} from one initial state")
-    t0 = time.perf_counter()
-    with step("engines cross-check", None):
-        cc = crosscheck(case, engines, t_cross, out / "crosscheck", knobs=knobs, reuse=reuse)
+    # 6. the engines cross-check: the soft engines side by side, then the comparison (which reuses their runs)
+    _say(6, n, f"engines cross-check ({', '.join(engines)}), t-dagger = {dur['crosscheck']:g} from one initial "
+               "state, the soft engines side by side")
+    cc_dir = out / "crosscheck"
+    side = {}
+    with timed("cross-check"):
+        with step("engines cross-check", None):
+            for e in engines:    # every engine's settings and binary before the first one starts
+                RunSpec(case, e, "window", dur["crosscheck"], None, knobs.get(e)).preflight()
+            claim(cc_dir, "crosscheck")
+            side = _side_by_side(case, engines, dur["crosscheck"], cc_dir, knobs, reuse)
+            cc = crosscheck(case, engines, dur["crosscheck"], cc_dir, knobs=knobs, reuse=reuse)
     if cc is not None:
         failures.extend(cc.failures.values())   # each engine that failed is a failed step of the demo
-    timings["cross-check"] = time.perf_counter() - t0
+    commands["crosscheck"] = (f"granseg crosscheck {cname} --engines {','.join(engines)} --duration "
+                              f"{dur['crosscheck']:g} --out {cc_dir.name}")
 
-    _say(5, n, "off-screen renders of the last frames")
+    _say(7, n, "off-screen renders of the last frames")
     renders = {}
-    to_render = ([("reference", ref)] if ref is not None else []) + \
+    to_render = ([("reference window", ref)] if ref is not None else []) + \
         [(e, rd) for e, rd in (cc.runs.items() if cc else []) if e != "reference"]
-    for e, rd in to_render:
-        with step(f"render of the {e} run", rd.path):
-            from .render import render_frame
-            renders[e] = render_frame(rd, -1, out=fig_dir / f"render_{e}.png")
+    with timed("renders"):
+        for e, rd in to_render:
+            with step(f"render of the {e} run", rd.path):
+                from .render import render_frame
+                renders[e] = render_frame(rd, -1, out=fig_dir / f"render_{e.replace(' ', '_')}.png")
 
-    _say(6, n, "report")
+    _say(8, n, "report")
     mode = "quick" if quick else "full"
-    mode = mode if (t_ref, t_cross) == DURATIONS[mode] else "custom durations"
+    default = dict(DURATIONS[mode], track=whole_pitches(DURATIONS[mode]["track"], tscene),
+                   camera=whole_images(DURATIONS[mode]["camera"], case))
+    mode = mode if all(abs(dur[k] - default[k]) <= 1e-9 * default[k] for k in dur) else "custom durations"
     rep = Report(f"granseg demo: {case.name} ({mode})", out)
-    rep.text(f"{case.description}. Periodic observation window (fully developed flow), zero gravity. "
-             f"Reference DEM run for t-dagger = {t_ref:g} (t = {t_ref * case.time_scale:.2f} s); engines "
-             f"cross-check for t-dagger = {t_cross:g}.")
+    ts = case.time_scale
+    rep.text(f"{case.description}. The paper's workflow from one run of the whole race track with the reference DEM "
+             f"(hard spheres, Hopkins & Louge stepping), zero gravity: track t-dagger = {dur['track']:.4g} "
+             f"(t = {dur['track'] * ts:.2f} s), camera span t-dagger {dur['camera']:.4g} at F = {case.F:g} Hz, the "
+             f"periodic window seeded from the track for t-dagger {dur['window']:g}, the engines cross-check for "
+             f"t-dagger {dur['crosscheck']:g}. Each figure names the command that makes it (run from this folder).")
     failures_at = len(rep.parts)   # the failure section goes here, once the report's own sections have run
 
     def section(what):
         return step(f"report section: {what}")
+
+    def command(key):
+        rep.code(commands[key])
 
     with section("resolved case"):
         rep.heading("Resolved case")
@@ -200,22 +387,93 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
                 "e": case.impact(a, b).e, "mu_f": case.impact(a, b).mu_f, "beta0": case.impact(a, b).beta0}
                for i, a in enumerate("AB") for b in BODY_KEYS[i:]]
         rep.table(pd.DataFrame(imp), "Impact properties used (Table 1)")
-    with section("reference profiles"):
-        rep.heading("Reference DEM profiles")
+    with section("track run"):
+        rep.heading("The whole track (reference DEM)")
+        command("track")
+        if trk is None:
+            rep.text("no track run: it failed (see above); Figs 3-5 and the seeded window need it", "fail")
+        else:
+            st = trk.record.get("stats", {})
+            rep.text(f"{trk.n_frames} frames, {len(trk.frame(-1).x):,} spheres, t-dagger 0..{trk.times[-1] / ts:.4g}"
+                     + (f", wall time {st['wall_time_s']:.0f} s" if "wall_time_s" in st else "")
+                     + (" (reused: inputs identical to a finished run)" if getattr(trk, "reused", False) else ""))
+    with section("Fig 3"):
+        rep.heading("Fig 3: development of the solid fraction along the cell")
+        command("fig3")
+        if "fig3" in figs:
+            for note in dev.notes:
+                rep.text(note, "note")
+            t = dev.table
+            w = t[(t.section == "lower straight") & (t.s >= dev.meta["x1"]) & (t.s <= dev.meta["x2"])]
+            rep.figure(figs["fig3"], f"Cross-sectional solid fraction along the channel mid-line, averaged over "
+                                     f"t-dagger {dev.meta.get('t_from_dagger', float('nan')):.4g}.."
+                                     f"{dev.meta.get('t_to_dagger', float('nan')):.4g}: {t.nu.min():.3f}-"
+                                     f"{t.nu.max():.3f} along the loop"
+                                     + (f", {w.nu.mean():.3f} in the observation window" if len(w) else ""))
+        else:
+            rep.text("no Fig 3: it needs the track run (see above)", "fail")
+    with section("Figs 4 and 5"):
+        rep.heading("Figs 4 and 5: the virtual camera at the observation window")
+        rep.text(f"Camera span: the track continued from its last frame for t-dagger {dur['camera']:.4g} with full "
+                 f"frames every 1/F = {1e3 / case.F:.4g} ms (its times count from the track's end). Commands: the "
+                 "span is made by granseg.demo (a track run started from the track's last state: its chain has "
+                 "travelled a whole number of rod pitches, so every rod is in place), then:", "note")
+        command("fig45")
+        if "fig4" in figs:
+            m = cam_res.meta
+            rep.text(f"{m['n_images']} camera images at F = {m['F']:g} Hz, {m['tracked']} displacements tracked, "
+                     f"{m['lost']} lost; errors are block errors over one short span.", "note")
+            rep.figure(figs["fig4"], "Fig 4 style: fluctuation velocities per strip (camera) and the interior "
+                                     "center-averaged profiles")
+            rep.figure(figs["fig5"], "Fig 5 style: relative number fraction per strip (camera) and the interior")
+        else:
+            rep.text("no Figs 4 and 5: they need the camera span (see above)", "fail")
+    with section("observed fractions"):
+        rep.heading("The observation region's species fractions against the Fig 6 caption")
+        command("observed")
+        if obs is None:
+            rep.text("no fractions: they need the track run (see above)", "fail")
+        else:
+            rep.table(pd.DataFrame([{"species": k, "nu (box)": obs.nu[i], "se": obs.se[i],
+                                     "nu (free volume)": obs.nu_free[i], "Fig 6 caption": obs.caption[i],
+                                     "(nu - caption)/se": obs.z[i], "drift/se": obs.drift[i]}
+                                    for i, k in enumerate("AB")]),
+                      f"Box-basis fractions of x {obs.x_range[0] * 1e3:.4g}..{obs.x_range[1] * 1e3:.4g} mm of the "
+                      f"lower straight, t-dagger {obs.t_from_dagger:.4g}..{obs.t_to_dagger:.4g} ({obs.n_frames} "
+                      f"frames), block-jackknife errors ({obs.n_blocks} blocks of one run); the rods take "
+                      f"{obs.rod_share * 100:.2f} % of the box (docs/track.md)", float_format="{:.4g}")
+            for note in obs.notes:
+                rep.text(note, "note")
+            if dur["track"] < 125:
+                rep.text(f"The track ran t-dagger {dur['track']:.4g} from its packing: the flow is still developing "
+                         "(the paper's sample is of t-dagger 125-250), so these fractions are not yet the "
+                         "caption's comparison.", "note")
+    with section("window profiles"):
+        rep.heading("The periodic window seeded from the track")
+        command("window")
+        if sample is not None:
+            i = sample.info
+            rep.text(f"Sample of x_track {i['x0_m'] * 1e3:.5g}..{(i['x0_m'] + i['Lx_m']) * 1e3:.5g} mm at track "
+                     f"t-dagger {i['t_track_dagger']:.4g}: {i['n'][0]} + {i['n'][1]} spheres, nu_A = "
+                     f"{i['nu_window'][0]:.4f}, nu_B = {i['nu_window'][1]:.4f} (box basis); "
+                     f"{i['relaxation']['moved']} spheres moved by the overlap relaxation (largest "
+                     f"{i['relaxation']['largest_move_m'] * 1e3:.3g} mm).", "note")
         if prof is None:
-            rep.text("no profiles: " + ("the reference run failed (see above)" if ref is None
-                                        else "their analysis failed (see above)"), "fail")
+            rep.text("no profiles: " + ("the window run failed or had no track to seed it (see above)"
+                                        if ref is None else "their analysis failed (see above)"), "fail")
         else:
             for note in prof.notes:
                 rep.text(note, "note")
             if prof_fig is not None:
-                rep.figure(prof_fig, "Center-averaged transverse profiles of the reference DEM window run")
+                rep.figure(prof_fig, "Center-averaged transverse profiles of the window seeded from the track")
     with section("theory overlay"):
-        rep.heading("Kinetic theory overlay (Fig 6 style)")
+        rep.heading("Fig 6: the window against the kinetic theory at its fractions")
+        command("fig6")
         if th is None:
             rep.text("no theory: the solver failed (see above)", "fail")
         else:
-            src = "the run's volume fractions" if nu else "the paper's volume fractions (no reference profiles)"
+            src = "the window's measured volume fractions" if nu else \
+                "the paper's volume fractions (no window profiles)"
             rep.text(f"Theory at {src} nu_A = {nu_th[0]:.4f}, nu_B = {nu_th[1]:.4f} "
                      f"(paper, Fig 6: {case.species[0].nu_window:.3f}, {case.species[1].nu_window:.3f}).")
             if overlay is not None:
@@ -223,12 +481,18 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
                 rep.table(rms, "RMS difference over the gap, run - theory (rms_z in units of the run's standard "
                                "error)")
             else:
-                rep.text("no overlay: it needs the reference profiles (see above)", "fail")
+                rep.text("no overlay: it needs the window's profiles (see above)", "fail")
             summ = {k: v for k, v in th.summary.items() if isinstance(v, (int, float, str, bool))}
             rep.table(pd.DataFrame([{"quantity": k, "value": v} for k, v in summ.items()]), "Theory summary",
                       float_format="{:.5g}")
     with section("cross-check"):
         rep.heading("Engines cross-check")
+        command("crosscheck")
+        rep.text(f"Every engine runs the periodic window for t-dagger {dur['crosscheck']:g} from one initial state "
+                 "(packed from the case and seed, not the track's sample), the soft engines side by side on the "
+                 "two cores. A span this short tests that the engines agree on the start-up of the same bed "
+                 "(mean velocity and fluctuations within their errors); it cannot test the developed segregation "
+                 "(phi relaxes over tens of t-dagger), nor the track.", "note")
         for note in engine_notes:
             rep.text(note, "note")
         if cc is None:
@@ -241,13 +505,17 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
             if len(cc.summary):
                 rep.table(cc.summary, "Per quantity: rms difference and rms z (difference / combined standard "
                                       "error)")
+            if side:
+                rep.text("Side by side: " + ", ".join(f"{e} {w:.0f} s" for e, w in side.items()) + " wall.",
+                         "note")
     with section("engine speeds"):
         from .bench.metrics import engine_speed
-        speeds = [engine_speed(rd) for rd in ([ref] if ref is not None else []) + list(cc.runs.values() if cc else [])]
+        speeds = [engine_speed(rd) for rd in [r for r in (trk, cam, ref) if r is not None] +
+                  list(cc.runs.values() if cc else [])]
         if speeds:
             rep.heading("Speed of each engine")
-            rep.table(pd.DataFrame(speeds), "Wall time on this machine (single run each; see benchmarks/ for "
-                                            "medians)")
+            rep.table(pd.DataFrame(speeds), "Wall time on this machine (single run each; the cross-check's soft "
+                                            "engines ran side by side; see benchmarks/ for medians)")
     if renders:
         rep.heading("Rendered frames (pyvista, off-screen)")
         for e, p in renders.items():
@@ -264,5 +532,5 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
     from .outdir import adopt_watched
     adopt_watched()      # every file this demo wrote is listed in its folder's manifest (API callers too)
     print(f"[demo] wrote {path}")
-    return DemoResult(out, path, Path(overlay) if overlay is not None else None, renders.get("reference"),
-                      timings, failures)
+    return DemoResult(out, path, Path(overlay) if overlay is not None else None, renders.get("reference window"),
+                      timings, failures, {k: Path(v) for k, v in figs.items()}, obs)
