@@ -240,3 +240,32 @@ def test_demo_goes_on_when_the_window_profiles_fail(tmp_path, monkeypatch, capsy
     assert "fig3_development.png" in html and "fig5_camera_phi.png" in html
     for u in _links(report):
         assert (report.parent / u).exists(), u
+
+
+@pytest.mark.slow
+@pytest.mark.liggghts
+def test_a_killed_demo_continues_its_track_run(tmp_path):
+    """SIGKILL during the track run (no chance to record anything): the same demo again continues the track from
+    its last frame (a second segment, resumed from "died") instead of starting it over, and finishes it."""
+    case = small_case(tmp_path)
+    args = ["demo", "--case", str(case), "--engines", "reference,liggghts", "--track-duration", "8",
+            "--camera-duration", "0.2", "--duration", "2", "--crosscheck-duration", "0.6", "--out", "d"]
+    env = dict(os.environ, GRANSEG_LIGGGHTS_COMMAND="false")   # the cross-check fails fast: not what is tested
+    cmd = [sys.executable, "-c", "import sys; from granseg.cli import main; sys.exit(main())", *args]
+    p = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    frames = tmp_path / "d" / "reference-track" / "frames"
+    t0 = time.time()
+    while not (frames / "frame_000003.npz").is_file() and p.poll() is None and time.time() - t0 < 300:
+        time.sleep(0.1)
+    assert p.poll() is None, p.stderr.read()[-3000:]
+    p.kill()
+    p.communicate(timeout=60)
+    from granseg.rundir import RunDir
+    killed = RunDir.open(tmp_path / "d" / "reference-track")
+    assert killed.status == "died" and 3 <= killed.n_frames < 17
+    res = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 1, res.stderr[-3000:]      # the cross-check's LIGGGHTS failed, as set up
+    trk = RunDir.open(tmp_path / "d" / "reference-track")
+    assert trk.is_complete and trk.times[-1] / trk.case.time_scale == pytest.approx(8.0, abs=0.12)
+    segs = trk.record["segments"]
+    assert len(segs) == 2 and segs[-1].get("resumed_from") == "died", segs

@@ -244,8 +244,9 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
     _say(1, n, f"reference DEM, {case.name} whole track, t-dagger = {dur['track']:.4g}")
     trk_dir = out / "reference-track"
     with timed("track run"), step("reference track run", trk_dir):
-        trk = RunSpec(case, "reference", "track", dur["track"], trk_dir, knobs=ref_knobs or None, reuse=reuse,
-                      progress=True).run()
+        # a track run that was interrupted or killed continues from its last frame (granseg.runner.extend)
+        trk = run_engine(case, "reference", "track", t_dagger=dur["track"], out=trk_dir, knobs=ref_knobs or None,
+                         reuse=reuse, resume=reuse, progress=True)
     commands["track"] = (f"granseg run {cname} --engine reference --scene track --duration {dur['track']:.6g} "
                          f"--out {trk_dir.name}")
 
@@ -510,8 +511,10 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
                          "note")
     with section("engine speeds"):
         from .bench.metrics import engine_speed
-        speeds = [engine_speed(rd) for rd in [r for r in (trk, cam, ref) if r is not None] +
-                  list(cc.runs.values() if cc else [])]
+        runs = [r for r in (trk, cam, ref) if r is not None] + list(cc.runs.values() if cc else [])
+        # each row names its run folder (three of them are the reference DEM's: track, camera span, window)
+        speeds = [{"run": str(Path(rd.path).relative_to(out)) if Path(rd.path).is_relative_to(out) else str(rd.path),
+                   **engine_speed(rd)} for rd in runs]
         if speeds:
             rep.heading("Speed of each engine")
             rep.table(pd.DataFrame(speeds), "Wall time on this machine (single run each; the cross-check's soft "
