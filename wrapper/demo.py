@@ -141,11 +141,12 @@ def _frame_state(rd, index=-1):
 
 
 def _side_by_side(case, engines, t_cross, cc_dir, knobs, reuse):
-    """Run the cross-check's external engines (every engine but the reference) at once, one per core, into the
-    folders `granseg.crosscheck` uses, with the same inputs, so the cross-check then reuses them. The first runs in
-    this thread (Ctrl-C interrupts it as usual), the others in daemon threads (their engines get the terminal's
-    Ctrl-C, and die with the process). A failed run is left to the cross-check, which runs it again and records
-    its failure. Returns {engine: wall s}."""
+    """Run the cross-check's engines into the folders `granseg.crosscheck` uses, with the same inputs, the external
+    engines at once (one per core), so that the cross-check then reuses them (reuse=True even under --no-reuse:
+    they were just made). The first external engine and then the reference run in this thread (Ctrl-C interrupts
+    them as usual), the other external engines in daemon threads (their engines get the terminal's Ctrl-C, and die
+    with the process). A failed run is left to the cross-check, which runs it again and records its failure.
+    Returns {engine: wall s}."""
     from .workflow import RunSpec
     ext = [e for e in engines if e != "reference"]
     walls, errors = {}, {}
@@ -154,7 +155,8 @@ def _side_by_side(case, engines, t_cross, cc_dir, knobs, reuse):
         t0 = time.perf_counter()
         try:
             RunSpec(case, e, "window", t_cross, cc_dir / e, knobs.get(e), reuse=reuse, progress=False).run()
-        except Exception as exc:     # recorded by the cross-check's own run of it
+        except Exception as exc:     # recorded by the cross-check's own run of it; Ctrl-C still stops
+            Failure.reraise_interrupt(exc)
             errors[e] = exc
         walls[e] = time.perf_counter() - t0
         print(f"[demo] cross-check {e} run {'failed' if e in errors else 'done'} in {walls[e]:.0f} s", flush=True)
@@ -162,8 +164,8 @@ def _side_by_side(case, engines, t_cross, cc_dir, knobs, reuse):
     threads = [threading.Thread(target=go, args=(e,), daemon=True, name=f"demo-{e}") for e in ext[1:]]
     for th in threads:
         th.start()
-    if ext:
-        go(ext[0])
+    for e in ext[:1] + [e for e in engines if e == "reference"]:   # the reference window is cheap: after
+        go(e)
     for th in threads:
         th.join()
     return walls
@@ -212,8 +214,10 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
     from .outdir import claim
     # a new folder, or a demo folder granseg wrote (its finished runs are reused); never a folder of the user's
     out = claim(out_dir, "demo")
+    from .outdir import note_written
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
+    note_written(fig_dir, "dir")   # listed now: a demo killed before its end must still be resumable in `out`
     timings, failures, figs, commands = {}, [], {}, {}
     n = 8
 
@@ -331,6 +335,7 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
             overlay, rms = wf.figure, wf.vs_theory["reference"]
             figs["fig6"] = overlay
             rms.to_csv(out / "overlay_rms.csv", index=False, float_format="%.5g")
+            note_written(out / "overlay_rms.csv")
     timings["window profiles, theory, Fig 6"] = time.perf_counter() - t0
 
     # 6. the engines cross-check: the soft engines side by side, then the comparison (which reuses their runs)
@@ -344,7 +349,7 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
                 RunSpec(case, e, "window", dur["crosscheck"], None, knobs.get(e)).preflight()
             claim(cc_dir, "crosscheck")
             side = _side_by_side(case, engines, dur["crosscheck"], cc_dir, knobs, reuse)
-            cc = crosscheck(case, engines, dur["crosscheck"], cc_dir, knobs=knobs, reuse=reuse)
+            cc = crosscheck(case, engines, dur["crosscheck"], cc_dir, knobs=knobs, reuse=True)
     if cc is not None:
         failures.extend(cc.failures.values())   # each engine that failed is a failed step of the demo
     commands["crosscheck"] = (f"granseg crosscheck {cname} --engines {','.join(engines)} --duration "
@@ -532,6 +537,7 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
             head.failure(f)
         rep.parts[failures_at:failures_at] = head.parts
     path = rep.write()
+    note_written(path)
     from .outdir import adopt_watched
     adopt_watched()      # every file this demo wrote is listed in its folder's manifest (API callers too)
     print(f"[demo] wrote {path}")
