@@ -37,12 +37,13 @@ from .report import Failure
 #:   camera     the camera span: the track continued from its last frame, full frames every 1/F;
 #:   window     the periodic window seeded from the track (708-800 spheres);
 #:   crosscheck every engine of the cross-check on the window, from one initial state.
-#: Measured on the 2-core machine shared with other jobs (load 2-4), one thread: the Test II track ran at 8.5 s
-#: wall per t-dagger (cold start; 3.1e-4 CPU-s per sphere per t-dagger), plus ~50 s once to compile its kernels and
-#: 5.5 s to pack its bed; the camera span writes 16 frames of 2.4 MB per t-dagger; the window costs ~0.1-0.2 s per
-#: t-dagger; LIGGGHTS ~15 s and YADE ~30 s per t-dagger of the window, run side by side. Full: ~9 min track, ~4 min
-#: cross-check (YADE sets it), the rest ~3 min; quick: ~1.5 min of runs after the compile. The track reaches its
-#: developed flow around t-dagger 125-250 (docs/track.md): raise `track` as the reference kernel gets faster.
+#: Measured on the 2-core machine shared with other jobs, one thread: the Test II track (27,341 spheres) ran at
+#: 8.5 s wall per t-dagger at load 2, 12.9 s at load 5-8 and 25 s at load 9-12 (cold start), plus ~50 s once to
+#: compile its kernels and 5.5 s to pack its bed; the camera span writes 16-17 frames of 2.4 MB per t-dagger; the
+#: window costs 0.25 s per t-dagger; LIGGGHTS ~15 s and YADE ~30 s per t-dagger of the window when quiet (71 s and
+#: 96 s side by side at load 5-8). Quick: 5.3 min wall at load 5-8 (cross-check 197 s of it); full, projected at
+#: the quiet rates: ~9 min track, ~4 min cross-check (YADE sets it), ~2 min the rest. The track develops over
+#: t-dagger 125-250 (docs/track.md): raise `track` as the reference kernel gets faster.
 DURATIONS = {"full": {"track": 64.0, "camera": 3.2, "window": 250.0, "crosscheck": 8.0},
              "quick": {"track": 3.2, "camera": 1.0, "window": 40.0, "crosscheck": 2.0}}
 #: what each duration is, for messages (the CLI option that sets it)
@@ -279,8 +280,8 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
             cam_res = run_camera(cam.path, t_from_dagger=0.0)
             write_result(cam_res, cam.path, "camera")
             interior = run_profiles(cam.path, t_from_dagger=0.0).table
-            figs["fig4"] = plot_camera_fluctuations(cam_res.table, cam_res.meta, fig_dir / "fig4_camera_fluctuations.png",
-                                                    interior=interior)
+            figs["fig4"] = plot_camera_fluctuations(cam_res.table, cam_res.meta,
+                                                    fig_dir / "fig4_camera_fluctuations.png", interior=interior)
             figs["fig5"] = plot_camera_phi(cam_res.table, cam_res.meta, fig_dir / "fig5_camera_phi.png",
                                            interior=interior)
     commands["fig45"] = f"granseg camera {cam_dir.name} --from 0"
