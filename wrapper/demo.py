@@ -308,7 +308,7 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
                              progress=True, record_extra={"from_track": sample.info})
     commands["window"] = (f"granseg run {cname} --scene window --from-track {trk_dir.name} --duration "
                           f"{dur['window']:g} --out {win_dir.name}")
-    commands["fig6"] = f"granseg compare {win_dir.name} --theory --out fig6.png"
+    commands["fig6"] = f"granseg compare {win_dir.name} --theory --from {0.2 * dur['window']:g} --out fig6.png"
     stages = {"profiles": "profiles of the window run", "theory": "kinetic theory", "comparison": "Fig 6 overlay",
               "figure": "Fig 6 overlay", "run": "window run"}
 
