@@ -418,7 +418,7 @@ MESSAGES = [
     Bad("demo-crosscheck-duration-negative", ["demo", "--crosscheck-duration", "-1", "--out", "d"],
         ("--crosscheck-duration",)),
     Bad("demo-track-duration-zero", ["demo", "--track-duration", "0", "--out", "d"], ("--track-duration",)),
-    Bad("demo-camera-duration-inf", ["demo", "--camera-duration", "inf", "--out", "d"], ("--camera-duration", "inf")),
+    Bad("demo-track-duration-inf", ["demo", "--track-duration", "inf", "--out", "d"], ("--track-duration", "inf")),
     Bad("demo-one-engine", ["demo", "--engines", "reference", "--out", "d"], ("--engines", "two")),
     Bad("demo-unknown-engine", ["demo", "--engines", "reference,nosuch", "--out", "d"], ("nosuch",)),
     Bad("demo-setting-for-an-engine-not-run", ["demo", "--engines", "reference,liggghts", "--set", "yade.np=2",

@@ -3,8 +3,9 @@ LIGGGHTS), with tiny durations, and its reuse; and the demo degrading when steps
 that exits non-zero, a run that stops at run time, a run too short for its profiles).
 
 The track of these tests is Test II's with a 0.1 m straight and a sparse bed (SMALL_TRACK: ~2,500 spheres instead
-of 27,341), so that its run, the camera span and their analyses take seconds; the window and the cross-check are
-Test II's own."""
+of 27,341), so that its run (with the camera's images) and its analyses take seconds; the window and the
+cross-check are Test II's own."""
+import json
 import os
 import signal
 import subprocess
@@ -16,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from granseg.demo import DURATIONS, demo, resolve_durations, whole_pitches
+from granseg.demo import DURATIONS, demo, resolve_durations
 from granseg.errors import GransegError
 from granseg.cli import main
 
@@ -33,8 +34,8 @@ nu = 0.05
 [species.B]
 nu = 0.01
 """
-#: CLI durations of the demo tests: track (rounded up to 1.103), camera span, window, cross-check
-SHORT = ["--track-duration", "1", "--camera-duration", "0.3", "--duration", "2", "--crosscheck-duration", "0.6"]
+#: CLI durations of the demo tests: track, window, cross-check
+SHORT = ["--track-duration", "1", "--duration", "2", "--crosscheck-duration", "0.6"]
 
 
 def small_case(folder):
@@ -44,25 +45,14 @@ def small_case(folder):
     return p
 
 
-def test_durations_resolve_and_the_camera_span_starts_with_every_rod_in_place():
-    """Durations are one table per mode; a bad one is refused naming its option; the track's is rounded up to whole
-    chain pitches, so the chain rods at its end are exactly where a new run's start (the camera span's start)."""
-    from granseg.cases import load_case
-    from granseg.geometry import track_scene
+def test_durations_resolve_and_a_bad_one_names_its_option():
+    """Durations are one table per mode; a bad one is refused naming its option."""
     assert resolve_durations(True) == DURATIONS["quick"] and resolve_durations(False) == DURATIONS["full"]
     assert resolve_durations(True, {"window": 7})["window"] == 7.0
     with pytest.raises(GransegError, match="--track-duration"):
         resolve_durations(False, {"track": -1})
     with pytest.raises(GransegError, match="unknown"):
         resolve_durations(False, {"tracks": 1})
-    case = load_case("test-II")
-    sc = track_scene(case)
-    for t in (DURATIONS["full"]["track"], DURATIONS["quick"]["track"], 1.0, 0.2):
-        tw = whole_pitches(t, sc)
-        assert t <= tw < t + sc.chain_pitch / sc.Y + 1e-12
-        shift = np.mod(sc.chain_s(tw * case.time_scale) - sc.chain_s0 + 0.5 * sc.chain_pitch, sc.chain_pitch)
-        assert np.max(np.abs(shift - 0.5 * sc.chain_pitch)) < 1e-9 * sc.chain_pitch
-    assert whole_pitches(DURATIONS["full"]["track"], sc) == pytest.approx(DURATIONS["full"]["track"], rel=1e-12)
 
 
 def test_crosscheck_needs_two_engines_and_checks_before_running(tmp_path):
@@ -106,7 +96,7 @@ def test_demo_degrades_when_one_engine_fails_then_reuses_what_finished(tmp_path,
                   "Fig 6: the window against the kinetic theory", "Speed of each engine", "render_liggghts.png",
                   "fig3_development.png", "fig4_camera_fluctuations.png", "fig5_camera_phi.png", "fig6_overlay.png",
                   # the commands that made the figures, as a user runs them from the demo folder
-                  "granseg development reference-track", "granseg camera reference-track-camera",
+                  "granseg development reference-track", "granseg camera reference-track",
                   "granseg observed reference-track", "--from-track reference-track",
                   "granseg compare reference-window --theory"):
         assert token in html, token
@@ -117,24 +107,24 @@ def test_demo_degrades_when_one_engine_fails_then_reuses_what_finished(tmp_path,
 
     from granseg.rundir import RunDir
     out = Path("d")   # relative, as a user gives it
-    trk, cam, win = (RunDir.open(out / n) for n in ("reference-track", "reference-track-camera", "reference-window"))
-    # the camera span starts from the track's last frame, every sphere with its id, and writes every 1/F
-    last, first = trk.frame(-1), cam.frame(0)
-    assert np.array_equal(last.id, first.id) and np.array_equal(last.x, first.x) and np.array_equal(last.v, first.v)
-    assert np.allclose(np.diff(cam.times), 1 / trk.case.F, rtol=1e-9)
-    assert cam.record["continues"]["t_dagger"] == pytest.approx(trk.times[-1] / trk.case.time_scale)
+    trk, win = (RunDir.open(out / n) for n in ("reference-track", "reference-window"))
+    # the camera read the track run's own images of the observation region, every 1/F
+    series = trk.observed_series()
+    assert series is not None and series.n_images > 2
+    assert np.allclose(np.diff(series.times), 1 / trk.case.F, rtol=1e-9)
+    assert json.loads((out / "reference-track" / "camera.json").read_text())["source"] == "observed series"
     # the window is the track's sample: its record says where it came from
     assert win.record["from_track"]["track_run"] == str(trk.path)
     assert win.record["from_track"]["t_track_dagger"] == pytest.approx(trk.times[-1] / trk.case.time_scale)
-    assert (out / "reference-track" / "development.csv").is_file() and (out / "reference-track-camera" /
+    assert (out / "reference-track" / "development.csv").is_file() and (out / "reference-track" /
                                                                          "camera.csv").is_file()
 
     monkeypatch.delenv("GRANSEG_YADE_COMMAND")
-    records = [out / n / "record.json" for n in ("reference-track", "reference-track-camera", "reference-window",
+    records = [out / n / "record.json" for n in ("reference-track", "reference-window",
                                                   "crosscheck/liggghts")]
     before = [os.stat(p).st_mtime_ns for p in records]
     res = demo(case, out, engines=["reference", "liggghts"],
-               durations=dict(track=1.0, camera=0.3, window=2.0, crosscheck=0.6))
+               durations=dict(track=1.0, window=2.0, crosscheck=0.6))
     assert [os.stat(p).st_mtime_ns for p in records] == before
     assert res.failures == [] and res.timings["track run"] < 5.0 and res.timings["window run"] < 5.0
     html = res.report.read_text()
@@ -184,7 +174,7 @@ def test_ctrl_c_still_interrupts_the_demo(tmp_path):
     env = dict(os.environ)
     case = small_case(tmp_path)
     cmd = [sys.executable, "-c", "import sys; from granseg.cli import main; sys.exit(main())", "demo", "--case",
-           str(case), "--engines", "reference,liggghts", "--track-duration", "0.2", "--camera-duration", "0.2",
+           str(case), "--engines", "reference,liggghts", "--track-duration", "0.2",
            "--duration", "1", "--crosscheck-duration", "20", "--out", "d"]
     p = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     log = tmp_path / "d" / "crosscheck" / "liggghts" / "log.txt"
@@ -227,7 +217,7 @@ def test_demo_goes_on_when_the_window_profiles_fail(tmp_path, monkeypatch, capsy
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("GRANSEG_LIGGGHTS_COMMAND", "false")
     status = main(["demo", "--case", str(small_case(tmp_path)), "--engines", "reference,liggghts",
-                   "--track-duration", "0.5", "--camera-duration", "0.2", "--duration", "0.4",
+                   "--track-duration", "1", "--duration", "0.4",
                    "--crosscheck-duration", "0.6", "--out", "d"])
     capsys.readouterr()
     assert status == 1
@@ -249,7 +239,7 @@ def test_a_killed_demo_continues_its_track_run(tmp_path):
     its last frame (a second segment, resumed from "died") instead of starting it over, and finishes it."""
     case = small_case(tmp_path)
     args = ["demo", "--case", str(case), "--engines", "reference,liggghts", "--track-duration", "8",
-            "--camera-duration", "0.2", "--duration", "2", "--crosscheck-duration", "0.6", "--out", "d"]
+             "--duration", "2", "--crosscheck-duration", "0.6", "--out", "d"]
     env = dict(os.environ, GRANSEG_LIGGGHTS_COMMAND="false")   # the cross-check fails fast: not what is tested
     cmd = [sys.executable, "-c", "import sys; from granseg.cli import main; sys.exit(main())", *args]
     p = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

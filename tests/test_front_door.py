@@ -53,9 +53,9 @@ SHORT_EXTEND = 2 * SHORT_DURATION["reference"]
 SHORT_GRADIENT = 20.0
 #: the quick demo (`make demo-quick`), shortened the same way; the cross-check on reference and LIGGGHTS (YADE's
 #: cross-check from a relative path runs in the README's crosscheck line above). The track is Test II's whole bed
-#: (27,341 spheres): 0.6 t-dagger (0.66 on whole chain pitches) gives the 2 late frames Fig 3 needs
-DEMO_ARGS = ["demo", "--quick", "--engines", "reference,liggghts", "--track-duration", "0.6", "--camera-duration",
-             "0.2", "--duration", "2", "--crosscheck-duration", "0.6", "--out", "granseg-demo-quick"]
+#: (27,341 spheres): 0.6 t-dagger gives the 2 late frames Fig 3 needs
+DEMO_ARGS = ["demo", "--quick", "--engines", "reference,liggghts", "--track-duration", "0.6", "--duration", "2",
+             "--crosscheck-duration", "0.6", "--out", "granseg-demo-quick"]
 
 
 def readme_lines():

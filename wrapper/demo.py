@@ -2,9 +2,8 @@
 
 1. the whole race track with the reference DEM (Hopkins & Louge hard spheres), t-dagger T_track;
 2. Fig 3: the development of the solid fraction along the cell (granseg.analysis.run.run_development);
-3. Figs 4 and 5: the virtual camera at the observation window (run_camera), on a camera span that continues the
-   track run from its last frame with frames at the camera rate 1/F (full frames of the whole bed at 1/F over the
-   whole run would be gigabytes);
+3. Figs 4 and 5: the virtual camera at the observation window (run_camera) on the track run's observed series (the
+   region's spheres at the camera rate 1/F; full frames of the whole bed at 1/F would be gigabytes);
 4. the observation region's species fractions, with block errors, against the Fig 6 caption (observed_fractions);
 5. the periodic window seeded with the track's sample of that region (granseg.geometry.seed, as
    `granseg run --scene window --from-track`), its center-averaged profiles and the kinetic theory at its measured
@@ -34,25 +33,24 @@ from .report import Failure
 
 #: simulated t-dagger (t U / Y) of each run of the full and the quick demo:
 #:   track      the reference DEM on the whole track (27,341 spheres for Test II);
-#:   camera     the camera span: the track continued from its last frame, full frames every 1/F;
 #:   window     the periodic window seeded from the track (708-800 spheres);
 #:   crosscheck every engine of the cross-check on the window, from one initial state.
 #: Measured on the 2-core machine shared with other jobs, one thread: the Test II track (27,341 spheres) ran at
 #: 8.5 s wall per t-dagger at load 2, 12.9 s at load 5-8 and 25 s at load 9-12 (cold start), plus ~50 s once to
-#: compile its kernels and 5.5 s to pack its bed; the camera span writes 16-17 frames of 2.4 MB per t-dagger; the
+#: compile its kernels and 5.5 s to pack its bed; its observed series for the camera adds 0.58 MB per t-dagger; the
 #: window costs 0.25 s per t-dagger; LIGGGHTS ~15 s and YADE ~30 s per t-dagger of the window when quiet (71 s and
 #: 96 s side by side at load 5-8). Quick: 5.3 min wall at load 5-8 (cross-check 197 s of it); full, projected at
 #: the quiet rates: ~9 min track, ~4 min cross-check (YADE sets it), ~2 min the rest. The track develops over
 #: t-dagger 125-250 (docs/track.md): raise `track` as the reference kernel gets faster.
-DURATIONS = {"full": {"track": 64.0, "camera": 3.2, "window": 250.0, "crosscheck": 8.0},
-             "quick": {"track": 3.2, "camera": 1.0, "window": 40.0, "crosscheck": 2.0}}
+DURATIONS = {"full": {"track": 64.0, "window": 250.0, "crosscheck": 8.0},
+             "quick": {"track": 3.2, "window": 40.0, "crosscheck": 2.0}}
 #: what each duration is, for messages (the CLI option that sets it)
-DURATION_OPTIONS = {"track": "--track-duration", "camera": "--camera-duration", "window": "--duration",
+DURATION_OPTIONS = {"track": "--track-duration", "window": "--duration",
                     "crosscheck": "--crosscheck-duration"}
 
 
 def resolve_durations(quick=False, durations=None):
-    """{track, camera, window, crosscheck: t-dagger} of the mode, with `durations` ({key: t-dagger}) replacing
+    """{track, window, crosscheck: t-dagger} of the mode, with `durations` ({key: t-dagger}) replacing
     any of them. GransegError naming the option for a value that is not a finite t-dagger > 0."""
     out = dict(DURATIONS["quick" if quick else "full"])
     for k, t in (durations or {}).items():
@@ -64,22 +62,6 @@ def resolve_durations(quick=False, durations=None):
             raise GransegError(f"demo {DURATION_OPTIONS[k]} must be a finite t-dagger > 0, got {t!r}; give e.g. 2")
         out[k] = float(t)
     return out
-
-
-def whole_pitches(t_dagger, scene):
-    """t-dagger [t U / Y] rounded up to a whole number of chain-rod pitches travelled (U t = k p_c): a track state at
-    that time has its chain rods where a new run's rods start (s_k = (k + 1/2) p_c), so the camera span can start a
-    new run from it with every rod in place."""
-    per = scene.chain_pitch / scene.Y          # t-dagger per pitch travelled
-    k = math.ceil(t_dagger / per - 1e-9)
-    return k * per
-
-
-def whole_images(t_dagger, case):
-    """t-dagger rounded up to a whole number of camera periods 1/F, so that every frame of the camera span is an
-    image (the span's last frame is its end time)."""
-    per = 1.0 / (case.F * case.time_scale)     # t-dagger per camera image
-    return math.ceil(t_dagger / per - 1e-9) * per
 
 
 @dataclass
@@ -131,16 +113,6 @@ def _engines(engines):
     return out, notes
 
 
-def _frame_state(rd, index=-1):
-    """granseg.initial.State of frame `index` of run `rd` (positions, velocities, spins, species, radii, ids)."""
-    from .initial import State
-    fr = rd.frame(index)
-    return State(x=fr.x.copy(), v=fr.v.copy(), omega=fr.omega.copy(), species=fr.species.copy(),
-                 radius=fr.radius.copy(), id=fr.id.copy(),
-                 meta={"method": f"frame {index} of run {rd.path} (granseg demo: the camera span)",
-                       "t_source_s": float(fr.t)})
-
-
 def _side_by_side(case, engines, t_cross, cc_dir, knobs, reuse):
     """Run the cross-check's engines into the folders `granseg.crosscheck` uses, with the same inputs, the external
     engines at once (one per core), so that the cross-check then reuses them (reuse=True even under --no-reuse:
@@ -176,9 +148,8 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
          knobs=None):
     """Run the demo and write out_dir/report.html. case_name: a built-in case, a case file or a Case;
     engines: cross-check engines (default reference and each installed external engine); durations:
-    {track, camera, window, crosscheck: t-dagger} replacing those of DURATIONS (the track's is rounded up to a
-    whole number of chain pitches, see whole_pitches); knobs: {engine: {setting: value}} for every run of that
-    engine (the reference's: the track, the camera span, the window and its cross-check run).
+    {track, window, crosscheck: t-dagger} replacing those of DURATIONS; knobs: {engine: {setting: value}} for
+    every run of that engine (the reference's: the track, the window and its cross-check run).
 
     Returns a DemoResult; its `failures` lists the steps that failed (the report shows them and everything else).
     Raises GransegError, before anything is written, for bad input."""
@@ -189,7 +160,7 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
     from .crosscheck import crosscheck
     from .engines import get_engine
     from .figures import plot_camera_fluctuations, plot_camera_phi, plot_development, plot_profiles
-    from .geometry import track_scene, window_scene
+    from .geometry import window_scene
     from .report import Report
     from .runner import preflight, run as run_engine
     from .workflow import RunSpec, run_workflow
@@ -203,14 +174,9 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
         if e not in engines and e != "reference":   # the reference DEM always runs (steps 1-5)
             raise GransegError(f"--set {e}.{next(iter(k), 'KEY')}=...: engine '{e}' does not run in this demo "
                                f"(engines {','.join(engines)}); fix: add it to --engines or remove the setting")
-    tscene = track_scene(case)
-    dur["track"] = whole_pitches(dur["track"], tscene)
-    dur["camera"] = whole_images(dur["camera"], case)
     ref_knobs = knobs.get("reference") or {}
-    cam_knobs = {**ref_knobs, "output_interval": 1.0 / case.F, "vtk": False}
     # the sizes, settings and durations of the big runs before anything is written
     preflight(case, "reference", "track", dur["track"], ref_knobs, progress=False)
-    preflight(case, "reference", "track", dur["camera"], cam_knobs, progress=False)
     preflight(case, "reference", "window", dur["window"], ref_knobs, progress=False)
     from .outdir import claim
     # a new folder, or a demo folder granseg wrote (its finished runs are reused); never a folder of the user's
@@ -242,7 +208,7 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
             timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
 
     cname = case_name if isinstance(case_name, (str, Path)) else case.name   # as the user gave it, for commands
-    trk = cam = dev = cam_res = obs = sample = win = None
+    trk = dev = cam_res = obs = sample = win = None
     ref = prof = prof_fig = th = overlay = rms = cc = None
 
     # 1. the whole track
@@ -264,27 +230,18 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
             figs["fig3"] = plot_development(dev.table, dev.meta, fig_dir / "fig3_development.png")
     commands["fig3"] = f"granseg development {trk_dir.name}"
 
-    # 3. Figs 4 and 5: the camera span continues the track from its last frame at 1/F
-    _say(3, n, f"Figs 4 and 5: virtual camera over a camera span of t-dagger {dur['camera']:.4g} at F = "
-               f"{case.F:g} Hz")
-    cam_dir = out / "reference-track-camera"
+    # 3. Figs 4 and 5: the camera on the track run's observed series (its second half, as Fig 3 and the fractions)
+    _say(3, n, f"Figs 4 and 5: virtual camera at F = {case.F:g} Hz on the track's observation region")
     if trk is not None:
-        with timed("camera span run"), step("camera span run", cam_dir):
-            start = _frame_state(trk, -1)
-            cam = run_engine(case, "reference", "track", t_dagger=dur["camera"], out=cam_dir, knobs=cam_knobs,
-                             state=start, reuse=reuse, progress=True,
-                             record_extra={"continues": {"run": str(trk.path), "frame": trk.n_frames - 1,
-                                                         "t_dagger": float(trk.times[-1] / case.time_scale)}})
-    if cam is not None:
-        with timed("camera (Figs 4, 5)"), step("virtual camera (Figs 4, 5)", cam.path):
-            cam_res = run_camera(cam.path, t_from_dagger=0.0)
-            write_result(cam_res, cam.path, "camera")
-            interior = run_profiles(cam.path, t_from_dagger=0.0).table
+        with timed("camera (Figs 4, 5)"), step("virtual camera (Figs 4, 5)", trk.path):
+            cam_res = run_camera(trk.path)
+            write_result(cam_res, trk.path, "camera")
+            interior = run_profiles(trk.path).table
             figs["fig4"] = plot_camera_fluctuations(cam_res.table, cam_res.meta,
                                                     fig_dir / "fig4_camera_fluctuations.png", interior=interior)
             figs["fig5"] = plot_camera_phi(cam_res.table, cam_res.meta, fig_dir / "fig5_camera_phi.png",
                                            interior=interior)
-    commands["fig45"] = f"granseg camera {cam_dir.name} --from 0"
+    commands["fig45"] = f"granseg camera {trk_dir.name}"
 
     # 4. the observation region's fractions against the Fig 6 caption
     _say(4, n, "observation region's species fractions against the Fig 6 caption")
@@ -368,14 +325,12 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
 
     _say(8, n, "report")
     mode = "quick" if quick else "full"
-    default = dict(DURATIONS[mode], track=whole_pitches(DURATIONS[mode]["track"], tscene),
-                   camera=whole_images(DURATIONS[mode]["camera"], case))
-    mode = mode if all(abs(dur[k] - default[k]) <= 1e-9 * default[k] for k in dur) else "custom durations"
+    mode = mode if dur == DURATIONS[mode] else "custom durations"
     rep = Report(f"granseg demo: {case.name} ({mode})", out)
     ts = case.time_scale
     rep.text(f"{case.description}. The paper's workflow from one run of the whole race track with the reference DEM "
              f"(hard spheres, Hopkins & Louge stepping), zero gravity: track t-dagger = {dur['track']:.4g} "
-             f"(t = {dur['track'] * ts:.2f} s), camera span t-dagger {dur['camera']:.4g} at F = {case.F:g} Hz, the "
+             f"(t = {dur['track'] * ts:.2f} s) with the camera's images at F = {case.F:g} Hz, the "
              f"periodic window seeded from the track for t-dagger {dur['window']:g}, the engines cross-check for "
              f"t-dagger {dur['crosscheck']:g}. Each figure names the command that makes it (run from this folder).")
     failures_at = len(rep.parts)   # the failure section goes here, once the report's own sections have run
@@ -421,20 +376,18 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
             rep.text("no Fig 3: it needs the track run (see above)", "fail")
     with section("Figs 4 and 5"):
         rep.heading("Figs 4 and 5: the virtual camera at the observation window")
-        rep.text(f"Camera span: the track continued from its last frame for t-dagger {dur['camera']:.4g} with full "
-                 f"frames every 1/F = {1e3 / case.F:.4g} ms (its times count from the track's end). Commands: the "
-                 "span is made by granseg.demo (a track run started from the track's last state: its chain has "
-                 "travelled a whole number of rod pitches, so every rod is in place), then:", "note")
+        rep.text(f"The camera's images of the observation region, every 1/F = {1e3 / case.F:.4g} ms, written by the "
+                 "track run itself (its observed series), over the second half of the run:", "note")
         command("fig45")
         if "fig4" in figs:
             m = cam_res.meta
             rep.text(f"{m['n_images']} camera images at F = {m['F']:g} Hz, {m['tracked']} displacements tracked, "
-                     f"{m['lost']} lost; errors are block errors over one short span.", "note")
+                     f"{m['lost']} lost; errors are block errors.", "note")
             rep.figure(figs["fig4"], "Fig 4 style: fluctuation velocities per strip (camera) and the interior "
                                      "center-averaged profiles")
             rep.figure(figs["fig5"], "Fig 5 style: relative number fraction per strip (camera) and the interior")
         else:
-            rep.text("no Figs 4 and 5: they need the camera span (see above)", "fail")
+            rep.text("no Figs 4 and 5: they need the track run (see above)", "fail")
     with section("observed fractions"):
         rep.heading("The observation region's species fractions against the Fig 6 caption")
         command("observed")
@@ -517,8 +470,8 @@ def demo(case_name="test-II", out_dir="granseg-demo", quick=False, engines=None,
                          "note")
     with section("engine speeds"):
         from .bench.metrics import engine_speed
-        runs = [r for r in (trk, cam, ref) if r is not None] + list(cc.runs.values() if cc else [])
-        # each row names its run folder (three of them are the reference DEM's: track, camera span, window)
+        runs = [r for r in (trk, ref) if r is not None] + list(cc.runs.values() if cc else [])
+        # each row names its run folder (two of them are the reference DEM's: track, window)
         speeds = [{"run": str(Path(rd.path).relative_to(out)) if Path(rd.path).is_relative_to(out) else str(rd.path),
                    **engine_speed(rd)} for rd in runs]
         if speeds:

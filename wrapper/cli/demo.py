@@ -31,10 +31,7 @@ def register(sub):
     full, quick = DURATIONS["full"], DURATIONS["quick"]
     p.add_argument("--track-duration", default=None, metavar="TDAGGER",
                    help=f"reference DEM track run, t-dagger (default {full['track']:g}; {quick['track']:g} with "
-                        "--quick), rounded up to a whole number of chain pitches")
-    p.add_argument("--camera-duration", default=None, metavar="TDAGGER",
-                   help=f"camera span after the track run, frames at 1/F, t-dagger (default {full['camera']:g}; "
-                        f"{quick['camera']:g} with --quick), rounded up to whole images")
+                        "--quick); it also writes the camera's images of the observation region at 1/F")
     p.add_argument("--duration", default=None, metavar="TDAGGER",
                    help=f"window seeded from the track, t-dagger (default {full['window']:g}; {quick['window']:g} "
                         "with --quick)")
@@ -52,7 +49,7 @@ def _demo(args):
     from ..engines.settings import check_duration
     engines = [e.strip() for e in args.engines.split(",")] if args.engines else None
     knobs = parse_engine_knobs(args.set)
-    given = {"track": args.track_duration, "camera": args.camera_duration, "window": args.duration,
+    given = {"track": args.track_duration, "window": args.duration,
              "crosscheck": args.crosscheck_duration}
     durations = {k: check_duration(v, DURATION_OPTIONS[k]) for k, v in given.items() if v is not None}
     res = demo(args.case, args.out, quick=args.quick, engines=engines, reuse=not args.no_reuse,
