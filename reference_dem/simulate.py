@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from .collision import collide_pair_full
+from . import parallel as _par
 from .grid import build_pairs, min_image
 from .tally import N_TALLY, add_flight, add_virial, record
 from .thermal import N_THERMAL, TH_E_HI, TH_E_LO, TH_N_HI, TH_N_LO, TH_ON, ThermalBox, thermal_walls  # noqa: F401
@@ -310,7 +311,7 @@ def _gravity_step(tab, t, dt):
 @njit(cache=True, nogil=True, error_model="numpy")   # nogil: the adapter's VTK writer thread runs meanwhile
 def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
             x0_c, U, pair_tab, wall_tab, gravity, t, t_stop, tol, r_small, skin, disp, y0, pairs, npairs, vmax,
-            overlap_fail, collapse_rate, speed_limit, max_steps, backtrack, thermal, stats, tally, le, track):
+            overlap_fail, collapse_rate, speed_limit, max_steps, backtrack, thermal, stats, tally, le, track, par=0):
     """Advance the system in place from time t to t_stop [s] (or until a failure or max_steps steps).
 
     lo, L (3,) [m] and periodic (3,) int64 describe the domain (grid.py); for the window (is_window = 1) also
@@ -328,6 +329,9 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     track: None, or the race track's arrays (tp, stationary xy, bin start, bin rods) of track.Track.kernel_arrays
     (is_window = 0, U = 0 here: the chain speed is tp's; the plain displacement criterion of the list holds);
     its wall pass is compiled out of the other kernels likewise.
+    par (1/0): do the flight, the overlap search of the pair loop and (track) the wall bound and pre-filter as
+    parallel read-only passes (parallel.py, numba threads; not for a Lees-Edwards box); the impacts stay serial, in
+    the same order, so the trajectory is the serial one bit for bit for any thread count.
     Returns (t, vmax, pairs, npairs, status, culprit index, culprit value).
     """
     N = x.shape[0]
@@ -389,10 +393,19 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
         pair_g2, kmax = _all_pair_g2_le(x, v, pairs, npairs, pg2, Ly, Ule)
     else:
         pair_g2, kmax = _all_pair_g2(v, pairs, npairs, pg2)
+    use_par = par != 0 and le is None
+    cand = np.zeros(pairs.shape[0] if use_par else 0, np.uint8)   # pairs overlapping after the flight
+    near = np.zeros(N if use_par else 0, np.uint8)                 # spheres past the wall pre-filter
+    cv2 = np.zeros(_par.NCHUNK)
+    ce2 = np.zeros(_par.NCHUNK)
+    cbad = np.zeros(_par.NCHUNK, np.int64)
     while t < t_stop and steps < max_steps:
         # = approach_bound(x, v, radius, pairs, npairs, ...); npairs = 0 gives its wall term alone
         if track is not None:
-            gmax = max(math.sqrt(pair_g2), track_bound(x, v, radius, track[0], skin))
+            if use_par:
+                gmax = max(math.sqrt(pair_g2), _par.track_bound(x, v, radius, track[0], skin, cv2))
+            else:
+                gmax = max(math.sqrt(pair_g2), track_bound(x, v, radius, track[0], skin))
         else:
             gmax = max(math.sqrt(pair_g2), approach_bound(x, v, radius, pairs, 0, walls_on, Y, Z, rod_r, U, skin))
         dt = t_stop - t
@@ -417,13 +430,18 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             if pg2.shape[0] < pairs.shape[0]:   # build_pairs grew the list
                 pg2 = np.empty(pairs.shape[0])
                 pindex = np.empty(2 * pairs.shape[0], np.int64)
+                if use_par:
+                    cand = np.zeros(pairs.shape[0], np.uint8)
             _pair_table(pairs, npairs, N, pstart, pindex)
             if le is not None:
                 pair_g2, kmax = _all_pair_g2_le(x, v, pairs, npairs, pg2, Ly, Ule)
             else:
                 pair_g2, kmax = _all_pair_g2(v, pairs, npairs, pg2)
             if track is not None:
-                gmax = max(math.sqrt(pair_g2), track_bound(x, v, radius, track[0], skin))
+                if use_par:
+                    gmax = max(math.sqrt(pair_g2), _par.track_bound(x, v, radius, track[0], skin, cv2))
+                else:
+                    gmax = max(math.sqrt(pair_g2), track_bound(x, v, radius, track[0], skin))
             else:
                 gmax = max(math.sqrt(pair_g2), approach_bound(x, v, radius, pairs, 0, walls_on, Y, Z, rod_r, U,
                                                               skin))
@@ -443,7 +461,21 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
         if le is not None:      # the box's kinetic stress integral (gravity left out)
             for i in range(N):
                 add_flight(tally, 1.0, mass[i], v[i, 0], v[i, 1], v[i, 2], x[i, 1] + v[i, 1] * dt, dt, gam)
-        for i in range(N):
+        if use_par:
+            _par.flight(x, v, disp, y0, dt, gpx, gpy, gpz, gx, gy, gz, lo, L, px, py, pz, lim2, ux_ref, tau, cv2, ce2,
+                        cbad)
+            for c in range(_par.NCHUNK):
+                if cbad[c] >= 0:   # the serial loop's failure at the same sphere (the later spheres moved too)
+                    i = cbad[c]
+                    s2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+                    if s2 != s2:
+                        return t, vmax, pairs, npairs, FAIL_NONFINITE, i, s2
+                    return t, vmax, pairs, npairs, FAIL_SPEED, i, math.sqrt(s2)
+                if cv2[c] > v2max:
+                    v2max = cv2[c]
+                if ce2[c] > e2max:
+                    e2max = ce2[c]
+        for i in range(N if not use_par else 0):
             x[i, 0] += v[i, 0] * dt + gpx * hdt2
             x[i, 1] += v[i, 1] * dt + gpy * hdt2
             x[i, 2] += v[i, 2] * dt + gpz * hdt2
@@ -488,7 +520,15 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
         stats[S_TAU] = tau
         ncoll = 0
         # sphere-sphere impacts: overlapping and approaching pairs of the list
+        if use_par:
+            # only overlapping pairs can collide; a later pair whose sphere an impact moves (_shift) is flagged
+            # there, so each pair is tested in the same order and state as without the pre-pass
+            _par.flag_overlaps(x, radius, pairs, npairs, L, px, py, pz, cand)
         for k in range(npairs):
+            if use_par:
+                if cand[k] == 0:
+                    continue
+                cand[k] = 0
             i = pairs[k, 0]
             j = pairs[k, 1]
             d0 = x[i, 0] - x[j, 0]
@@ -572,6 +612,11 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
                 if le is not None:
                     _le_wrap(i, x, v, disp, y0, lo, L, off, Ule, tau)
                     _le_wrap(j, x, v, disp, y0, lo, L, off, Ule, tau)
+                if use_par:        # moved spheres: their later pairs must be tested again
+                    for q in (i, j):
+                        for m in range(pstart[q], pstart[q + 1]):
+                            if pindex[m] > k:
+                                cand[pindex[m]] = 1
                 emax = max(emax, _remainder(i, disp, y0, ux_ref, tau), _remainder(j, disp, y0, ux_ref, tau))
             stats[S_PP] += 1.0
             stats[S_SLIDING] += sl
@@ -616,7 +661,11 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             t_in = tp[1] + tp[4]
             t_out = tp[2] - tp[4]
             t_zw = 0.5 * tp[3]
+            if use_par:
+                _par.track_near(x, radius, tp, near)
             for i in range(N):
+                if use_par and near[i] == 0:   # the same pre-filter, done in parallel (a wall impact moves only i)
+                    continue
                 # cheap pre-filter on the distance from the spine (most spheres are far from every boundary)
                 ri = radius[i]
                 qx = min(max(x[i, 0], 0.0), t_ls)
@@ -896,7 +945,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
              output_times=(), callback=None, progress=None, t0=0.0, overlap_tolerance=OVERLAP_TOLERANCE, skin=1.0,
              gravity=(0.0, 0.0, 0.0), overlap_fail_factor=4.0, collapse_rate=0.3, speed_limit=None,
              max_chunk=None, max_steps=None, backtrack=True, overlap_limit=OVERLAP_LIMIT, stop=None,
-             checkpoint=None, resume=None, tally=None):
+             checkpoint=None, resume=None, tally=None, parallel=False):
     """Run the hard-sphere simulation from t0 to t_end [s].
 
     x, v, omega (N, 3) [m, m/s, rad/s] (copied, not modified); radius, mass (N,) [m, kg]; species (N,) int in
@@ -922,6 +971,8 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     passed back as `resume` with the x, v, omega of the same time and t0 = t, continues the run bit for bit as
     if it had never stopped (the neighbour list and the speed bound decide the step, so they must be restored).
     The dict also holds the cumulative impact tally (tally.py) at that time.
+    parallel: run the kernel's read-only passes on numba's threads (numba.set_num_threads sets how many); the
+    trajectory is the serial one bit for bit (a Lees-Edwards box always runs serially).
     tally: the impact tally (tally.N_TALLY,) to start from (e.g. a continued run's last one; default zeros, or
     resume's). Result.tally holds the final cumulative tally.
     Returns a Result; a failure is reported in Result.status/message (never raised) with the state at the moment
@@ -1072,7 +1123,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
     advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c, x0_c,
             U_kern, pair_tab, wall_tab, gravity, t, t, overlap_tolerance, r_small, skin_m, disp, y0, pairs, npairs, vmax,
             overlap_fail, collapse_rate, speed_limit, 0, 1 if backtrack else 0, thermal, stats, tally, le,
-            track)
+            track, 1 if parallel else 0)
     startup = time.perf_counter() - wall0
     stats0 = stats.copy()    # counts are cumulative over a resumed run; rates and dt_mean are this call's
 
@@ -1119,7 +1170,7 @@ def simulate(x, v, omega, radius, mass, species, geometry, pair_impact, wall_imp
                 x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window, Y, Z, rod_r, p_s, x0_s, p_c,
                 x0_c, U_kern, pair_tab, wall_tab, gravity, t, t_stop, overlap_tolerance, r_small, skin_m, disp, y0, pairs,
                 npairs, vmax, overlap_fail, collapse_rate, speed_limit, steps_left,
-                1 if backtrack else 0, thermal, stats, tally, le, track)
+                1 if backtrack else 0, thermal, stats, tally, le, track, 1 if parallel else 0)
             if status == OK and check_energy:
                 e1 = kinetic_energy(v, w, mass, radius)
                 if e1 > e0 * (1 + 1e-9) + 1e-300:
