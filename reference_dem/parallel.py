@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit, prange
 
 from .grid import min_image
-from .track import T_L, T_RC, T_RO, T_ROD, T_U, T_Z, spine
+from .track import T_BIN, T_L, T_NBIN, T_NC, T_PC, T_RC, T_RO, T_ROD, T_U, T_Z, arclength, loop_point, spine
 
 NCHUNK = 64   # fixed chunking, independent of the thread count
 
@@ -137,19 +137,68 @@ def track_bound(x, v, radius, tp, skin, cg2):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def track_near(x, radius, tp, near):
-    """near[i] = 1 for the spheres that pass advance's cheap pre-filter of the track's wall pass, else 0."""
-    t_ls = tp[0]
+def track_touch(x, radius, tp, st_xy, bstart, brods, t, near):
+    """near[i] = 1 for the spheres on which track.track_walls can act: past advance's pre-filter and touching a
+    rod, a base or a side wall, or outside the channel (its tests, with a relative margin of 1e-9: a superset);
+    else 0. track_walls changes nothing on a sphere that touches nothing (every impact needs an overlap)."""
+    Ls = tp[T_L]
+    Rc = tp[T_RC]
+    Ro = tp[T_RO]
+    rod = tp[T_ROD]
+    U = tp[T_U]
+    p = tp[T_PC]
+    P = tp[T_NC] * p
+    zw = 0.5 * tp[T_Z]
     t_in = tp[1] + tp[4]
     t_out = tp[2] - tp[4]
-    t_zw = 0.5 * tp[3]
+    nb = int(tp[T_NBIN])
+    tight = 1.0 + 1e-9
     N = x.shape[0]
     for c in prange(NCHUNK):
         for i in range(c * N // NCHUNK, (c + 1) * N // NCHUNK):
             ri = radius[i]
-            qx = min(max(x[i, 0], 0.0), t_ls)
+            qx = min(max(x[i, 0], 0.0), Ls)
             d0 = x[i, 0] - qx
-            rho = math.sqrt(d0 * d0 + x[i, 1] * x[i, 1])
+            rho0 = math.sqrt(d0 * d0 + x[i, 1] * x[i, 1])
             zi = x[i, 2]
-            far = rho - t_in > ri and t_out - rho > ri and t_zw - zi > ri and zi + t_zw > ri
-            near[i] = 0 if far else 1
+            near[i] = 0
+            if rho0 - t_in > ri and t_out - rho0 > ri and zw - zi > ri and zi + zw > ri:
+                continue
+            rho, ex, ey = spine(x[i, 0], x[i, 1], Ls)
+            if rho <= Rc * tight or rho >= Ro / tight or zi <= -zw / tight or zi >= zw / tight:
+                near[i] = 1
+                continue
+            if ri - (rho - Rc) > -1e-9 * ri or ri - (Ro - rho) > -1e-9 * ri:       # a base
+                near[i] = 1
+                continue
+            if zw - zi < ri * tight or zi + zw < ri * tight:                     # a side wall
+                near[i] = 1
+                continue
+            rc = ri + rod
+            lim = rc * rc * tight
+            if rho - Rc < ri + rod:       # the chain rods near it (track._chain_rods' search)
+                ssph = arclength(x[i, 0], x[i, 1], Ls, Rc)
+                k0 = math.floor((ssph - U * t) / p)
+                K = int(1.2 * rc / p) + 1
+                for dk in range(-K, K + 1):
+                    sk = ((k0 + dk + 0.5) * p + U * t) % P
+                    ax, ay, tx, ty, cx, cv = loop_point(sk, Ls, Rc)
+                    dx = x[i, 0] - ax
+                    dy = x[i, 1] - ay
+                    if dx * dx + dy * dy < lim:
+                        near[i] = 1
+                        break
+                if near[i] == 1:
+                    continue
+            if Ro - rho < ri + rod:       # the stationary rods of its bin (track._stationary_rods')
+                so = arclength(x[i, 0], x[i, 1], Ls, Ro)
+                b = int(so / tp[T_BIN])
+                if b >= nb:
+                    b = nb - 1
+                for m in range(bstart[b], bstart[b + 1]):
+                    k = brods[m]
+                    dx = x[i, 0] - st_xy[k, 0]
+                    dy = x[i, 1] - st_xy[k, 1]
+                    if dx * dx + dy * dy < lim:
+                        near[i] = 1
+                        break

@@ -329,8 +329,8 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
     track: None, or the race track's arrays (tp, stationary xy, bin start, bin rods) of track.Track.kernel_arrays
     (is_window = 0, U = 0 here: the chain speed is tp's; the plain displacement criterion of the list holds);
     its wall pass is compiled out of the other kernels likewise.
-    par (1/0): do the flight, the overlap search of the pair loop and (track) the wall bound and pre-filter as
-    parallel read-only passes (parallel.py, numba threads; not for a Lees-Edwards box); the impacts stay serial, in
+    par (1/0): do the flight, the overlap search of the pair loop and (track) the wall bound and the search for
+    spheres touching a boundary as parallel read-only passes (parallel.py, numba threads; not for a Lees-Edwards box); the impacts stay serial, in
     the same order, so the trajectory is the serial one bit for bit for any thread count.
     Returns (t, vmax, pairs, npairs, status, culprit index, culprit value).
     """
@@ -661,10 +661,10 @@ def advance(x, v, w, radius, mass, inertia, species, lo, L, periodic, is_window,
             t_in = tp[1] + tp[4]
             t_out = tp[2] - tp[4]
             t_zw = 0.5 * tp[3]
-            if use_par:
-                _par.track_near(x, radius, tp, near)
+            if use_par:   # the spheres touching a boundary, found in parallel (a wall impact moves only its sphere)
+                _par.track_touch(x, radius, tp, track[1], track[2], track[3], t, near)
             for i in range(N):
-                if use_par and near[i] == 0:   # the same pre-filter, done in parallel (a wall impact moves only i)
+                if use_par and near[i] == 0:   # track_walls would change nothing
                     continue
                 # cheap pre-filter on the distance from the spine (most spheres are far from every boundary)
                 ri = radius[i]

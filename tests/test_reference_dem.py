@@ -391,3 +391,31 @@ def test_residual_gravity_is_ballistic_and_off_by_default():
     np.testing.assert_allclose(res.v, v0 + g * T, rtol=0, atol=1e-12)
     res = simulate(x0, v0, np.zeros((1, 3)), r, m, np.zeros(1, int), box, tab, t_end=T)
     np.testing.assert_allclose(res.v, v0, rtol=0, atol=0)
+
+
+def test_parallel_passes_give_the_serial_trajectory_bit_for_bit():
+    """simulate(parallel=True) on 2 numba threads (window: periodic x, moving chain, rods, side walls, gravity on,
+    so the flight's gravity terms and the full pair-bound rescan run too) equals the serial kernel bit for bit."""
+    import numba
+    from granseg.cases import load_case
+    from granseg.engines.reference import sphere_arrays, window_geometry
+    from granseg.geometry import window_scene
+    from granseg.initial import make_initial_state
+    case = load_case("test-II")
+    scene = window_scene(case)
+    a = sphere_arrays(case, make_initial_state(case, scene, seed=3))
+    geo = Window(**window_geometry(scene))
+    args = (a["x"], a["v"], a["omega"], a["radius"], a["mass"], a["species"], geo, a["pair_impact"], a["wall_impact"])
+    before = numba.get_num_threads()
+    out = []
+    try:
+        for par, n in ((False, 1), (True, 2), (True, 1)):
+            numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+            out.append(simulate(*args, t_end=2 * case.time_scale, gravity=(0.0, -0.5, 0.2), parallel=par))
+    finally:
+        numba.set_num_threads(before)
+    assert out[0].ok and out[0].stats["collisions"] > 1000
+    for r in out[1:]:
+        assert r.stats["steps"] == out[0].stats["steps"]
+        for q in ("x", "v", "omega", "tally"):
+            np.testing.assert_array_equal(getattr(r, q), getattr(out[0], q))

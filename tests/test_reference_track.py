@@ -213,3 +213,21 @@ def test_full_test_II_track_cold_start_runs_clean():
     counts = unpack(res.tally)["counts"].sum(axis=1)
     # bumps + outer base, chain rods + chain base, camera glass, far side: every body was hit
     assert np.all(counts[KIND_WALL0:KIND_WALL0 + 4] > 100)
+
+
+def test_track_threads_give_the_serial_trajectory_bit_for_bit(case, scene, tmp_path):
+    """The setting `threads`: the kernel's parallel scans (flight, overlap flags, wall bound and pre-filter) leave
+    the impacts serial and in order, so 1 and 2 threads give the same run bit for bit; the record holds the count."""
+    from granseg.rundir import RunDir
+    from granseg.runner import run
+    st = make_initial_state(case, scene, seed=7)
+    runs = {}
+    for n in (1, 2):
+        r = run(case, "reference", "track", t_dagger=0.5, out=tmp_path / f"t{n}", state=st, progress=False,
+                knobs={"output_dtdagger": 0.5, "vtk": False, "threads": n})
+        runs[n] = RunDir.open(r.path)
+        assert runs[n].record["stats"]["threads"] == n
+    f1, f2 = runs[1].frame(-1), runs[2].frame(-1)
+    assert f1.t == f2.t and np.array_equal(f1.x, f2.x) and np.array_equal(f1.v, f2.v)
+    assert np.array_equal(f1.omega, f2.omega)
+    assert runs[1].record["stats"]["collisions"] == runs[2].record["stats"]["collisions"] > 1000

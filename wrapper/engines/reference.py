@@ -62,7 +62,20 @@ SETTINGS = [
     Setting("backtrack", "bool", True,
             "resolve impacts as at first touch (exact binary impacts); false: at the overlap"),
     Setting("side_walls", "bool", True, "flat walls at z = +-Z/2; false: z periodic with period Z"),
+    # the kernel's per-sphere and per-pair scans on numba threads, impacts serial: the trajectory is the same bit
+    # for bit for any count; 2 threads pay on the track and lose on the 708-sphere window (docs/reference_dem.md)
+    Setting("threads", "int", None,
+            "numba threads of the kernel (results identical for any count; at most the machine's cores); none: 2 "
+            "on the track, 1 elsewhere", ge=1, optional=True),
 ]
+
+
+def kernel_threads(knobs, boundary):
+    """Threads the kernel runs on: the setting, or 2 on the track and 1 elsewhere, capped at numba's maximum (the
+    machine's cores)."""
+    import numba
+    n = knobs.get("threads") or (2 if boundary == "Track" else 1)
+    return max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
 
 #: measured speed of the kernel (README, Test II window on one core): particle-steps per second and the mean time
 #: step at overlap_tolerance 0.01 [s]; dt scales as tolerance x smaller radius / speed
@@ -565,6 +578,10 @@ class ReferenceEngine(Engine):
                 bar.refresh()
 
         from .process import DeferredInterrupt
+        import numba
+        threads = kernel_threads(k, inp.boundary)
+        threads_before = numba.get_num_threads()
+        numba.set_num_threads(threads)
         t0 = time.perf_counter()
         # Ctrl-C, SIGTERM and SIGHUP only set a flag while the kernel runs (an exception raised inside a numba call
         # surfaces as a SystemError); simulate polls it between chunks, and the interrupt is raised below once the
@@ -574,7 +591,7 @@ class ReferenceEngine(Engine):
             size = (f"Lx = {inp.geometry['Lx']} m" if "Lx" in inp.geometry else
                     f"L = {inp.geometry['straight']} m")
             log.write(f"reference DEM: {inp.n_spheres} spheres, {inp.boundary.lower()} {size}, "
-                      f"duration {duration} s ({duration / ts:g} t-dagger), knobs {k}\n")
+                      f"duration {duration} s ({duration / ts:g} t-dagger), knobs {k}, threads {threads}\n")
             gravity = (0.0, 0.0, 0.0)
             if inp.gravity is not None:
                 from ..cases.gravity import GravityHistory
@@ -597,11 +614,12 @@ class ReferenceEngine(Engine):
                                # a chunk paces the progress bar and the interrupt polls only: the outputs stop
                                # the kernel anyway, and a chunk of the output interval added steps of a few ulp,
                                # so that the trajectory depended on the frame interval
-                               max_chunk=0.1 * ts, stop=interrupt)
+                               max_chunk=0.1 * ts, stop=interrupt, parallel=threads > 1)
             except ValueError as exc:   # the kernel's input checks (e.g. a window too short for the cell list)
                 raise GransegError(f"reference DEM cannot run this input: {exc} -- fix: use a longer window "
                                    "(--periods) or a smaller 'skin'") from None
             finally:
+                numba.set_num_threads(threads_before)
                 if bar is not None:
                     bar.close()
                 out_pool.shutdown(wait=True)   # every frame reached so far is on disk before anything is raised
@@ -620,6 +638,7 @@ class ReferenceEngine(Engine):
             st = dict(res.stats)
             st["sim_wall_s"] = time.perf_counter() - t0
             st["t_dagger_reached"] = res.t / ts
+            st["threads"] = threads
             log.write(f"status {res.status}: {res.message}\nstats {st}\n")
         st.pop("t", None)
         self._record_stats(run, RunStats(steps=st.pop("steps", None), engine_wall_s=st["sim_wall_s"],
