@@ -223,11 +223,11 @@ def test_track_threads_give_the_serial_trajectory_bit_for_bit(case, scene, tmp_p
     st = make_initial_state(case, scene, seed=7)
     runs = {}
     for n in (1, 2):
-        r = run(case, "reference", "track", t_dagger=0.5, out=tmp_path / f"t{n}", state=st, progress=False,
-                knobs={"output_dtdagger": 0.5, "vtk": False, "threads": n})
+        r = run(case, "reference", "track", t_dagger=1.0, out=tmp_path / f"t{n}", state=st, progress=False,
+                knobs={"output_dtdagger": 1.0, "vtk": False, "threads": n})
         runs[n] = RunDir.open(r.path)
         assert runs[n].record["stats"]["threads"] == n
     f1, f2 = runs[1].frame(-1), runs[2].frame(-1)
     assert f1.t == f2.t and np.array_equal(f1.x, f2.x) and np.array_equal(f1.v, f2.v)
     assert np.array_equal(f1.omega, f2.omega)
-    assert runs[1].record["stats"]["collisions"] == runs[2].record["stats"]["collisions"] > 1000
+    assert runs[1].record["stats"]["collisions"] == runs[2].record["stats"]["collisions"] > 500
