@@ -216,8 +216,9 @@ def test_full_test_II_track_cold_start_runs_clean():
 
 
 def test_track_threads_give_the_serial_trajectory_bit_for_bit(case, scene, tmp_path):
-    """The setting `threads`: the kernel's parallel scans (flight, overlap flags, wall bound and pre-filter) leave
-    the impacts serial and in order, so 1 and 2 threads give the same run bit for bit; the record holds the count."""
+    """The setting `threads`: the kernel's parallel scans (flight, overlap flags, wall bound, spheres touching a
+    boundary) leave the impacts serial and in order, so 1 and 2 threads give the same run bit for bit; the record
+    holds the count."""
     from granseg.rundir import RunDir
     from granseg.runner import run
     st = make_initial_state(case, scene, seed=7)

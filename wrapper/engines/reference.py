@@ -63,19 +63,18 @@ SETTINGS = [
             "resolve impacts as at first touch (exact binary impacts); false: at the overlap"),
     Setting("side_walls", "bool", True, "flat walls at z = +-Z/2; false: z periodic with period Z"),
     # the kernel's per-sphere and per-pair scans on numba threads, impacts serial: the trajectory is the same bit
-    # for bit for any count; 2 threads pay on the track and lose on the 708-sphere window (docs/reference_dem.md)
-    Setting("threads", "int", None,
-            "numba threads of the kernel (results identical for any count; at most the machine's cores); none: 2 "
-            "on the track, 1 elsewhere", ge=1, optional=True),
+    # for bit for any count. Default 1: on the loaded 2-core machine 2 threads gained nothing on the track (wall
+    # 1.03x the serial kernel's) and cost 11x on the 708-sphere window (docs/reference_dem.md, "Threads")
+    Setting("threads", "int", 1,
+            "numba threads of the kernel (results identical for any count; at most the machine's cores)", ge=1),
 ]
 
 
-def kernel_threads(knobs, boundary):
-    """Threads the kernel runs on: the setting, or 2 on the track and 1 elsewhere, capped at numba's maximum (the
-    machine's cores)."""
+def kernel_threads(knobs):
+    """Threads the kernel runs on: the setting (1 for runs recorded before it existed), capped at numba's maximum
+    (the machine's cores)."""
     import numba
-    n = knobs.get("threads") or (2 if boundary == "Track" else 1)
-    return max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
+    return max(1, min(int(knobs.get("threads") or 1), numba.config.NUMBA_NUM_THREADS))
 
 #: measured speed of the kernel (README, Test II window on one core): particle-steps per second and the mean time
 #: step at overlap_tolerance 0.01 [s]; dt scales as tolerance x smaller radius / speed
@@ -579,7 +578,7 @@ class ReferenceEngine(Engine):
 
         from .process import DeferredInterrupt
         import numba
-        threads = kernel_threads(k, inp.boundary)
+        threads = kernel_threads(k)
         threads_before = numba.get_num_threads()
         numba.set_num_threads(threads)
         t0 = time.perf_counter()
@@ -614,7 +613,10 @@ class ReferenceEngine(Engine):
                                # a chunk paces the progress bar and the interrupt polls only: the outputs stop
                                # the kernel anyway, and a chunk of the output interval added steps of a few ulp,
                                # so that the trajectory depended on the frame interval
-                               max_chunk=0.1 * ts, stop=interrupt, parallel=threads > 1)
+                               max_chunk=0.1 * ts, stop=interrupt,
+                               # the track's passes pay on one thread too (its wall pass calls track_walls only
+                               # on the spheres touching a boundary: 0.83x the CPU); the window's do not
+                               parallel=threads > 1 or inp.boundary == "Track")
             except ValueError as exc:   # the kernel's input checks (e.g. a window too short for the cell list)
                 raise GransegError(f"reference DEM cannot run this input: {exc} -- fix: use a longer window "
                                    "(--periods) or a smaller 'skin'") from None
