@@ -62,7 +62,19 @@ SETTINGS = [
     Setting("backtrack", "bool", True,
             "resolve impacts as at first touch (exact binary impacts); false: at the overlap"),
     Setting("side_walls", "bool", True, "flat walls at z = +-Z/2; false: z periodic with period Z"),
+    # the kernel's per-sphere and per-pair scans on numba threads, impacts serial: the trajectory is the same bit
+    # for bit for any count. Default 1: on the loaded 2-core machine 2 threads gained nothing on the track (wall
+    # 1.03x the serial kernel's) and cost 11x on the 708-sphere window (docs/reference_dem.md, "Threads")
+    Setting("threads", "int", 1,
+            "numba threads of the kernel (results identical for any count; at most the machine's cores)", ge=1),
 ]
+
+
+def kernel_threads(knobs):
+    """Threads the kernel runs on: the setting (1 for runs recorded before it existed), capped at numba's maximum
+    (the machine's cores)."""
+    import numba
+    return max(1, min(int(knobs.get("threads") or 1), numba.config.NUMBA_NUM_THREADS))
 
 #: measured speed of the kernel (README, Test II window on one core): particle-steps per second and the mean time
 #: step at overlap_tolerance 0.01 [s]; dt scales as tolerance x smaller radius / speed
@@ -565,6 +577,10 @@ class ReferenceEngine(Engine):
                 bar.refresh()
 
         from .process import DeferredInterrupt
+        import numba
+        threads = kernel_threads(k)
+        threads_before = numba.get_num_threads()
+        numba.set_num_threads(threads)
         t0 = time.perf_counter()
         # Ctrl-C, SIGTERM and SIGHUP only set a flag while the kernel runs (an exception raised inside a numba call
         # surfaces as a SystemError); simulate polls it between chunks, and the interrupt is raised below once the
@@ -574,7 +590,7 @@ class ReferenceEngine(Engine):
             size = (f"Lx = {inp.geometry['Lx']} m" if "Lx" in inp.geometry else
                     f"L = {inp.geometry['straight']} m")
             log.write(f"reference DEM: {inp.n_spheres} spheres, {inp.boundary.lower()} {size}, "
-                      f"duration {duration} s ({duration / ts:g} t-dagger), knobs {k}\n")
+                      f"duration {duration} s ({duration / ts:g} t-dagger), knobs {k}, threads {threads}\n")
             gravity = (0.0, 0.0, 0.0)
             if inp.gravity is not None:
                 from ..cases.gravity import GravityHistory
@@ -597,11 +613,15 @@ class ReferenceEngine(Engine):
                                # a chunk paces the progress bar and the interrupt polls only: the outputs stop
                                # the kernel anyway, and a chunk of the output interval added steps of a few ulp,
                                # so that the trajectory depended on the frame interval
-                               max_chunk=0.1 * ts, stop=interrupt)
+                               max_chunk=0.1 * ts, stop=interrupt,
+                               # the track's passes pay on one thread too (its wall pass calls track_walls only
+                               # on the spheres touching a boundary: 0.83x the CPU); the window's do not
+                               parallel=threads > 1 or inp.boundary == "Track")
             except ValueError as exc:   # the kernel's input checks (e.g. a window too short for the cell list)
                 raise GransegError(f"reference DEM cannot run this input: {exc} -- fix: use a longer window "
                                    "(--periods) or a smaller 'skin'") from None
             finally:
+                numba.set_num_threads(threads_before)
                 if bar is not None:
                     bar.close()
                 out_pool.shutdown(wait=True)   # every frame reached so far is on disk before anything is raised
@@ -620,6 +640,7 @@ class ReferenceEngine(Engine):
             st = dict(res.stats)
             st["sim_wall_s"] = time.perf_counter() - t0
             st["t_dagger_reached"] = res.t / ts
+            st["threads"] = threads
             log.write(f"status {res.status}: {res.message}\nstats {st}\n")
         st.pop("t", None)
         self._record_stats(run, RunStats(steps=st.pop("steps", None), engine_wall_s=st["sim_wall_s"],
