@@ -58,6 +58,12 @@ def test_compare_development_in_units_of_the_combined_error():
 def test_track_crosscheck_from_one_state_agrees_and_catches_a_stopped_chain(tmp_path, capsys):
     case_file = tmp_path / "small.toml"
     case_file.write_text(SMALL_TOML)
+    # the reference kernels compiled (or read from numba's cache) first, as the benchmark does: the cost below is
+    # of the stepping, not of a cold JIT compile in this process
+    from granseg.cases import load_case
+    from granseg.runner import run
+    run(load_case(str(case_file)), "reference", "track", t_dagger=0.05, out=tmp_path / "warm", knobs={"vtk": False},
+        progress=False)
     out = tmp_path / "cc"
     assert main(["crosscheck", str(case_file), "--scene", "track", "--engines", "reference,liggghts",
                  "--duration", "0.5", "--slices", "8", "--out", str(out), *LIGGGHTS]) == 0

@@ -41,15 +41,20 @@ def register(sub):
     p.set_defaults(func=_crosscheck)
 
 
+#: the cross-check of each scene: default duration [t-dagger] and whether it takes replicas (the window's, with
+#: between-replica errors) or runs one run per engine (the track's, block errors; _track)
+SCENES = {"window": {"tdagger": 30.0, "replicas": True}, "track": {"tdagger": 1.0, "replicas": False}}
+
+
 def _crosscheck(args):
     from ..crosscheck import crosscheck
     from ..engines.settings import check_duration, check_seed
     # parsed here, not by argparse, so a bad value is one line naming the option and the fix
-    if args.scene not in ("window", "track"):
+    if args.scene not in SCENES:
         raise GransegError(f"--scene = {args.scene!r} is not a cross-check scene; fix: use --scene window or "
                            "--scene track")
-    track = args.scene == "track"
-    args.duration = check_duration(args.duration if args.duration is not None else (1.0 if track else 30.0))
+    spec = SCENES[args.scene]
+    args.duration = check_duration(args.duration if args.duration is not None else spec["tdagger"])
     args.seed = check_seed(args.seed)
     if args.t_from is not None and not (math.isfinite(args.t_from) and 0 <= args.t_from < args.duration):
         raise GransegError(f"--from = {args.t_from!r} must be a t-dagger in [0, --duration = {args.duration:g}); "
@@ -69,7 +74,7 @@ def _crosscheck(args):
     if not (math.isfinite(bin_width) and bin_width > 0):
         raise GransegError(f"--bin-width = {args.bin_width!r} must be a length > 0 in metres; fix: use e.g. "
                            "--bin-width 0.02")
-    if track and replicas != 1:
+    if not spec["replicas"] and replicas != 1:
         raise GransegError(f"--replicas {replicas} is for the window; the track cross-check runs one run per "
                            "engine (block errors); fix: leave --replicas out with --scene track")
     execution = execution_from(args)
@@ -81,7 +86,7 @@ def _crosscheck(args):
             raise GransegError(f"--set {eng}.{key}={kv[key]}: engine '{eng}' is not in --engines "
                                f"{','.join(engines)}; fix: use one of {', '.join(f'{e}.{key}' for e in engines)}")
     case = load_case(args.case)
-    if track:
+    if not spec["replicas"]:
         return _track(args, case, engines, knobs, bin_width)
     res = crosscheck(case, engines, args.duration, args.out or f"runs/crosscheck-{case.name}", knobs=knobs,
                      seed=args.seed, t_from_dagger=args.t_from, n_slices=args.slices, reuse=not args.no_reuse,

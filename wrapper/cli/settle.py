@@ -15,7 +15,8 @@ def register(sub):
     add_case_argument(p)
     p.add_argument("--engine", default="reference", choices=("reference", "liggghts"),
                    help="engine of the settle (the pull-up is always LIGGGHTS; default reference)")
-    p.add_argument("--scene", default="window", help="window (the track is not wired yet)")
+    p.add_argument("--scene", default="window", help="window (the only settle scene so far: the track is not wired "
+                                                      "yet)")
     p.add_argument("--replicas", type=str, default="1", metavar="N", help="independent replicas (seeds seed..seed+N-1)")
     p.add_argument("--duration", type=str, default=None, help="settle t-dagger (default the case's Table 2 value)")
     p.add_argument("--pull-duration", type=str, default=None,
@@ -27,10 +28,14 @@ def register(sub):
     p.set_defaults(func=_settle)
 
 
+#: scenes the settle runs in
+SETTLE_SCENES = ("window",)
+
+
 def _settle(args):
     from ..engines.settings import check_duration, check_seed
     from ..settle import PULL_TDAGGER, settle_runs
-    if args.scene != "window":
+    if args.scene not in SETTLE_SCENES:
         raise GransegError(f"--scene {args.scene}: the settle runs in the window only for now; fix: --scene window")
     duration = check_duration(args.duration) if args.duration is not None else None
     pull = check_duration(args.pull_duration) if args.pull_duration is not None else PULL_TDAGGER
