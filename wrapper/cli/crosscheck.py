@@ -48,7 +48,7 @@ SCENES = {"window": {"tdagger": 30.0, "replicas": True}, "track": {"tdagger": 1.
 
 def _crosscheck(args):
     from ..crosscheck import crosscheck
-    from ..engines.settings import check_duration, check_seed
+    from ..engines.settings import check_duration, check_replicas, check_seed
     # parsed here, not by argparse, so a bad value is one line naming the option and the fix
     if args.scene not in SCENES:
         raise GransegError(f"--scene = {args.scene!r} is not a cross-check scene; fix: use --scene window or "
@@ -61,12 +61,7 @@ def _crosscheck(args):
                            "fix: use e.g. --from 10, or leave it out (second half of the runs)")
     if args.slices < 2:
         raise GransegError(f"--slices = {args.slices} must be >= 2 (slices across the gap); fix: use e.g. --slices 12")
-    try:
-        replicas = int(args.replicas)
-    except ValueError:
-        replicas = 0
-    if replicas < 1 or str(args.replicas).strip() != str(replicas):
-        raise GransegError(f"--replicas = {args.replicas!r} must be a whole number >= 1; fix: use e.g. --replicas 4")
+    replicas = check_replicas(args.replicas)
     try:
         bin_width = float(args.bin_width)
     except ValueError:

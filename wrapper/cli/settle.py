@@ -33,19 +33,14 @@ SETTLE_SCENES = ("window",)
 
 
 def _settle(args):
-    from ..engines.settings import check_duration, check_seed
+    from ..engines.settings import check_duration, check_replicas, check_seed
     from ..settle import PULL_TDAGGER, settle_runs
     if args.scene not in SETTLE_SCENES:
         raise GransegError(f"--scene {args.scene}: the settle runs in the window only for now; fix: --scene window")
     duration = check_duration(args.duration) if args.duration is not None else None
     pull = check_duration(args.pull_duration) if args.pull_duration is not None else PULL_TDAGGER
     seed = check_seed(args.seed)
-    try:
-        replicas = int(args.replicas)
-    except ValueError:
-        replicas = 0
-    if replicas < 1 or str(args.replicas).strip() != str(replicas):
-        raise GransegError(f"--replicas = {args.replicas!r} must be a whole number >= 1; fix: use e.g. --replicas 4")
+    replicas = check_replicas(args.replicas)
     knobs = parse_engine_knobs(args.set)
     for eng in knobs:
         if eng not in ("reference", "liggghts"):

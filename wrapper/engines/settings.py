@@ -276,6 +276,17 @@ def check_duration(value, option="--duration"):
     return v
 
 
+def check_replicas(value, option="--replicas"):
+    """A replica count from the command line: the digits of a whole number >= 1 (no sign, no leading zeros)."""
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1 or str(value).strip() != str(n):
+        raise GransegError(f"{option} = {value!r} must be a whole number >= 1; fix: use e.g. {option} 4")
+    return n
+
+
 def check_seed(value, option="--seed"):
     """A seed of the initial state: a whole number >= 0 (an int, or its digits from the command line)."""
     import numbers
